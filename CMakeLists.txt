@@ -1,0 +1,43 @@
+cmake_minimum_required(VERSION 3.20)
+project(segmap VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(SEGMAP_WERROR "Treat warnings as errors (CI)" OFF)
+option(SEGMAP_BUILD_TESTS "Build the tests" ON)
+option(SEGMAP_BUILD_PERF "Build the benchmarks" ON)
+# Where the shared KITTI-derived data lives (never copied into the repository).
+set(SEGMAP_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "Folder holding data/ and docs/")
+
+# The whole project builds for baseline x86-64; only kernel translation units
+# get ISA flags (kernels/CMakeLists.txt), picked at run time.
+add_compile_options(-Wall -Wextra)
+# GCC 12 reports std::string concatenation as overlapping memcpy (GCC PR 105651).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  add_compile_options(-Wno-restrict)
+endif()
+if(SEGMAP_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(tomlplusplus REQUIRED)
+find_package(Threads REQUIRED)
+
+add_subdirectory(kernels)
+add_subdirectory(core)
+add_subdirectory(tools)
+
+if(SEGMAP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(SEGMAP_BUILD_PERF)
+  add_subdirectory(perf)
+endif()

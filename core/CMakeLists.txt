@@ -1,0 +1,22 @@
+# The algorithms, one folder per pipeline stage in the order data flows.
+add_library(segmap_core STATIC
+  common/files.cpp
+  common/json.cpp
+  common/point_cloud.cpp
+  io/kitti.cpp
+  io/pcd.cpp
+  io/ply.cpp
+  io/scan_source.cpp
+  io/text_lines.cpp
+  io/trajectory.cpp
+  filter/filter.cpp
+  local_map/dynamic_voxel_grid.cpp
+  segmentation/incremental_segmenter.cpp
+  description/eigen_features.cpp
+  description/preprocess.cpp
+  description/segment_history.cpp
+  pipeline/front_end.cpp
+  config/config.cpp
+)
+target_include_directories(segmap_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(segmap_core PUBLIC segmap_kernels Eigen3::Eigen PRIVATE tomlplusplus::tomlplusplus)

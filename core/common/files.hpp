@@ -1,0 +1,14 @@
+#pragma once
+// Whole-file reads and atomic writes (temp file, fsync, rename, fsync of the
+// directory), so that a crash never leaves a half-written output behind.
+#include <string>
+#include <string_view>
+
+#include "core/common/result.hpp"
+
+namespace segmap {
+
+Result<std::string> read_file(const std::string& path);
+Status write_file_atomically(const std::string& path, std::string_view bytes);
+
+}  // namespace segmap

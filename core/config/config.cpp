@@ -1,0 +1,188 @@
+#include "core/config/config.hpp"
+
+#include <toml++/toml.h>
+
+#include <functional>
+#include <map>
+#include <set>
+#include <sstream>
+#include <vector>
+
+#include "core/common/files.hpp"
+
+namespace segmap {
+namespace {
+
+std::string line_of(const toml::source_region& src) { return std::to_string(src.begin.line); }
+
+// Binds the keys of one TOML table to fields of a Params struct and collects
+// errors; whatever it has not bound is an unknown key.
+class Section {
+ public:
+  Section(const std::string& file, const std::string& name, const toml::table* table,
+          std::vector<std::string>* errors)
+      : file_(file), name_(name), table_(table), errors_(errors) {}
+
+  void number(const char* key, double* out, double lo, double hi) {
+    const toml::node* n = take(key);
+    if (!n) return;
+    if (!n->is_number()) return fail(n, key, "expected a number, got " + type_name(*n));
+    const double v = n->is_integer() ? static_cast<double>(n->as_integer()->get()) : n->as_floating_point()->get();
+    if (!(v >= lo && v <= hi)) return fail(n, key, range(lo, hi, v));
+    *out = v;
+  }
+  void integer(const char* key, int* out, long long lo, long long hi) {
+    const toml::node* n = take(key);
+    if (!n) return;
+    if (!n->is_integer()) return fail(n, key, "expected an integer, got " + type_name(*n));
+    const long long v = n->as_integer()->get();
+    if (v < lo || v > hi) return fail(n, key, range(static_cast<double>(lo), static_cast<double>(hi), static_cast<double>(v)));
+    *out = static_cast<int>(v);
+  }
+  void boolean(const char* key, bool* out) {
+    const toml::node* n = take(key);
+    if (!n) return;
+    if (!n->is_boolean()) return fail(n, key, "expected true or false, got " + type_name(*n));
+    *out = n->as_boolean()->get();
+  }
+  // A string that must be one of `choices`; returns the index chosen, or -1 if absent/bad.
+  int choice(const char* key, const std::vector<std::string>& choices) {
+    const toml::node* n = take(key);
+    if (!n) return -1;
+    if (!n->is_string()) return fail(n, key, "expected a string, got " + type_name(*n)), -1;
+    const std::string v = n->as_string()->get();
+    for (size_t i = 0; i < choices.size(); ++i)
+      if (choices[i] == v) return static_cast<int>(i);
+    std::string all;
+    for (const auto& c : choices) all += (all.empty() ? "" : ", ") + ("\"" + c + "\"");
+    fail(n, key, "\"" + v + "\" is not one of " + all);
+    return -1;
+  }
+  // Reports keys of the table that no binder asked for.
+  void finish() {
+    if (!table_) return;
+    for (auto&& [k, v] : *table_)
+      if (!bound_.count(std::string(k.str())))
+        errors_->push_back(file_ + ":" + line_of(k.source()) + ": " + name_ + "." + std::string(k.str()) +
+                           ": unknown key");
+  }
+  // A Params::IsValid message ("section.key: reason") placed on that key's line.
+  void invalid(const std::string& message) {
+    const std::string key = message.substr(0, message.find(':'));
+    const std::string leaf = key.substr(key.find('.') + 1);
+    const toml::node* n = table_ ? table_->get(leaf) : nullptr;
+    const std::string line = n ? line_of(n->source()) : (table_ ? line_of(table_->source()) : "1");
+    errors_->push_back(file_ + ":" + line + ": " + message);
+  }
+
+ private:
+  const toml::node* take(const char* key) {
+    bound_.insert(key);
+    return table_ ? table_->get(key) : nullptr;
+  }
+  void fail(const toml::node* n, const char* key, const std::string& why) {
+    errors_->push_back(file_ + ":" + line_of(n->source()) + ": " + name_ + "." + key + ": " + why);
+  }
+  static std::string type_name(const toml::node& n) {
+    std::ostringstream s;
+    s << n.type();
+    return s.str();
+  }
+  static std::string range(double lo, double hi, double v) {
+    std::ostringstream s;
+    s << v << " is outside [" << lo << ", " << hi << "]";
+    return s.str();
+  }
+
+  std::string file_, name_;
+  const toml::table* table_;
+  std::vector<std::string>* errors_;
+  std::set<std::string> bound_;
+};
+
+constexpr double kBig = 1e9;
+
+}  // namespace
+
+Result<Config> parse_config(const std::string& text, const std::string& name) {
+  toml::table root;
+  try {
+    root = toml::parse(text, name);
+  } catch (const toml::parse_error& e) {
+    return Error{name + ":" + line_of(e.source()) + ": " + std::string(e.description())};
+  }
+  Config cfg;
+  std::vector<std::string> errors;
+  std::map<std::string, std::function<void(Section&)>> sections;
+  auto& fe = cfg.front_end;
+  sections["filter"] = [&](Section& s) {
+    auto& p = fe.filter;
+    s.boolean("decimate", &p.decimate);
+    s.integer("decimation_step", &p.decimation_step, 1, 1000);
+    s.boolean("limit_range", &p.limit_range);
+    s.number("max_range_m", &p.max_range_m, 0.1, 1000);
+    s.boolean("remove_ground", &p.remove_ground);
+    s.number("ground_min_z_m", &p.ground_min_z_m, -100, 100);
+    std::string e;
+    if (!p.IsValid(&e)) s.invalid(e);
+  };
+  sections["local_map"] = [&](Section& s) {
+    auto& p = fe.local_map;
+    s.number("voxel_size_m", &p.voxel_size_m, 0.01, 10);
+    s.integer("min_points_per_voxel", &p.min_points_per_voxel, 1, 1000000);
+    s.number("radius_m", &p.radius_m, 0.1, 10000);
+    s.number("min_vertical_distance_m", &p.min_vertical_distance_m, -kBig, kBig);
+    s.number("max_vertical_distance_m", &p.max_vertical_distance_m, -kBig, kBig);
+    std::string e;
+    if (!p.IsValid(&e)) s.invalid(e);
+  };
+  sections["segmentation"] = [&](Section& s) {
+    auto& p = fe.segmentation;
+    const int policy = s.choice("policy", {"euclidean", "smoothness"});
+    if (policy >= 0) p.policy = static_cast<SegmenterParams::Policy>(policy);
+    s.number("radius_for_growing_m", &p.radius_for_growing_m, 0.001, 100);
+    s.integer("min_cluster_size", &p.min_cluster_size, 1, 100000000);
+    s.integer("max_cluster_size", &p.max_cluster_size, 1, 100000000);
+    s.number("smoothness_threshold_deg", &p.smoothness_threshold_deg, 0.001, 90);
+    s.number("curvature_threshold", &p.curvature_threshold, 0, 1.0 / 3.0);
+    s.number("normal_radius_m", &p.normal_radius_m, 0.001, 100);
+    std::string e;
+    if (!p.IsValid(&e)) s.invalid(e);
+  };
+  sections["description"] = [&](Section& s) {
+    auto& p = fe.description;
+    s.number("min_growth_for_redescription", &p.min_growth_for_redescription, 0, 10);
+    s.boolean("keep_view_points", &p.keep_view_points);
+    std::string e;
+    if (!p.IsValid(&e)) s.invalid(e);
+  };
+
+  for (auto&& [k, v] : root) {
+    const std::string key(k.str());
+    if (!sections.count(key)) {
+      errors.push_back(name + ":" + line_of(k.source()) + ": " + key + ": unknown section");
+    } else if (!v.is_table()) {
+      errors.push_back(name + ":" + line_of(k.source()) + ": " + key + ": expected a [" + key + "] table");
+    }
+  }
+  for (auto& [key, bind] : sections) {
+    const toml::table* t = root.get(key) ? root.get(key)->as_table() : nullptr;
+    Section s(name, key, t, &errors);
+    bind(s);
+    s.finish();
+  }
+  if (!errors.empty()) {
+    std::string all = errors.front();
+    for (size_t i = 1; i < errors.size(); ++i) all += "\n" + errors[i];
+    return Error{all};
+  }
+  return cfg;
+}
+
+Result<Config> load_config(const std::string& path) {
+  auto text = read_file(path);
+  if (!text) return Error{text.error()};
+  return parse_config(*text, path);
+}
+
+}  // namespace segmap

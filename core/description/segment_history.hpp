@@ -1,0 +1,76 @@
+#pragma once
+// Segments as observed over time (reference §5): every segment keeps its views;
+// a new view (and a new description) is made only when the segment has grown
+// by at least `min_growth_for_redescription` since its last one. Merges and
+// retirements from the segmenter close segments' histories.
+#include <map>
+#include <string>
+#include <vector>
+
+#include "core/common/point_cloud.hpp"
+#include "core/description/eigen_features.hpp"
+#include "core/description/preprocess.hpp"
+#include "core/local_map/dynamic_voxel_grid.hpp"
+#include "core/segmentation/incremental_segmenter.hpp"
+
+namespace segmap {
+
+struct DescriptionParams {
+  double min_growth_for_redescription = 0.1;  // reference: 10 % more points
+  bool keep_view_points = true;               // views keep their voxel centroids (training data, PLY)
+
+  bool IsValid(std::string* error) const;
+};
+
+struct SegmentView {
+  double time = 0.0;
+  Eigen::Isometry3d robot_pose = Eigen::Isometry3d::Identity();
+  size_t num_points = 0;
+  Eigen::Vector3f centroid = Eigen::Vector3f::Zero();  // mean of the voxel centroids (reference §5.1)
+  std::vector<Eigen::Vector3f> points;                 // world frame; empty unless kept
+  EigenFeatures eigen{};
+  Alignment alignment;
+  int occupied_voxels = 0;
+};
+
+struct Segment {
+  SegmentId id = kNoId;
+  int robot = 0;
+  std::vector<SegmentView> views;
+  bool complete = false;          // retired from the local map: no more views will come
+  SegmentId merged_into = kNoId;  // set when a merge ended this id
+};
+
+// A view described in this frame, with its network input.
+struct DescribedView {
+  SegmentId id = kNoId;
+  size_t view_index = 0;
+  kernels::SegmentGrid grid;
+};
+
+struct MergeEvent {
+  double time = 0.0;
+  SegmentMerge merge;
+};
+
+class SegmentHistory {
+ public:
+  SegmentHistory(const DescriptionParams& params, int robot) : params_(params), robot_(robot) {}
+
+  // Applies one frame's segmentation events; appends the views described now.
+  void update(const SegmentationEvents& events, const IncrementalSegmenter& segmenter, const DynamicVoxelGrid& grid,
+              const StampedPose& pose, std::vector<DescribedView>* described);
+
+  const std::map<SegmentId, Segment>& segments() const { return segments_; }
+  const std::vector<MergeEvent>& merge_events() const { return merges_; }
+  const Segment* find(SegmentId id) const;
+
+ private:
+  DescriptionParams params_;
+  int robot_;
+  std::map<SegmentId, Segment> segments_;  // live and complete
+  std::vector<MergeEvent> merges_;
+  std::vector<Eigen::Vector3f> scratch_;
+};
+
+}  // namespace segmap

@@ -1,0 +1,39 @@
+#pragma once
+// Command-line plumbing shared by the subcommands: options declared up front,
+// parsed in one pass; misuse ends with one line on stderr and exit code 2.
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace segmap::cli {
+
+struct OptionSpec {
+  std::string name;    // "--ply"
+  bool takes_value;
+  std::string help;
+};
+
+struct Command {
+  std::string name;
+  std::string synopsis;   // "segment <inputs>... [--ply F]"
+  std::string summary;
+  std::vector<OptionSpec> options;
+  int (*run)(const std::vector<std::string>& positional, const std::map<std::string, std::string>& options);
+};
+
+// Parses argv of one subcommand. On misuse prints "segmap NAME: reason" and
+// returns nullopt (the caller exits 2). --help prints the command's help.
+struct Parsed {
+  std::vector<std::string> positional;
+  std::map<std::string, std::string> options;
+  bool help = false;
+};
+std::optional<Parsed> parse(const Command& cmd, int argc, char** argv);
+void print_help(const Command& cmd);
+int usage_error(const std::string& command, const std::string& reason);
+
+// "a:b" (either side may be empty) -> [a, b) clipped to [0, n).
+std::optional<std::pair<size_t, size_t>> parse_range(const std::string& text, size_t n);
+
+}  // namespace segmap::cli

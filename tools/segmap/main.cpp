@@ -1,0 +1,41 @@
+// segmap: the command-line tool. One subcommand per job; each has --help.
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "tools/segmap/cli.hpp"
+
+namespace segmap::cli {
+const Command& segment_command();
+}
+
+int main(int argc, char** argv) {
+  using namespace segmap::cli;
+  const Command* commands[] = {&segment_command()};
+  auto overview = [&](FILE* out) {
+    std::fprintf(out, "usage: segmap <command> [options]\n\ncommands:\n");
+    for (const Command* c : commands) std::fprintf(out, "  %-10s %s\n", c->name.c_str(), c->summary.c_str());
+    std::fprintf(out, "\n'segmap <command> --help' describes one command.\n");
+  };
+  if (argc < 2) {
+    std::fprintf(stderr, "segmap: no command given (see 'segmap --help')\n");
+    return 2;
+  }
+  const std::string name = argv[1];
+  if (name == "--help" || name == "-h" || name == "help") {
+    overview(stdout);
+    return 0;
+  }
+  for (const Command* c : commands) {
+    if (c->name != name) continue;
+    auto parsed = parse(*c, argc - 2, argv + 2);
+    if (!parsed) return 2;
+    if (parsed->help) {
+      print_help(*c);
+      return 0;
+    }
+    return c->run(parsed->positional, parsed->options);
+  }
+  std::fprintf(stderr, "segmap: unknown command '%s' (see 'segmap --help')\n", name.c_str());
+  return 2;
+}
