@@ -1,1 +1,22 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
 
+# Tests on real data read it from ../shared (never copied here) and skip with a
+# visible reason when it is absent.
+function(segmap_test name)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE segmap_core GTest::gmock GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}" SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+segmap_test(test_io)
+segmap_test(test_config)
+segmap_test(test_voxel_grid)
+segmap_test(test_segmenter)
+segmap_test(test_description)
+#segmap_test(test_frontend_real)
+
+#add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $<TARGET_FILE:segmap>
+#         ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})

@@ -1,0 +1,60 @@
+// Configuration: the shipped file equals the documented defaults; every kind
+// of mistake is reported as file:line: key: reason.
+#include "core/config/config.hpp"
+#include "test_support.hpp"
+
+namespace segmap {
+namespace {
+
+using ::testing::HasSubstr;
+
+TEST(Config, ShippedKittiFileEqualsTheDefaults) {
+  auto c = load_config(std::string(SEGMAP_SOURCE_DIR) + "/config/kitti.toml");
+  ASSERT_TRUE(c.ok()) << c.error();
+  const FrontEndParams d;
+  const auto& p = c->front_end;
+  EXPECT_EQ(p.filter.decimation_step, d.filter.decimation_step);
+  EXPECT_EQ(p.filter.max_range_m, d.filter.max_range_m);
+  EXPECT_EQ(p.filter.ground_min_z_m, d.filter.ground_min_z_m);
+  EXPECT_EQ(p.local_map.voxel_size_m, d.local_map.voxel_size_m);
+  EXPECT_EQ(p.local_map.radius_m, d.local_map.radius_m);
+  EXPECT_EQ(p.segmentation.radius_for_growing_m, d.segmentation.radius_for_growing_m);
+  EXPECT_EQ(p.segmentation.min_cluster_size, d.segmentation.min_cluster_size);
+  EXPECT_EQ(p.segmentation.max_cluster_size, d.segmentation.max_cluster_size);
+  EXPECT_EQ(p.description.min_growth_for_redescription, d.description.min_growth_for_redescription);
+}
+
+TEST(Config, OverridesAndChoices) {
+  auto c = parse_config("[filter]\ndecimate = false\nmax_range_m = 40\n[segmentation]\npolicy = \"smoothness\"\n", "t.toml");
+  ASSERT_TRUE(c.ok()) << c.error();
+  EXPECT_FALSE(c->front_end.filter.decimate);
+  EXPECT_EQ(c->front_end.filter.max_range_m, 40.0);
+  EXPECT_EQ(c->front_end.segmentation.policy, SegmenterParams::Policy::kSmoothness);
+}
+
+TEST(Config, MistakesNameFileLineAndKey) {
+  struct Bad { std::string text, expect; };
+  const std::vector<Bad> cases = {
+      {"[filter]\ndecimate = true\nmax_rnage_m = 3\n", "t.toml:3: filter.max_rnage_m: unknown key"},
+      {"[filtre]\n", "t.toml:1: filtre: unknown section"},
+      {"[filter]\nmax_range_m = \"far\"\n", "t.toml:2: filter.max_range_m: expected a number, got string"},
+      {"[filter]\ndecimation_step = 2.5\n", "t.toml:2: filter.decimation_step: expected an integer"},
+      {"[filter]\ndecimation_step = 0\n", "t.toml:2: filter.decimation_step: 0 is outside [1, 1000]"},
+      {"\n[local_map]\nvoxel_size_m = -1\n", "t.toml:3: local_map.voxel_size_m: -1 is outside"},
+      {"[segmentation]\nmin_cluster_size = 500\nmax_cluster_size = 100\n",
+       "t.toml:3: segmentation.max_cluster_size: must be >= min_cluster_size"},
+      {"[segmentation]\npolicy = \"kmeans\"\n", "t.toml:2: segmentation.policy: \"kmeans\" is not one of"},
+      {"[filter]\nremove_ground = 1\n", "t.toml:2: filter.remove_ground: expected true or false"},
+      {"filter = 3\n", "t.toml:1: filter: expected a [filter] table"},
+      {"[filter\n", "t.toml:1:"},
+  };
+  for (const auto& c : cases) {
+    auto r = parse_config(c.text, "t.toml");
+    ASSERT_FALSE(r.ok()) << c.expect;
+    EXPECT_THAT(r.error(), HasSubstr(c.expect));
+  }
+  EXPECT_THAT(load_config("/nonexistent.toml").error(), HasSubstr("/nonexistent.toml: cannot open"));
+}
+
+}  // namespace
+}  // namespace segmap

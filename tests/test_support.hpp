@@ -1,0 +1,40 @@
+#pragma once
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+
+#include "core/local_map/dynamic_voxel_grid.hpp"
+
+namespace segmap::test {
+
+inline std::string shared_path(const std::string& rel) { return std::string(SEGMAP_SHARED_DIR) + "/" + rel; }
+
+// Skips the test, saying why, when the shared data is not beside the project.
+#define SEGMAP_REQUIRE_SHARED(rel)                                                                \
+  do {                                                                                            \
+    if (!std::filesystem::exists(::segmap::test::shared_path(rel)))                               \
+      GTEST_SKIP() << "needs " << ::segmap::test::shared_path(rel) << " (../shared is absent)";   \
+  } while (0)
+
+// A point set with brute-force radius search: the segmenter's cloud concept
+// for arbitrary points (the reference tests use points, not voxels).
+struct PointSet {
+  std::vector<Eigen::Vector3f> points;
+  size_t capacity() const { return points.size(); }
+  Eigen::Vector3f centroid(Slot s) const { return points[s]; }
+  template <typename F>
+  void for_each_neighbor(const Eigen::Vector3f& p, float r, F&& f) const {
+    for (Slot s = 0; s < points.size(); ++s)
+      if ((points[s] - p).squaredNorm() <= r * r) f(s);
+  }
+};
+
+inline std::string temp_dir(const std::string& name) {
+  auto dir = std::filesystem::temp_directory_path() / ("segmap_test_" + name + "_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  return dir.string();
+}
+
+}  // namespace segmap::test
