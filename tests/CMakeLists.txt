@@ -16,7 +16,7 @@ segmap_test(test_config)
 segmap_test(test_voxel_grid)
 segmap_test(test_segmenter)
 segmap_test(test_description)
-#segmap_test(test_frontend_real)
+segmap_test(test_frontend_real)
 
-#add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $<TARGET_FILE:segmap>
-#         ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})
+add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $<TARGET_FILE:segmap>
+         ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})

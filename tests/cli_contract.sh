@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The command line's contract: --help everywhere, exit 2 with one line on
+# misuse, and `segmap segment` writing a readable PLY and JSON on real scans.
+set -u
+segmap=$1; src=$2; shared=$3
+fail=0
+check() { # expected-rc description command...
+  local want=$1 what=$2; shift 2
+  local out rc
+  out=$("$@" 2>&1); rc=$?
+  if [[ $rc -ne $want ]]; then echo "FAIL: $what: exit $rc, want $want: $out"; fail=1; else echo "ok: $what"; fi
+  LAST_OUT=$out
+}
+check 0 "top-level help" "$segmap" --help
+check 2 "no command" "$segmap"
+check 2 "unknown command" "$segmap" frobnicate
+check 0 "segment --help" "$segmap" segment --help
+check 2 "segment without inputs" "$segmap" segment
+[[ $(echo "$LAST_OUT" | wc -l) -eq 1 ]] || { echo "FAIL: misuse must print one line: $LAST_OUT"; fail=1; }
+check 2 "unknown option" "$segmap" segment x --nope
+check 2 "bad frame range" "$segmap" segment "$src/config" --frames 5
+check 2 "missing option value" "$segmap" segment x --ply
+tmp=$(mktemp -d)
+printf '[filter]\nmax_rnage_m = 3\n' > "$tmp/bad.toml"
+check 2 "bad config key" "$segmap" segment x --config "$tmp/bad.toml"
+echo "$LAST_OUT" | grep -q "bad.toml:2: filter.max_rnage_m: unknown key" || { echo "FAIL: config error text: $LAST_OUT"; fail=1; }
+printf 'truncated' > "$tmp/000000.bin"
+check 1 "corrupt scan" "$segmap" segment "$tmp/000000.bin"
+echo "$LAST_OUT" | grep -q "000000.bin: size 9 is not a multiple of 16" || { echo "FAIL: scan error text: $LAST_OUT"; fail=1; }
+
+pcd="$shared/data/mulls_demo_16scans/demo_data/pcd"
+if [[ -d $pcd ]]; then
+  check 0 "segment real scans" "$segmap" segment "$pcd" --frames 0:4 --config "$src/config/kitti.toml" \
+    --ply "$tmp/out.ply" --json "$tmp/out.json"
+  head -c 3 "$tmp/out.ply" | grep -q ply || { echo "FAIL: no PLY written"; fail=1; }
+  python3 - "$tmp/out.json" <<'PY' || fail=1
+import json, sys
+d = json.load(open(sys.argv[1]))
+assert len(d["scans"]) == 4, d["scans"]
+assert all(s["input_points"] > 100000 for s in d["scans"])
+seg = d["segments"]
+assert len(seg) >= 3, len(seg)
+for s in seg:
+    assert s["points"] >= 100 and len(s["centroid"]) == 3 and len(s["extents"]) == 3
+    assert set(s["eigen"]) >= {"linearity", "planarity", "scattering"}
+print("ok: JSON summary has", len(seg), "segments")
+PY
+else
+  echo "SKIP: $pcd absent (../shared not beside the project)"
+fi
+rm -rf "$tmp"
+exit $fail
