@@ -20,7 +20,16 @@ DynamicVoxelGrid::DynamicVoxelGrid(double voxel_size, int min_points_per_voxel, 
       inv_voxel_(static_cast<float>(1.0 / voxel_size)),
       min_points_(min_points_per_voxel),
       origin_(origin.cast<float>()),
-      block_map_(4096) {}
+      block_map_(1 << 16) {
+  // Growing these while the robot drives would copy them in the middle of a
+  // scan (the p99 spikes); reserving only maps address space, pages are
+  // touched as voxels arrive.
+  constexpr size_t kSlots = 1 << 18, kBlocks = 1 << 15;
+  for (auto* v : {&cx_, &cy_, &cz_}) v->reserve(kSlots);
+  count_.reserve(kSlots); cell_key_.reserve(kSlots); block_of_slot_.reserve(kSlots);
+  used_.reserve(kSlots); active_pos_.reserve(kSlots); active_.reserve(kSlots);
+  blocks_.reserve(kBlocks);
+}
 
 Eigen::Vector3f DynamicVoxelGrid::grid_point(const Eigen::Vector3f& world) const {
   return grid_R_ * world + grid_t_ - origin_;

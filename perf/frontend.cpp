@@ -1,0 +1,145 @@
+// Front-end latency on the real scans, one thread: ms per scan for filter,
+// voxel insertion (with eviction) and segmentation (+ description input),
+// median and p99, and how the cost scales with the scan and with the map.
+//   perf_frontend [--data DIR] [--repeats N] [--json out.json]
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "core/common/files.hpp"
+#include "core/common/json.hpp"
+#include "core/io/scan_source.hpp"
+#include "core/pipeline/front_end.hpp"
+#include "segmap/kernels/cpu_features.hpp"
+
+using namespace segmap;
+
+namespace {
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
+  return v[i];
+}
+
+PointCloud every_kth(const PointCloud& in, size_t k) {
+  PointCloud out;
+  for (size_t i = 0; i < in.size(); i += k) out.push_back(in.x[i], in.y[i], in.z[i], in.intensity[i]);
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string data = std::string(SEGMAP_SHARED_DIR) + "/data/mulls_demo_16scans/demo_data/pcd";
+  std::string json_out;
+  int repeats = 5;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--data" && i + 1 < argc) data = argv[++i];
+    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
+    else if (a == "--repeats" && i + 1 < argc) repeats = std::max(1, std::atoi(argv[++i]));
+    else { std::fprintf(stderr, "usage: perf_frontend [--data DIR] [--repeats N] [--json out.json]\n"); return 2; }
+  }
+  auto src = io::open_scan_source({data});
+  if (!src) { std::fprintf(stderr, "perf_frontend: %s\n", src.error().c_str()); return 1; }
+  std::vector<PointCloud> scans;
+  for (const auto& f : src->files) {
+    auto s = io::load_scan(f);
+    if (!s) { std::fprintf(stderr, "perf_frontend: %s\n", s.error().c_str()); return 1; }
+    scans.push_back(std::move(*s));
+  }
+  const FrontEndParams params;  // reference KITTI values
+  // The car moves ~0.25 m per scan along x; a constant-velocity guess keeps the map sharp.
+  auto pose_of = [](size_t i) {
+    StampedPose p;
+    p.time = 0.1 * static_cast<double>(i);
+    p.pose.translation() = Eigen::Vector3d(0.25 * static_cast<double>(i), 0, 0);
+    return p;
+  };
+
+  // 1. Per-stage latency over the sequence, repeated.
+  std::map<std::string, std::vector<double>> stage;
+  for (int r = 0; r < repeats; ++r) {
+    FrontEnd fe(params);
+    for (size_t i = 0; i < scans.size(); ++i) {
+      const auto& t = fe.process(scans[i], pose_of(i)).times;
+      stage["filter"].push_back(t.filter_ms);
+      stage["voxel"].push_back(t.voxel_ms);
+      stage["segment"].push_back(t.segment_ms);
+      stage["describe"].push_back(t.describe_ms);
+      stage["total"].push_back(t.total_ms());
+    }
+  }
+  // 2. Cost against scan size: the same sequence with 1/4, 1/2 and all points.
+  std::vector<std::pair<size_t, double>> by_scan;
+  for (size_t k : {4, 2, 1}) {
+    std::vector<double> totals;
+    size_t pts = 0;
+    for (int r = 0; r < repeats; ++r) {
+      FrontEnd fe(params);
+      for (size_t i = 0; i < scans.size(); ++i) {
+        const PointCloud s = every_kth(scans[i], k);
+        pts = s.size();
+        totals.push_back(fe.process(s, pose_of(i)).times.total_ms());
+      }
+    }
+    by_scan.emplace_back(pts, quantile(totals, 0.5));
+  }
+  // 3. Cost against map size: grow the local map with earlier scans placed
+  // around the robot (as after driving through a dense area), then time the
+  // same last scan. A cost per map voxel would show here.
+  std::vector<std::pair<size_t, double>> by_map;
+  for (int fill : {0, 8, 32, 96}) {
+    std::vector<double> totals;
+    size_t voxels = 0;
+    for (int r = 0; r < repeats; ++r) {
+      FrontEnd fe(params);
+      for (int k = 0; k < fill; ++k) {
+        StampedPose p = pose_of(0);
+        p.pose.translation() = Eigen::Vector3d(5.0 * (k % 8) - 17.5, 6.0 * (k / 8 % 4) - 9, 0.1 * (k / 32));
+        fe.process(scans[static_cast<size_t>(k) % scans.size()], p);
+      }
+      voxels = fe.local_map().num_active();
+      for (size_t i = 0; i < 4; ++i) totals.push_back(fe.process(scans[i], pose_of(i)).times.total_ms());
+    }
+    by_map.emplace_back(voxels, quantile(totals, 0.5));
+  }
+
+  const auto cpu = kernels::detect_cpu_features();
+  std::printf("front end on %zu real scans x %d, one thread, %s\n", scans.size(), repeats, cpu.brand.c_str());
+  JsonWriter j;
+  j.begin_object().key("stages").begin_object();
+  for (const char* name : {"filter", "voxel", "segment", "describe"}) {
+    const auto& v = stage[name];
+    std::printf("  %-9s median %7.3f ms  p99 %7.3f ms\n", name, quantile(v, 0.5), quantile(v, 0.99));
+    j.key(name).begin_object().key("median_ms").value(quantile(v, 0.5)).key("p99_ms").value(quantile(v, 0.99)).end_object();
+  }
+  j.end_object();
+  std::printf("  %-9s median %7.3f ms  p99 %7.3f ms\n", "total", quantile(stage["total"], 0.5),
+              quantile(stage["total"], 0.99));
+  j.key("total").begin_object().key("median_ms").value(quantile(stage["total"], 0.5))
+      .key("p99_ms").value(quantile(stage["total"], 0.99)).end_object();
+  j.key("by_scan_points").begin_array();
+  for (auto [pts, ms] : by_scan) {
+    std::printf("  scan of %6zu points: median %.3f ms\n", pts, ms);
+    j.begin_object().key("points").value(static_cast<uint64_t>(pts)).key("median_ms").value(ms).end_object();
+  }
+  j.end_array().key("by_map_voxels").begin_array();
+  for (auto [vox, ms] : by_map) {
+    std::printf("  map of %7zu voxels: median %.3f ms per scan\n", vox, ms);
+    j.begin_object().key("voxels").value(static_cast<uint64_t>(vox)).key("median_ms").value(ms).end_object();
+  }
+  j.end_array().key("cpu").value(cpu.brand).key("scans").value(static_cast<uint64_t>(scans.size()))
+      .key("repeats").value(repeats).end_object();
+  if (!json_out.empty()) {
+    auto s = write_file_atomically(json_out, j.str() + "\n");
+    if (!s) { std::fprintf(stderr, "perf_frontend: %s\n", s.error().c_str()); return 1; }
+  }
+  return 0;
+}
