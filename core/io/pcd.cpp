@@ -145,9 +145,11 @@ Result<PointCloud> parse_pcd(const std::string& bytes, const std::string& name) 
 
   PointCloud cloud;
   cloud.reserve(static_cast<size_t>(points));
-  auto add = [&](double x, double y, double z, double in, const std::string& where) -> Status {
+  // `where` is a byte offset (binary) or a line number (ascii), formatted only on error.
+  auto add = [&](double x, double y, double z, double in, const char* unit, size_t where) -> Status {
     if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z))
-      return Error{name + ": non-finite point " + std::to_string(cloud.size()) + " at " + where};
+      return Error{name + ": non-finite point " + std::to_string(cloud.size()) + " at " + unit + " " +
+                   std::to_string(where)};
     cloud.push_back(static_cast<float>(x), static_cast<float>(y), static_cast<float>(z),
                     static_cast<float>(in));
     return Status::Ok();
@@ -169,7 +171,7 @@ Result<PointCloud> parse_pcd(const std::string& bytes, const std::string& name) 
       const double in = ii >= 0 ? load_value(r + fields[ii].offset, fields[ii]) : 0.0;
       auto s = add(load_value(r + fields[ix].offset, fields[ix]), load_value(r + fields[iy].offset, fields[iy]),
                    load_value(r + fields[iz].offset, fields[iz]), in,
-                   "offset " + std::to_string(pos + record * static_cast<size_t>(k)));
+                   "offset", pos + record * static_cast<size_t>(k));
       if (!s) return Error{s.error()};
     }
     return cloud;
@@ -210,7 +212,7 @@ Result<PointCloud> parse_pcd(const std::string& bytes, const std::string& name) 
       if (got != values_per_point)
         return err(std::to_string(got) + " values where the header declares " + std::to_string(values_per_point));
       auto s = add(v[first_value[ix]], v[first_value[iy]], v[first_value[iz]], ii >= 0 ? v[first_value[ii]] : 0.0,
-                   "line " + std::to_string(line_no));
+                   "line", static_cast<size_t>(line_no));
       if (!s) return Error{s.error()};
       ++k;
     }
