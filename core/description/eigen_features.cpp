@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/common/covariance.hpp"
+
 namespace segmap {
 
 const std::array<const char*, kEigenFeatureCount>& eigen_feature_names() {
@@ -15,16 +17,7 @@ const std::array<const char*, kEigenFeatureCount>& eigen_feature_names() {
 EigenFeatures eigen_features(const std::vector<Eigen::Vector3f>& points) {
   EigenFeatures f{};
   if (points.size() < 3) return f;
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const auto& p : points) mean += p.cast<double>();
-  mean /= static_cast<double>(points.size());
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (const auto& p : points) {
-    const Eigen::Vector3d d = p.cast<double>() - mean;
-    cov += d * d.transpose();
-  }
-  cov /= static_cast<double>(points.size());
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov, Eigen::EigenvaluesOnly);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(mean_covariance(points).covariance, Eigen::EigenvaluesOnly);
   Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);
   const double sum = ev.sum();
   if (!(sum > 0)) return f;

@@ -3,6 +3,8 @@
 #include <Eigen/Eigenvalues>
 #include <cmath>
 
+#include "core/common/covariance.hpp"
+
 namespace segmap {
 namespace {
 
@@ -16,15 +18,7 @@ Eigen::Vector3f rotate_z(const Eigen::Vector3f& p, float c, float s) {
 }  // namespace
 
 float principal_angle_xy(const std::vector<Eigen::Vector3f>& points) {
-  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-  for (const auto& p : points) mean += p.head<2>().cast<double>();
-  mean /= static_cast<double>(points.size());
-  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
-  for (const auto& p : points) {
-    const Eigen::Vector2d d = p.head<2>().cast<double>() - mean;
-    cov += d * d.transpose();
-  }
-  cov /= static_cast<double>(points.size());
+  const Eigen::Matrix2d cov = mean_covariance(points).covariance.topLeftCorner<2, 2>();
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov);
   const Eigen::Vector2d major = es.eigenvectors().col(1);  // eigenvalues ascend
   return static_cast<float>(std::atan2(major.y(), major.x()));

@@ -8,6 +8,7 @@
 #include <limits>
 #include <vector>
 
+#include "core/common/covariance.hpp"
 #include "core/local_map/dynamic_voxel_grid.hpp"
 
 namespace segmap {
@@ -67,16 +68,7 @@ void NormalEstimator::estimate(const Cloud& cloud, Slot s) {
     nx_[s] = ny_[s] = nz_[s] = curvature_[s] = nan;
     return;
   }
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const auto& p : scratch_) mean += p.cast<double>();
-  mean /= static_cast<double>(scratch_.size());
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (const auto& p : scratch_) {
-    const Eigen::Vector3d d = p.cast<double>() - mean;
-    cov += d * d.transpose();
-  }
-  cov /= static_cast<double>(scratch_.size());
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(mean_covariance(scratch_).covariance);
   Eigen::Vector3d normal = es.eigenvectors().col(0);
   const double sum = es.eigenvalues().sum();
   // Oriented toward the viewpoint (+inf, +inf, +inf), as the reference.
