@@ -20,3 +20,7 @@ segmap_test(test_frontend_real)
 
 add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $<TARGET_FILE:segmap>
          ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})
+if(SEGMAP_BUILD_PERF)
+  add_test(NAME perf_frontend_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/perf_smoke.sh $<TARGET_FILE:perf_frontend>
+           ${SEGMAP_SHARED_DIR})
+endif()
