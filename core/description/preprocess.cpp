@@ -30,15 +30,21 @@ Alignment preprocess_segment(const std::vector<Eigen::Vector3f>& points, kernels
   grid->occupied = 0;
   if (points.empty()) return a;
 
+  // Axis-aligned box of the points turned by alpha about z.
+  Eigen::Vector3f lo, hi;
+  auto bounds = [&](float c, float s) {
+    lo = Eigen::Vector3f::Constant(INFINITY);
+    hi = -lo;
+    for (const auto& p : points) {
+      const Eigen::Vector3f q = rotate_z(p, c, s);
+      lo = lo.cwiseMin(q);
+      hi = hi.cwiseMax(q);
+    }
+  };
   // 1. Major axis onto x.
   float alpha = -principal_angle_xy(points);
   float c = std::cos(alpha), s = std::sin(alpha);
-  Eigen::Vector3f lo = Eigen::Vector3f::Constant(INFINITY), hi = -lo;
-  for (const auto& p : points) {
-    const Eigen::Vector3f q = rotate_z(p, c, s);
-    lo = lo.cwiseMin(q);
-    hi = hi.cwiseMax(q);
-  }
+  bounds(c, s);
   // 2. Turn by pi unless at least half of the points lie below the box's mid y.
   const float y_mid = 0.5f * (lo.y() + hi.y());
   size_t below = 0;
@@ -47,13 +53,7 @@ Alignment preprocess_segment(const std::vector<Eigen::Vector3f>& points, kernels
     alpha += static_cast<float>(M_PI);
     c = std::cos(alpha);
     s = std::sin(alpha);
-    lo = Eigen::Vector3f::Constant(INFINITY);
-    hi = -lo;
-    for (const auto& p : points) {
-      const Eigen::Vector3f q = rotate_z(p, c, s);
-      lo = lo.cwiseMin(q);
-      hi = hi.cwiseMax(q);
-    }
+    bounds(c, s);
   }
   a.angle = alpha;
   a.min_corner = lo;

@@ -41,11 +41,20 @@ Eigen::Vector3i DynamicVoxelGrid::cell_of(const Eigen::Vector3f& world_point) co
           static_cast<int32_t>(std::floor(q.z()))};
 }
 
+namespace {
+constexpr uint64_t kKeyMask = (1u << 21) - 1;
+constexpr int32_t kKeyBias = 1 << 20;
+}  // namespace
+
 uint64_t DynamicVoxelGrid::key_of(const Eigen::Vector3i& c) {
-  constexpr uint64_t kMask = (1u << 21) - 1;
-  return (static_cast<uint64_t>(c.x() + (1 << 20)) & kMask) |
-         ((static_cast<uint64_t>(c.y() + (1 << 20)) & kMask) << 21) |
-         ((static_cast<uint64_t>(c.z() + (1 << 20)) & kMask) << 42);
+  return (static_cast<uint64_t>(c.x() + kKeyBias) & kKeyMask) |
+         ((static_cast<uint64_t>(c.y() + kKeyBias) & kKeyMask) << 21) |
+         ((static_cast<uint64_t>(c.z() + kKeyBias) & kKeyMask) << 42);
+}
+
+Eigen::Vector3i DynamicVoxelGrid::cell_of_key(uint64_t key) {
+  return {static_cast<int32_t>(key & kKeyMask) - kKeyBias, static_cast<int32_t>((key >> 21) & kKeyMask) - kKeyBias,
+          static_cast<int32_t>((key >> 42) & kKeyMask) - kKeyBias};
 }
 
 Slot DynamicVoxelGrid::new_slot() {
@@ -134,11 +143,7 @@ void DynamicVoxelGrid::remove_slot(Slot s, std::vector<Slot>* removed_active) {
   }
   const uint32_t b = block_of_slot_[s];
   Block& blk = blocks_[b];
-  const uint64_t key = cell_key_[s];
-  const Eigen::Vector3i c(static_cast<int32_t>(key & ((1u << 21) - 1)) - (1 << 20),
-                          static_cast<int32_t>((key >> 21) & ((1u << 21) - 1)) - (1 << 20),
-                          static_cast<int32_t>((key >> 42) & ((1u << 21) - 1)) - (1 << 20));
-  blk.cell[local_index(c)] = kNoSlot;
+  blk.cell[local_index(cell_of_key(cell_key_[s]))] = kNoSlot;
   if (--blk.used == 0) {
     block_map_.erase(blk.key);
     free_blocks_.push_back(b);
@@ -168,9 +173,7 @@ void DynamicVoxelGrid::evict(const Eigen::Vector3d& robot, double radius, double
   for (uint32_t b = 0; b < blocks_.size(); ++b) {
     Block& blk = blocks_[b];
     if (blk.used == 0) continue;
-    const Eigen::Vector3i bc(static_cast<int32_t>(blk.key & ((1u << 21) - 1)) - (1 << 20),
-                             static_cast<int32_t>((blk.key >> 21) & ((1u << 21) - 1)) - (1 << 20),
-                             static_cast<int32_t>((blk.key >> 42) & ((1u << 21) - 1)) - (1 << 20));
+    const Eigen::Vector3i bc = cell_of_key(blk.key);
     const Eigen::Vector3f centre_grid = (bc.cast<float>() + Eigen::Vector3f::Constant(0.5f)) * block_side + origin_;
     const Eigen::Vector3f centre = world_R * centre_grid + world_t;
     const float d = (centre.head<2>() - rxy).norm();

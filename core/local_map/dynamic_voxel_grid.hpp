@@ -39,6 +39,7 @@ class DynamicVoxelGrid {
   // accumulated transform, so points hash consistently after transform()).
   Eigen::Vector3i cell_of(const Eigen::Vector3f& world_point) const;
   static uint64_t key_of(const Eigen::Vector3i& cell);
+  static Eigen::Vector3i cell_of_key(uint64_t key);
 
   // Adds world-frame points. Appends to `newly_active` (cleared first) the slots of
   // voxels that became active with this call. Points outside the addressable
