@@ -82,12 +82,14 @@ void IncrementalSegmenter::remove(const std::vector<Slot>& removed, Segmentation
 void IncrementalSegmenter::resolve_regions(SegmentationEvents* events) {
   const uint32_t num_regions = static_cast<uint32_t>(region_voxel_begin_.size() - 1);
   if (num_regions == 0) return;
-  // Union-find over regions (nodes 0..R-1) and the old clusters they touch.
+  // Union-find over regions (nodes 0..R-1) and the old clusters they touch
+  // (nodes R..). The smaller index becomes the root, so every group's root is
+  // its first region.
   if (cluster_stamp_.size() < clusters_.size()) {
     cluster_stamp_.resize(clusters_.size(), 0);
     cluster_node_.resize(clusters_.size(), 0);
   }
-  std::vector<uint32_t> node_cluster;  // node - R -> old cluster
+  node_cluster_.clear();
   parent_.resize(num_regions);
   std::iota(parent_.begin(), parent_.end(), 0u);
   auto find = [&](uint32_t a) {
@@ -99,67 +101,66 @@ void IncrementalSegmenter::resolve_regions(SegmentationEvents* events) {
       const uint32_t c = region_links_[k];
       if (cluster_stamp_[c] != frame_) {
         cluster_stamp_[c] = frame_;
-        cluster_node_[c] = num_regions + static_cast<uint32_t>(node_cluster.size());
-        node_cluster.push_back(c);
+        cluster_node_[c] = num_regions + static_cast<uint32_t>(node_cluster_.size());
+        node_cluster_.push_back(c);
         parent_.push_back(cluster_node_[c]);
       }
       const uint32_t a = find(r), b = find(cluster_node_[c]);
       if (a != b) parent_[std::max(a, b)] = std::min(a, b);
     }
   }
-  // Groups in order of their first region; each becomes one cluster.
+  // Nodes bucketed by root (a counting sort, stable in node order).
   const uint32_t num_nodes = static_cast<uint32_t>(parent_.size());
-  std::vector<uint32_t> group_of(num_nodes, UINT32_MAX);
-  std::vector<std::vector<uint32_t>> group_regions, group_clusters;
-  for (uint32_t v = 0; v < num_nodes; ++v) {
-    const uint32_t root = find(v);
-    if (group_of[root] == UINT32_MAX) {
-      group_of[root] = static_cast<uint32_t>(group_regions.size());
-      group_regions.emplace_back();
-      group_clusters.emplace_back();
-    }
-    if (v < num_regions) group_regions[group_of[root]].push_back(v);
-    else group_clusters[group_of[root]].push_back(node_cluster[v - num_regions]);
-  }
+  group_begin_.assign(num_regions + 1, 0);
+  for (uint32_t v = 0; v < num_nodes; ++v) ++group_begin_[find(v) + 1];
+  for (uint32_t r = 0; r < num_regions; ++r) group_begin_[r + 1] += group_begin_[r];
+  group_nodes_.resize(num_nodes);
+  group_fill_.assign(group_begin_.begin(), group_begin_.end() - 1);
+  for (uint32_t v = 0; v < num_nodes; ++v) group_nodes_[group_fill_[find(v)]++] = v;
 
-  for (size_t g = 0; g < group_regions.size(); ++g) {
-    auto& olds = group_clusters[g];
+  for (uint32_t root = 0; root < num_regions; ++root) {
+    const uint32_t begin = group_begin_[root], end = group_begin_[root + 1];
+    if (begin == end) continue;
     bool invalid = false;
     SegmentId keep = kNoId;
-    for (uint32_t c : olds) {
+    uint32_t target = 0;  // the largest old cluster absorbs the rest: members move at most log(n) times
+    for (uint32_t k = begin; k < end; ++k) {
+      if (group_nodes_[k] < num_regions) continue;
+      const uint32_t c = node_cluster_[group_nodes_[k] - num_regions];
       const SegmentId id = clusters_[c].segment;
       if (id == kInvId) invalid = true;
       else if (id >= 0 && (keep < 0 || id < keep)) keep = id;
-    }
-    // The largest old cluster absorbs the rest: members move at most log(n) times.
-    uint32_t target = 0;
-    for (uint32_t c : olds)
       if (target == 0 || clusters_[c].members.size() > clusters_[target].members.size()) target = c;
+    }
     if (target == 0) target = new_cluster();
-    std::vector<SegmentId> absorbed;
-    for (uint32_t c : olds) {
+    absorbed_.clear();
+    for (uint32_t k = begin; k < end; ++k) {
+      const uint32_t v = group_nodes_[k];
+      if (v < num_regions) {
+        for (uint32_t m = region_voxel_begin_[v]; m < region_voxel_begin_[v + 1]; ++m)
+          add_member(target, region_voxels_[m]);
+        continue;
+      }
+      const uint32_t c = node_cluster_[v - num_regions];
       const SegmentId id = clusters_[c].segment;
       if (id >= 0) {
         segment_cluster_.erase(static_cast<uint64_t>(id));
-        if (id != keep) absorbed.push_back(id);
+        if (id != keep) absorbed_.push_back(id);
       }
       if (c == target) continue;
       for (Slot s : clusters_[c].members) add_member(target, s);
       free_cluster(c);
     }
-    for (uint32_t r : group_regions[g])
-      for (uint32_t k = region_voxel_begin_[r]; k < region_voxel_begin_[r + 1]; ++k)
-        add_member(target, region_voxels_[k]);
 
-    std::sort(absorbed.begin(), absorbed.end());
+    std::sort(absorbed_.begin(), absorbed_.end());
     const size_t size = clusters_[target].members.size();
     SegmentId final_id;
     if (invalid) {
       final_id = kInvId;
-      for (SegmentId id : absorbed) events->retired.push_back(id);
+      for (SegmentId id : absorbed_) events->retired.push_back(id);
       if (keep >= 0) events->retired.push_back(keep);
     } else {
-      for (SegmentId id : absorbed) events->merges.push_back({id, keep});
+      for (SegmentId id : absorbed_) events->merges.push_back({id, keep});
       if (size > static_cast<size_t>(params_.max_cluster_size)) {
         final_id = kInvId;
         if (keep >= 0) events->retired.push_back(keep);

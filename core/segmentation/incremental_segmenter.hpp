@@ -103,6 +103,9 @@ class IncrementalSegmenter {
   std::vector<Slot> ordered_seeds_;
   std::vector<uint32_t> cluster_stamp_, cluster_node_;
   std::vector<uint32_t> parent_;
+  std::vector<uint32_t> node_cluster_;  // union-find node - R -> old cluster
+  std::vector<uint32_t> group_begin_, group_fill_, group_nodes_;
+  std::vector<SegmentId> absorbed_;
 };
 
 template <typename Cloud>
