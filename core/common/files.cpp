@@ -7,6 +7,8 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <functional>
+#include <thread>
 
 namespace segmap {
 
@@ -34,12 +36,14 @@ Result<std::string> read_file(const std::string& path) {
   return bytes;
 }
 
-Status write_file_atomically(const std::string& path, std::string_view bytes) {
+Status write_file_atomically(const std::string& path, std::string_view bytes, bool durable) {
   namespace fs = std::filesystem;
   const fs::path target(path);
   const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
   std::string tmp_name = ".";
   tmp_name.append(target.filename().string()).append(".tmp-").append(std::to_string(::getpid()));
+  // Unique per thread as well: concurrent writers of different files may share a name prefix.
+  tmp_name.append("-").append(std::to_string(std::hash<std::thread::id>{}(std::this_thread::get_id())));
   const std::string tmp = (dir / tmp_name).string();
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return Error{path + ": cannot create " + tmp + ": " + std::strerror(errno)};
@@ -54,7 +58,7 @@ Status write_file_atomically(const std::string& path, std::string_view bytes) {
     }
     done += static_cast<size_t>(n);
   }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+  if ((durable && ::fsync(fd) != 0) || ::close(fd) != 0) {
     const std::string why = std::strerror(errno);
     ::unlink(tmp.c_str());
     return Error{path + ": fsync failed: " + why};
@@ -64,8 +68,10 @@ Status write_file_atomically(const std::string& path, std::string_view bytes) {
     ::unlink(tmp.c_str());
     return Error{path + ": rename failed: " + why};
   }
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) { ::fsync(dfd); ::close(dfd); }
+  if (durable) {
+    const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (dfd >= 0) { ::fsync(dfd); ::close(dfd); }
+  }
   return Status::Ok();
 }
 

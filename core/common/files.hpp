@@ -9,6 +9,8 @@
 namespace segmap {
 
 Result<std::string> read_file(const std::string& path);
-Status write_file_atomically(const std::string& path, std::string_view bytes);
+// `durable` also fsyncs the file and its directory; outputs that can be
+// regenerated (rendered scans) skip it and keep only the atomic rename.
+Status write_file_atomically(const std::string& path, std::string_view bytes, bool durable = true);
 
 }  // namespace segmap

@@ -1,0 +1,40 @@
+#pragma once
+// The route the simulated robots drive: a trajectory file (KITTI camera poses
+// or TUM) or a built-in procedural loop, as planar z-up vehicle poses.
+//
+// Convention. Vehicle and world frames are z up, x forward, y left (as the
+// Velodyne frame). KITTI poses are of the left camera (x right, y down,
+// z forward) in the first camera frame; with M the vehicle -> camera axes
+// (x_c = -y_v, y_c = -z_v, z_c = x_v) a camera pose P becomes M^T P M. Only the
+// position in x-y and the heading are kept from the route: the simulator puts
+// the vehicle on its own terrain (height, pitch and roll come from it).
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/common/result.hpp"
+
+namespace segmap::sim {
+
+struct RouteSample {
+  Eigen::Vector2d xy = Eigen::Vector2d::Zero();
+  double yaw = 0.0;   // heading, radians
+  double time = 0.0;  // seconds since the route's start
+};
+
+struct Route {
+  std::string name;
+  std::vector<RouteSample> samples;  // one per frame
+};
+
+// "loop:N" for the built-in route, else a KITTI poses file (12 numbers a line)
+// or a TUM file (8). A KITTI file's times come from <stem>_times.txt beside it
+// when present (KITTI_00_gt.txt -> KITTI_00_gt_times.txt), else 10 Hz.
+Result<Route> load_route(const std::string& spec);
+
+// N frames at 10 Hz driving 1.25 laps of a rounded rectangle, so the last
+// quarter revisits the start.
+Route loop_route(int frames);
+
+}  // namespace segmap::sim
