@@ -28,6 +28,18 @@ printf 'truncated' > "$tmp/000000.bin"
 check 1 "corrupt scan" "$segmap" segment "$tmp/000000.bin"
 echo "$LAST_OUT" | grep -q "000000.bin: size 9 is not a multiple of 16" || { echo "FAIL: scan error text: $LAST_OUT"; fail=1; }
 
+check 0 "sim --help" "$segmap" sim --help
+check 2 "sim without a route" "$segmap" sim --out "$tmp/x"
+check 2 "sim with a bad route" "$segmap" sim --route loop:x --out "$tmp/x"
+check 2 "sim with no robots" "$segmap" sim --route loop:40 --robots 0 --out "$tmp/x"
+check 0 "sim two robots" "$segmap" sim --route loop:40 --frames 0:4 --robots 2 --threads 2 --out "$tmp/sim"
+for r in 0 1; do
+  n=$(ls "$tmp/sim/robot_$r/velodyne" | wc -l)
+  [[ $n -eq 2 && -f $tmp/sim/robot_$r/odometry.txt && -f $tmp/sim/robot_$r/world.json ]] \
+    || { echo "FAIL: robot_$r: $n scans or files missing"; fail=1; }
+done
+check 0 "segment reads the simulator's output" "$segmap" segment "$tmp/sim/robot_0" --quiet
+
 pcd="$shared/data/mulls_demo_16scans/demo_data/pcd"
 if [[ -d $pcd ]]; then
   check 0 "segment real scans" "$segmap" segment "$pcd" --frames 0:4 --config "$src/config/kitti.toml" \

@@ -1,0 +1,65 @@
+// Simulator speed: seconds per rendered scan on one core (goal <= 0.5 s for
+// ~120k returns), and the world generation time, as JSON.
+//   perf_sim [--route loop:N|FILE] [--scans N] [--json out.json]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "core/common/files.hpp"
+#include "core/common/json.hpp"
+#include "segmap/kernels/cpu_features.hpp"
+#include "tools/sim/lidar.hpp"
+
+using namespace segmap;
+
+int main(int argc, char** argv) {
+  std::string route_spec = "loop:2000", json_out;
+  int scans = 20;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--route" && i + 1 < argc) route_spec = argv[++i];
+    else if (a == "--scans" && i + 1 < argc) scans = std::max(1, std::atoi(argv[++i]));
+    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
+    else { std::fprintf(stderr, "usage: perf_sim [--route loop:N|FILE] [--scans N] [--json out.json]\n"); return 2; }
+  }
+  auto route = sim::load_route(route_spec);
+  if (!route) { std::fprintf(stderr, "perf_sim: %s\n", route.error().c_str()); return 1; }
+  using clock = std::chrono::steady_clock;
+  auto t0 = clock::now();
+  auto world = sim::generate_world(*route, sim::WorldParams{});
+  if (!world) { std::fprintf(stderr, "perf_sim: %s\n", world.error().c_str()); return 1; }
+  const sim::Scene scene(*world);
+  const double world_s = std::chrono::duration<double>(clock::now() - t0).count();
+  sim::LidarParams lidar;
+  std::vector<double> ms;
+  size_t points = 0;
+  PointCloud scan;
+  const size_t stride = std::max<size_t>(1, route->samples.size() / static_cast<size_t>(scans));
+  for (int k = 0; k < scans; ++k) {
+    const size_t f = (static_cast<size_t>(k) * stride) % route->samples.size();
+    const auto pose = sim::sensor_pose(*world, route->samples[f], lidar.mount_height_m);
+    t0 = clock::now();
+    sim::render_scan(scene, lidar, pose, route->samples[f].time, f, &scan);
+    ms.push_back(std::chrono::duration<double, std::milli>(clock::now() - t0).count());
+    points += scan.size();
+  }
+  std::sort(ms.begin(), ms.end());
+  const double median = ms[ms.size() / 2], p99 = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
+  const auto cpu = kernels::detect_cpu_features();
+  std::printf("sim on %s, one thread, %s: world %.2f s (%zu objects); scan median %.1f ms, p99 %.1f ms, %.0f returns\n",
+              route_spec.c_str(), cpu.brand.c_str(), world_s, world->objects.size(), median, p99,
+              static_cast<double>(points) / scans);
+  JsonWriter j;
+  j.begin_object().key("route").value(route_spec).key("cpu").value(cpu.brand).key("world_s").value(world_s)
+      .key("objects").value(static_cast<uint64_t>(world->objects.size()))
+      .key("scan").begin_object().key("median_ms").value(median).key("p99_ms").value(p99)
+      .key("returns").value(static_cast<double>(points) / scans).end_object()
+      .key("scans").value(scans).end_object();
+  if (!json_out.empty()) {
+    auto s = write_file_atomically(json_out, j.str() + "\n");
+    if (!s) { std::fprintf(stderr, "perf_sim: %s\n", s.error().c_str()); return 1; }
+  }
+  return 0;
+}
