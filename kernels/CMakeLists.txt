@@ -1,5 +1,13 @@
 # Descriptor inference. Depends on nothing of ours.
 add_library(segmap_kernels STATIC
   src/cpu_features.cpp
+  src/model.cpp
+  src/network.cpp
+  src/reference.cpp
+  src/path_generic.cpp
+  src/path_avx2.cpp
 )
 target_include_directories(segmap_kernels PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+# Only the ISA paths get ISA flags; dispatch picks one at run time (cpuid).
+set_source_files_properties(src/path_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+target_compile_options(segmap_kernels PRIVATE -O3)

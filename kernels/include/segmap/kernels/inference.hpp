@@ -1,0 +1,94 @@
+#pragma once
+// Descriptor inference: describe (grids + scales -> descriptors), decode
+// (descriptors -> occupancy probabilities), classify (descriptors -> semantic
+// logits), on a run-time chosen instruction set.
+//
+// The encoder uses the input's structure: the grid is binary and ~3 % occupied,
+// so every activation whose receptive field holds no occupied voxel equals the
+// response to an empty grid, computed once per model ("background"). conv1
+// scatters from occupied voxels; conv2 and conv3 add, to the background's
+// pre-activation, only the contributions of pooled cells that differ from the
+// background; dense1 skips zero inputs and is batched across segments so its
+// 33.6 MB of weights stream once per batch.
+//
+// A const Network is shared by threads; each thread owns a Workspace (all
+// buffers allocated up front: the hot path does not allocate).
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "segmap/kernels/cpu_features.hpp"
+#include "segmap/kernels/model.hpp"
+#include "segmap/kernels/network_input.hpp"
+
+namespace segmap::kernels {
+
+enum class Isa { kScalar, kAvx2 };
+const char* isa_name(Isa isa);
+bool isa_supported(Isa isa, const CpuFeatures& cpu);
+// SEGMAP_ISA=scalar|avx2 forces a path (false with a reason when unknown, or
+// when this CPU lacks it); otherwise the best path this CPU runs.
+bool select_isa(Isa* isa, std::string* error);
+std::vector<Isa> supported_isas();
+
+// The network's response to an empty grid, per layer (see above).
+struct Background {
+  std::vector<float> conv1;      // [32]: conv1 output (= pool1 output) everywhere
+  std::vector<float> conv2_pre;  // [16*16*8][64] pre-activation; differs near the borders (zero padding)
+  std::vector<float> conv2;      // ReLU of it
+  std::vector<float> pool2;      // [8*8*4][64]
+  std::vector<float> conv3_pre;  // [8*8*4][64]
+  std::vector<float> conv3;
+};
+
+class Network;
+
+class Workspace {
+ public:
+  Workspace(const Network& net, int max_batch);
+  ~Workspace();
+  Workspace(const Workspace&) = delete;
+  Workspace& operator=(const Workspace&) = delete;
+  int max_batch() const { return max_batch_; }
+
+ private:
+  friend class Network;
+  struct Buffers;
+  std::unique_ptr<Buffers> b_;
+  int max_batch_;
+};
+
+class Network {
+ public:
+  explicit Network(Model model);
+  const Model& model() const { return model_; }
+  const Background& background() const { return background_; }
+  int descriptor_size() const { return model_.descriptor_size; }
+
+  // out: n x descriptor_size. n <= ws->max_batch().
+  void describe(Isa isa, const SegmentGrid* grids, int n, float* out, Workspace* ws) const;
+  // out: n x kGridVoxels probabilities (x-major, z fastest).
+  void decode(Isa isa, const float* descriptors, int n, float* out, Workspace* ws) const;
+  // logits: n x kSemanticClasses.
+  void classify(const float* descriptors, int n, float* logits) const;
+
+ private:
+  Model model_;
+  Background background_;
+};
+
+// The truth for the tests: the architecture as dense plain loops.
+void reference_describe(const Model& m, const SegmentGrid& grid, float* out);
+void reference_decode(const Model& m, const float* descriptor, float* out);
+void reference_classify(const Model& m, const float* descriptor, float* logits);
+// Background maps from the reference layers (used by Network and by tests).
+Background compute_background(const Model& m);
+
+// Multiply-accumulates per segment of the dense network (for benchmarks).
+inline constexpr double kEncoderMacs = 32.0 * 32 * 16 * 27 * 32 + 16.0 * 16 * 8 * 27 * 32 * 64 +
+                                       8.0 * 8 * 4 * 27 * 64 * 64 + 16387.0 * 512 + 512.0 * 64;
+// (transposed convolutions counted per input voxel and tap, as the dense count)
+inline constexpr double kDecoderMacs = 64.0 * 8192 + 8.0 * 8 * 4 * 27 * 32 * 32 + 16.0 * 16 * 8 * 27 * 32 * 32 +
+                                       32.0 * 32 * 16 * 27 * 32;
+
+}  // namespace segmap::kernels

@@ -1,0 +1,63 @@
+#pragma once
+// The SegMap network's weights and the model file that holds them.
+//
+// Architecture (reference §7, channels last, grids x-major):
+//   encoder  conv1 3x3x3 1->32 +ReLU, maxpool 2, conv2 3x3x3 32->64 +ReLU, maxpool 2,
+//            conv3 3x3x3 64->64 +ReLU, flatten (x, y, z, c) = 16384 ++ 3 scales,
+//            dense1 16387->512 +ReLU, [batch norm folded into dense2], dense2 512->D +ReLU = descriptor
+//   semantics dense 64->64 +ReLU, dense 64->3 (logits: other, car, building)
+//   decoder  dense D->8192 +ReLU, reshape 8x8x4x32, deconv 3x3x3 stride 2 32->32 +ReLU,
+//            deconv stride 2 32->32 +ReLU, deconv stride 1 32->1 + sigmoid (no deconv biases)
+// Convolutions are "same". A stride-2 transposed convolution maps input i to
+// outputs 2i + k (k = 0, 1, 2; the TensorFlow SAME convention), a stride-1 one
+// to i + k - 1. Weights: conv/deconv [kx][ky][kz][cin][cout], dense [in][out].
+//
+// File format, version 1, little-endian (docs/model-format.md):
+//   "SEGMAPNN" | u32 version | u32 tensor count | tensor table | payload | u32 CRC-32 of all before it
+//   table entry: u16 name length, name, u8 dtype (1 = f32), u8 rank, u32 dims[rank], u64 offset, u64 bytes
+#include <array>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace segmap::kernels {
+
+struct DenseLayer {
+  int in = 0, out = 0;
+  std::vector<float> w;  // [in][out]
+  std::vector<float> b;  // [out], empty for none
+};
+
+struct ConvLayer {
+  int cin = 0, cout = 0;
+  std::vector<float> w;  // [3][3][3][cin][cout]
+  std::vector<float> b;  // [cout], empty for none
+};
+
+struct Model {
+  int descriptor_size = 64;
+  ConvLayer conv1, conv2, conv3;
+  DenseLayer dense1, dense2;           // encoder
+  DenseLayer sem1, sem2;               // semantics head
+  DenseLayer dec_dense;                // decoder
+  ConvLayer deconv1, deconv2, deconv3;
+};
+
+inline constexpr int kSemanticClasses = 3;  // 0 other, 1 car, 2 building
+
+// Xavier-uniform weights and small random biases: the network's shapes, for
+// tests and benchmarks until a trained model exists.
+Model random_model(uint64_t seed, int descriptor_size = 64);
+
+// Checks every layer's shape against the architecture; false with a reason.
+bool validate(const Model& m, std::string* error);
+
+bool save_model(const Model& m, const std::string& path, std::string* error);
+bool load_model(const std::string& path, Model* m, std::string* error);
+// The same parser over bytes in memory; `name` labels the errors.
+bool parse_model(const std::string& bytes, const std::string& name, Model* m, std::string* error);
+
+uint32_t crc32(const void* data, size_t n, uint32_t crc = 0);
+
+}  // namespace segmap::kernels

@@ -1,0 +1,298 @@
+#include "segmap/kernels/model.hpp"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <random>
+
+#include "segmap/kernels/network_input.hpp"
+
+namespace segmap::kernels {
+namespace {
+
+constexpr char kMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'N', 'N'};
+constexpr uint32_t kVersion = 1;
+constexpr uint8_t kF32 = 1;
+
+struct Entry {
+  std::string name;
+  std::vector<uint32_t> dims;
+  const std::vector<float>* data;  // writing
+};
+
+std::vector<std::pair<std::string, std::vector<float>*>> tensors_of(Model& m) {
+  std::vector<std::pair<std::string, std::vector<float>*>> t;
+  auto conv = [&](const char* n, ConvLayer& l, bool bias) {
+    t.emplace_back(std::string(n) + ".w", &l.w);
+    if (bias) t.emplace_back(std::string(n) + ".b", &l.b);
+  };
+  auto dense = [&](const char* n, DenseLayer& l) {
+    t.emplace_back(std::string(n) + ".w", &l.w);
+    t.emplace_back(std::string(n) + ".b", &l.b);
+  };
+  conv("enc.conv1", m.conv1, true);
+  conv("enc.conv2", m.conv2, true);
+  conv("enc.conv3", m.conv3, true);
+  dense("enc.dense1", m.dense1);
+  dense("enc.dense2", m.dense2);
+  dense("sem.dense1", m.sem1);
+  dense("sem.dense2", m.sem2);
+  dense("dec.dense1", m.dec_dense);
+  conv("dec.deconv1", m.deconv1, false);
+  conv("dec.deconv2", m.deconv2, false);
+  conv("dec.deconv3", m.deconv3, false);
+  return t;
+}
+
+// Expected shape of every tensor for descriptor size D.
+std::vector<uint32_t> expected_dims(const std::string& name, uint32_t D) {
+  constexpr uint32_t flat = 8 * 8 * 4 * 64 + 3;  // conv3's output ++ the 3 scales
+  if (name == "enc.conv1.w") return {3, 3, 3, 1, 32};
+  if (name == "enc.conv1.b") return {32};
+  if (name == "enc.conv2.w") return {3, 3, 3, 32, 64};
+  if (name == "enc.conv2.b") return {64};
+  if (name == "enc.conv3.w") return {3, 3, 3, 64, 64};
+  if (name == "enc.conv3.b") return {64};
+  if (name == "enc.dense1.w") return {flat, 512};
+  if (name == "enc.dense1.b") return {512};
+  if (name == "enc.dense2.w") return {512, D};
+  if (name == "enc.dense2.b") return {D};
+  if (name == "sem.dense1.w") return {D, 64};
+  if (name == "sem.dense1.b") return {64};
+  if (name == "sem.dense2.w") return {64, kSemanticClasses};
+  if (name == "sem.dense2.b") return {kSemanticClasses};
+  if (name == "dec.dense1.w") return {D, 8192};
+  if (name == "dec.dense1.b") return {8192};
+  if (name == "dec.deconv1.w" || name == "dec.deconv2.w") return {3, 3, 3, 32, 32};
+  if (name == "dec.deconv3.w") return {3, 3, 3, 32, 1};
+  return {};
+}
+
+size_t product(const std::vector<uint32_t>& d) {
+  size_t n = 1;
+  for (uint32_t v : d) n *= v;
+  return n;
+}
+
+void set_shapes(Model& m) {
+  const int D = m.descriptor_size;
+  auto conv = [](ConvLayer& l, int ci, int co) { l.cin = ci; l.cout = co; };
+  auto dense = [](DenseLayer& l, int i, int o) { l.in = i; l.out = o; };
+  conv(m.conv1, 1, 32); conv(m.conv2, 32, 64); conv(m.conv3, 64, 64);
+  dense(m.dense1, 16387, 512); dense(m.dense2, 512, D);
+  dense(m.sem1, D, 64); dense(m.sem2, 64, kSemanticClasses);
+  dense(m.dec_dense, D, 8192);
+  conv(m.deconv1, 32, 32); conv(m.deconv2, 32, 32); conv(m.deconv3, 32, 1);
+}
+
+template <typename T>
+void put(std::string& out, T v) { out.append(reinterpret_cast<const char*>(&v), sizeof v); }
+
+}  // namespace
+
+uint32_t crc32(const void* data, size_t n, uint32_t crc) {
+  static const auto table = [] {
+    std::array<uint32_t, 256> t{};
+    for (uint32_t i = 0; i < 256; ++i) {
+      uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[i] = c;
+    }
+    return t;
+  }();
+  crc = ~crc;
+  const auto* p = static_cast<const uint8_t*>(data);
+  for (size_t i = 0; i < n; ++i) crc = table[(crc ^ p[i]) & 0xFF] ^ (crc >> 8);
+  return ~crc;
+}
+
+Model random_model(uint64_t seed, int descriptor_size) {
+  Model m;
+  m.descriptor_size = descriptor_size;
+  set_shapes(m);
+  std::mt19937_64 rng(seed);
+  auto fill = [&](std::vector<float>& w, size_t n, double fan_in, double fan_out) {
+    const double limit = std::sqrt(6.0 / (fan_in + fan_out));
+    std::uniform_real_distribution<float> u(static_cast<float>(-limit), static_cast<float>(limit));
+    w.resize(n);
+    for (auto& v : w) v = u(rng);
+  };
+  auto bias = [&](std::vector<float>& b, size_t n) {
+    std::uniform_real_distribution<float> u(-0.05f, 0.15f);
+    b.resize(n);
+    for (auto& v : b) v = u(rng);
+  };
+  auto conv = [&](ConvLayer& l, bool has_bias) {
+    fill(l.w, 27u * l.cin * l.cout, 27.0 * l.cin, 27.0 * l.cout);
+    if (has_bias) bias(l.b, l.cout);
+  };
+  auto dense = [&](DenseLayer& l) {
+    fill(l.w, static_cast<size_t>(l.in) * l.out, l.in, l.out);
+    bias(l.b, l.out);
+  };
+  conv(m.conv1, true); conv(m.conv2, true); conv(m.conv3, true);
+  dense(m.dense1); dense(m.dense2); dense(m.sem1); dense(m.sem2); dense(m.dec_dense);
+  conv(m.deconv1, false); conv(m.deconv2, false); conv(m.deconv3, false);
+  return m;
+}
+
+bool validate(const Model& m, std::string* error) {
+  if (m.descriptor_size < 1 || m.descriptor_size > 4096) {
+    *error = "descriptor size " + std::to_string(m.descriptor_size) + " is outside [1, 4096]";
+    return false;
+  }
+  Model& mm = const_cast<Model&>(m);
+  for (const auto& [name, data] : tensors_of(mm)) {
+    const size_t want = product(expected_dims(name, static_cast<uint32_t>(m.descriptor_size)));
+    if (data->size() != want) {
+      *error = name + ": " + std::to_string(data->size()) + " values where the architecture needs " +
+               std::to_string(want);
+      return false;
+    }
+    for (float v : *data)
+      if (!std::isfinite(v)) { *error = name + ": non-finite weight"; return false; }
+  }
+  return true;
+}
+
+bool save_model(const Model& model, const std::string& path, std::string* error) {
+  if (!validate(model, error)) return false;
+  Model& m = const_cast<Model&>(model);
+  const auto tensors = tensors_of(m);
+  std::string head(kMagic, 8);
+  put(head, kVersion);
+  put(head, static_cast<uint32_t>(tensors.size()));
+  // First pass sizes the table, so that payload offsets are known.
+  size_t table = 0;
+  for (const auto& [name, data] : tensors)
+    table += 2 + name.size() + 2 + 4 * expected_dims(name, m.descriptor_size).size() + 16;
+  size_t offset = (head.size() + table + 63) / 64 * 64;
+  std::string payload;
+  for (const auto& [name, data] : tensors) {
+    const auto dims = expected_dims(name, m.descriptor_size);
+    put(head, static_cast<uint16_t>(name.size()));
+    head += name;
+    put(head, kF32);
+    put(head, static_cast<uint8_t>(dims.size()));
+    for (uint32_t d : dims) put(head, d);
+    put(head, static_cast<uint64_t>(offset + payload.size()));
+    put(head, static_cast<uint64_t>(data->size() * 4));
+    payload.append(reinterpret_cast<const char*>(data->data()), data->size() * 4);
+    payload.resize((payload.size() + 63) / 64 * 64, '\0');
+  }
+  head.resize(offset, '\0');
+  std::string bytes = head + payload;
+  put(bytes, crc32(bytes.data(), bytes.size()));
+
+  // Atomic replace: temp file, fsync, rename, fsync of the directory.
+  const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) { *error = tmp + ": cannot create: " + std::strerror(errno); return false; }
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) { *error = tmp + ": write failed: " + std::strerror(errno); ::close(fd); ::unlink(tmp.c_str()); return false; }
+    done += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0 || ::rename(tmp.c_str(), path.c_str()) != 0) {
+    *error = path + ": cannot complete the write: " + std::strerror(errno);
+    ::unlink(tmp.c_str());
+    return false;
+  }
+  const size_t slash = path.rfind('/');
+  const std::string dir = slash == std::string::npos ? "." : path.substr(0, slash + 1);
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) { ::fsync(dfd); ::close(dfd); }
+  return true;
+}
+
+bool load_model(const std::string& path, Model* m, std::string* error) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) { *error = path + ": cannot open: " + std::strerror(errno); return false; }
+  struct stat st {};
+  ::fstat(fd, &st);
+  std::string bytes(static_cast<size_t>(st.st_size), '\0');
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::read(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    done += static_cast<size_t>(n);
+  }
+  ::close(fd);
+  if (done != bytes.size()) { *error = path + ": read failed at offset " + std::to_string(done); return false; }
+  return parse_model(bytes, path, m, error);
+}
+
+bool parse_model(const std::string& bytes, const std::string& name, Model* out, std::string* error) {
+  auto fail = [&](const std::string& why) { *error = name + ": " + why; return false; };
+  if (bytes.size() < 20) return fail("file of " + std::to_string(bytes.size()) + " bytes is too short for a model");
+  if (std::memcmp(bytes.data(), kMagic, 8) != 0) return fail("not a segmap model (bad magic at offset 0)");
+  uint32_t version, count, stored_crc;
+  std::memcpy(&version, bytes.data() + 8, 4);
+  std::memcpy(&count, bytes.data() + 12, 4);
+  if (version != kVersion)
+    return fail("model format version " + std::to_string(version) + " (this build reads version 1)");
+  std::memcpy(&stored_crc, bytes.data() + bytes.size() - 4, 4);
+  const uint32_t crc = crc32(bytes.data(), bytes.size() - 4);
+  if (crc != stored_crc) return fail("checksum mismatch (file truncated or corrupt)");
+  const size_t end = bytes.size() - 4;
+  size_t pos = 16;
+  auto need = [&](size_t n) { return pos + n <= end; };
+  Model m;
+  std::map<std::string, std::pair<std::vector<uint32_t>, std::pair<uint64_t, uint64_t>>> table;
+  for (uint32_t i = 0; i < count; ++i) {
+    const size_t entry_at = pos;
+    uint16_t len;
+    if (!need(2)) return fail("tensor table ends early at offset " + std::to_string(pos));
+    std::memcpy(&len, bytes.data() + pos, 2);
+    pos += 2;
+    if (!need(len + 2u)) return fail("tensor table ends early at offset " + std::to_string(pos));
+    const std::string tname = bytes.substr(pos, len);
+    pos += len;
+    const uint8_t dtype = static_cast<uint8_t>(bytes[pos]), rank = static_cast<uint8_t>(bytes[pos + 1]);
+    pos += 2;
+    if (dtype != kF32) return fail(tname + ": unsupported dtype " + std::to_string(dtype) + " at offset " + std::to_string(entry_at));
+    if (rank > 8 || !need(4u * rank + 16)) return fail(tname + ": bad table entry at offset " + std::to_string(entry_at));
+    std::vector<uint32_t> dims(rank);
+    std::memcpy(dims.data(), bytes.data() + pos, 4u * rank);
+    pos += 4u * rank;
+    uint64_t off, nbytes;
+    std::memcpy(&off, bytes.data() + pos, 8);
+    std::memcpy(&nbytes, bytes.data() + pos + 8, 8);
+    pos += 16;
+    if (off > end || nbytes > end - off) return fail(tname + ": data at offset " + std::to_string(off) + " runs past the end");
+    if (nbytes != product(dims) * 4) return fail(tname + ": " + std::to_string(nbytes) + " bytes do not match its shape");
+    if (table.count(tname)) return fail(tname + ": appears twice");
+    table[tname] = {dims, {off, nbytes}};
+  }
+  auto d2 = table.find("enc.dense2.b");
+  if (d2 == table.end() || d2->second.first.size() != 1) return fail("missing enc.dense2.b (descriptor size)");
+  m.descriptor_size = static_cast<int>(d2->second.first[0]);
+  set_shapes(m);
+  for (auto& [tname, data] : tensors_of(m)) {
+    auto it = table.find(tname);
+    if (it == table.end()) return fail("missing tensor " + tname);
+    const auto want = expected_dims(tname, static_cast<uint32_t>(m.descriptor_size));
+    if (it->second.first != want) {
+      std::string got, exp;
+      for (auto d : it->second.first) got += (got.empty() ? "" : "x") + std::to_string(d);
+      for (auto d : want) exp += (exp.empty() ? "" : "x") + std::to_string(d);
+      return fail(tname + ": shape " + got + " where the architecture needs " + exp);
+    }
+    data->resize(product(want));
+    std::memcpy(data->data(), bytes.data() + it->second.second.first, it->second.second.second);
+    table.erase(it);
+  }
+  if (!table.empty()) return fail("unknown tensor " + table.begin()->first);
+  if (!validate(m, error)) return fail(*error);
+  *out = std::move(m);
+  return true;
+}
+
+}  // namespace segmap::kernels

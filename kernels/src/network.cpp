@@ -1,0 +1,139 @@
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+
+#include "paths.hpp"
+#include "segmap/kernels/inference.hpp"
+
+namespace segmap::kernels {
+
+const char* isa_name(Isa isa) {
+  switch (isa) {
+    case Isa::kScalar: return "scalar";
+    case Isa::kAvx2: return "avx2";
+  }
+  return "?";
+}
+
+bool isa_supported(Isa isa, const CpuFeatures& cpu) {
+  switch (isa) {
+    case Isa::kScalar: return true;
+    case Isa::kAvx2: return cpu.avx2 && cpu.fma;
+  }
+  return false;
+}
+
+std::vector<Isa> supported_isas() {
+  const CpuFeatures cpu = detect_cpu_features();
+  std::vector<Isa> out;
+  for (Isa i : {Isa::kScalar, Isa::kAvx2})
+    if (isa_supported(i, cpu)) out.push_back(i);
+  return out;
+}
+
+bool select_isa(Isa* isa, std::string* error) {
+  const CpuFeatures cpu = detect_cpu_features();
+  const char* env = std::getenv("SEGMAP_ISA");
+  if (env == nullptr || *env == '\0') {
+    *isa = isa_supported(Isa::kAvx2, cpu) ? Isa::kAvx2 : Isa::kScalar;
+    return true;
+  }
+  const std::string want = env;
+  for (Isa i : {Isa::kScalar, Isa::kAvx2}) {
+    if (want != isa_name(i)) continue;
+    if (!isa_supported(i, cpu)) {
+      *error = "SEGMAP_ISA=" + want + ": this CPU (" + cpu.brand + ") lacks it";
+      return false;
+    }
+    *isa = i;
+    return true;
+  }
+  if (want == "avx2vnni" || want == "avx512") {
+    *error = "SEGMAP_ISA=" + want + ": that path is not built yet (fp32 paths: scalar, avx2)";
+    return false;
+  }
+  *error = "SEGMAP_ISA=" + want + ": unknown (scalar, avx2)";
+  return false;
+}
+
+namespace {
+
+const detail::PathKernels& kernels_for(Isa isa) {
+  static const detail::PathKernels generic = detail::generic_kernels();
+  static const detail::PathKernels avx2 = detail::avx2_kernels();
+  return isa == Isa::kAvx2 ? avx2 : generic;
+}
+
+constexpr int kFlat = 16384 + 3;
+
+}  // namespace
+
+struct Workspace::Buffers {
+  std::vector<int32_t> map1, list1, map2, list2, mapd2, listd2, map3, list3, mapd3, listd3;
+  std::vector<float> val1, delta1, c2, delta2;
+  std::vector<float> x, h;             // [batch][16387], [batch][512]
+  std::vector<float> dh, dd1, dd2;     // decoder
+  detail::EncoderScratch enc() {
+    return {map1.data(), list1.data(), val1.data(), map2.data(), list2.data(), delta1.data(),
+            mapd2.data(), listd2.data(), c2.data(), map3.data(), list3.data(), delta2.data(),
+            mapd3.data(), listd3.data()};
+  }
+};
+
+Workspace::Workspace(const Network&, int max_batch) : b_(std::make_unique<Buffers>()), max_batch_(std::max(1, max_batch)) {
+  auto& b = *b_;
+  b.map1.assign(kGridVoxels, -1); b.list1.resize(kGridVoxels); b.val1.resize(kGridVoxels * 32);
+  b.map2.assign(2048, -1); b.list2.resize(2048); b.delta1.resize(2048 * 32);
+  b.mapd2.assign(2048, -1); b.listd2.resize(2048); b.c2.resize(2048 * 64);
+  b.map3.assign(256, -1); b.list3.resize(256); b.delta2.resize(256 * 64);
+  b.mapd3.assign(256, -1); b.listd3.resize(256);
+  b.x.resize(static_cast<size_t>(max_batch_) * kFlat);
+  b.h.resize(static_cast<size_t>(max_batch_) * 512);
+  b.dh.resize(8192); b.dd1.resize(16 * 16 * 8 * 32); b.dd2.resize(kGridVoxels * 32);
+}
+
+Workspace::~Workspace() = default;
+
+Network::Network(Model model) : model_(std::move(model)), background_(compute_background(model_)) {}
+
+void Network::describe(Isa isa, const SegmentGrid* grids, int n, float* out, Workspace* ws) const {
+  const auto& k = kernels_for(isa);
+  auto& b = *ws->b_;
+  const Background& bg = background_;
+  const detail::EncoderWeights w{model_.conv1.w.data(), model_.conv1.b.data(), model_.conv2.w.data(),
+                                 model_.conv3.w.data(), bg.conv1.data(), bg.conv2_pre.data(), bg.conv2.data(),
+                                 bg.pool2.data(), bg.conv3_pre.data(), bg.conv3.data()};
+  const detail::EncoderScratch s = b.enc();
+  for (int done = 0; done < n; done += ws->max_batch()) {
+    const int m = std::min(ws->max_batch(), n - done);
+    for (int i = 0; i < m; ++i) {
+      float* x = b.x.data() + static_cast<size_t>(i) * kFlat;
+      k.encode_conv(w, grids[done + i].occupancy.data(), s, x);
+      std::memcpy(x + 16384, grids[done + i].scale.data(), 3 * sizeof(float));
+    }
+    const detail::DenseView d1{model_.dense1.w.data(), model_.dense1.b.data(), model_.dense1.in, model_.dense1.out};
+    k.dense_batch(d1, b.x.data(), m, kFlat, b.h.data(), 512, true);
+    const detail::DenseView d2{model_.dense2.w.data(), model_.dense2.b.data(), model_.dense2.in, model_.dense2.out};
+    k.dense_batch(d2, b.h.data(), m, 512, out + static_cast<size_t>(done) * model_.descriptor_size,
+                  model_.descriptor_size, true);
+  }
+}
+
+void Network::decode(Isa isa, const float* descriptors, int n, float* out, Workspace* ws) const {
+  const auto& k = kernels_for(isa);
+  auto& b = *ws->b_;
+  const detail::DecoderWeights w{{model_.dec_dense.w.data(), model_.dec_dense.b.data(), model_.dec_dense.in,
+                                  model_.dec_dense.out},
+                                 model_.deconv1.w.data(), model_.deconv2.w.data(), model_.deconv3.w.data()};
+  const detail::DecoderScratch s{b.dh.data(), b.dd1.data(), b.dd2.data()};
+  for (int i = 0; i < n; ++i)
+    k.decode(w, descriptors + static_cast<size_t>(i) * model_.descriptor_size, s, out + static_cast<size_t>(i) * kGridVoxels);
+}
+
+void Network::classify(const float* descriptors, int n, float* logits) const {
+  for (int i = 0; i < n; ++i)
+    reference_classify(model_, descriptors + static_cast<size_t>(i) * model_.descriptor_size, logits + i * kSemanticClasses);
+}
+
+}  // namespace segmap::kernels

@@ -1,0 +1,43 @@
+// The portable path: the same algorithm as the AVX2 one, in plain loops
+// compiled for baseline x86-64 (runs anywhere; the compiler vectorises for SSE2).
+#include "path_impl.inl"
+
+namespace segmap::kernels::detail {
+namespace {
+
+struct GenericOps {
+  static void add(float* a, const float* b, int n) { for (int i = 0; i < n; ++i) a[i] += b[i]; }
+  static void sub(float* a, const float* b, int n) { for (int i = 0; i < n; ++i) a[i] -= b[i]; }
+  static void relu(float* a, int n) { for (int i = 0; i < n; ++i) a[i] = fmax0(a[i], 0.f); }
+  static void max_into(float* a, const float* b, int n) { for (int i = 0; i < n; ++i) a[i] = fmax0(a[i], b[i]); }
+  template <int CIN, int COUT>
+  static void matvec(float* acc, const float* x, const float* w) {
+    for (int ci = 0; ci < CIN; ++ci) {
+      const float v = x[ci];
+      if (v == 0.f) continue;
+      for (int co = 0; co < COUT; ++co) acc[co] += v * w[ci * COUT + co];
+    }
+  }
+  static void matvec_32x64(float* acc, const float* x, const float* w) { matvec<32, 64>(acc, x, w); }
+  static void matvec_64x64(float* acc, const float* x, const float* w) { matvec<64, 64>(acc, x, w); }
+  static void matvec_32x32(float* acc, const float* x, const float* w) { matvec<32, 32>(acc, x, w); }
+  static float dot32(const float* a, const float* b) {
+    float s = 0.f;
+    for (int i = 0; i < 32; ++i) s += a[i] * b[i];
+    return s;
+  }
+  static void rows_axpy(float* h, const float* x, const float* w, int out, int r0, int r1) {
+    for (int r = r0; r < r1; ++r) {
+      const float v = x[r];
+      if (v == 0.f) continue;
+      const float* row = w + static_cast<long>(r) * out;
+      for (int o = 0; o < out; ++o) h[o] += v * row[o];
+    }
+  }
+};
+
+}  // namespace
+
+PathKernels generic_kernels() { return make_kernels<GenericOps>(); }
+
+}  // namespace segmap::kernels::detail

@@ -1,0 +1,229 @@
+// The inference algorithm, written once over an Ops policy (scalar loops or
+// intrinsics) and included by each path_*.cpp. Everything here has internal
+// linkage, so each translation unit keeps its own, ISA-flagged, copy.
+#include <cmath>
+#include <cstring>
+
+#include "paths.hpp"
+
+namespace segmap::kernels::detail {
+namespace {
+
+inline int imax(int a, int b) { return a > b ? a : b; }
+inline float fmax0(float a, float b) { return a > b ? a : b; }
+
+// Grid indices: x-major, z fastest.
+inline int at1(int x, int y, int z) { return (x * 32 + y) * 16 + z; }
+inline int at2(int x, int y, int z) { return (x * 16 + y) * 8 + z; }
+inline int at3(int x, int y, int z) { return (x * 8 + y) * 4 + z; }
+inline int tap(int dx, int dy, int dz) { return ((dx + 1) * 3 + (dy + 1)) * 3 + (dz + 1); }
+
+template <typename Ops>
+void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScratch& s, float* x) {
+  // conv1 by scatter: every occupied voxel adds its tap of W1 to the 27 outputs it reaches.
+  int n1 = 0;
+  for (int ux = 0; ux < 32; ++ux)
+    for (int uy = 0; uy < 32; ++uy)
+      for (int uz = 0; uz < 16; ++uz) {
+        if (!occ[at1(ux, uy, uz)]) continue;
+        for (int dx = -1; dx <= 1; ++dx)
+          for (int dy = -1; dy <= 1; ++dy)
+            for (int dz = -1; dz <= 1; ++dz) {
+              const int vx = ux - dx, vy = uy - dy, vz = uz - dz;
+              if (vx < 0 || vy < 0 || vz < 0 || vx >= 32 || vy >= 32 || vz >= 16) continue;
+              const int v = at1(vx, vy, vz);
+              int slot = s.map1[v];
+              if (slot < 0) {
+                slot = s.map1[v] = n1;
+                s.list1[n1++] = v;
+                std::memcpy(s.val1 + slot * 32, w.b1, 32 * sizeof(float));
+              }
+              Ops::add(s.val1 + slot * 32, w.w1 + tap(dx, dy, dz) * 32, 32);
+            }
+      }
+  for (int i = 0; i < n1; ++i) Ops::relu(s.val1 + i * 32, 32);
+
+  // pool1 where a child differs from the background; keep the difference.
+  int n2 = 0;
+  for (int i = 0; i < n1; ++i) {
+    const int v = s.list1[i];
+    const int cx = (v / (32 * 16)) / 2, cy = (v / 16 % 32) / 2, cz = (v % 16) / 2;
+    const int c = at2(cx, cy, cz);
+    if (s.map2[c] >= 0) continue;
+    const int slot = s.map2[c] = n2;
+    s.list2[n2++] = c;
+    float* d = s.delta1 + slot * 32;
+    for (int k = 0; k < 32; ++k) d[k] = -INFINITY;
+    for (int ch = 0; ch < 8; ++ch) {
+      const int child = at1(2 * cx + (ch >> 2), 2 * cy + ((ch >> 1) & 1), 2 * cz + (ch & 1));
+      const int cs = s.map1[child];
+      Ops::max_into(d, cs >= 0 ? s.val1 + cs * 32 : w.bg1, 32);
+    }
+    Ops::sub(d, w.bg1, 32);
+  }
+
+  // conv2: background pre-activation plus the differing cells' contributions.
+  int nd2 = 0;
+  for (int i = 0; i < n2; ++i) {
+    const int c = s.list2[i];
+    const int cx = c / (16 * 8), cy = c / 8 % 16, cz = c % 8;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int vx = cx - dx, vy = cy - dy, vz = cz - dz;
+          if (vx < 0 || vy < 0 || vz < 0 || vx >= 16 || vy >= 16 || vz >= 8) continue;
+          const int v = at2(vx, vy, vz);
+          if (s.mapd2[v] >= 0) continue;
+          s.mapd2[v] = nd2;
+          s.listd2[nd2++] = v;
+        }
+  }
+  for (int i = 0; i < nd2; ++i) {
+    const int v = s.listd2[i];
+    const int vx = v / (16 * 8), vy = v / 8 % 16, vz = v % 8;
+    float* acc = s.c2 + i * 64;
+    std::memcpy(acc, w.c2pre + v * 64, 64 * sizeof(float));
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int ux = vx + dx, uy = vy + dy, uz = vz + dz;
+          if (ux < 0 || uy < 0 || uz < 0 || ux >= 16 || uy >= 16 || uz >= 8) continue;
+          const int us = s.map2[at2(ux, uy, uz)];
+          if (us < 0) continue;
+          Ops::matvec_32x64(acc, s.delta1 + us * 32, w.w2 + tap(dx, dy, dz) * 32 * 64);
+        }
+    Ops::relu(acc, 64);
+  }
+
+  // pool2 where a child was recomputed.
+  int n3 = 0;
+  for (int i = 0; i < nd2; ++i) {
+    const int v = s.listd2[i];
+    const int cx = (v / (16 * 8)) / 2, cy = (v / 8 % 16) / 2, cz = (v % 8) / 2;
+    const int c = at3(cx, cy, cz);
+    if (s.map3[c] >= 0) continue;
+    const int slot = s.map3[c] = n3;
+    s.list3[n3++] = c;
+    float* d = s.delta2 + slot * 64;
+    for (int k = 0; k < 64; ++k) d[k] = -INFINITY;
+    for (int ch = 0; ch < 8; ++ch) {
+      const int child = at2(2 * cx + (ch >> 2), 2 * cy + ((ch >> 1) & 1), 2 * cz + (ch & 1));
+      const int cs = s.mapd2[child];
+      Ops::max_into(d, cs >= 0 ? s.c2 + cs * 64 : w.c2 + child * 64, 64);
+    }
+    Ops::sub(d, w.p2 + c * 64, 64);
+  }
+
+  // conv3 straight into the flattened output, which starts as the background.
+  std::memcpy(x, w.c3, 256 * 64 * sizeof(float));
+  int nd3 = 0;
+  for (int i = 0; i < n3; ++i) {
+    const int c = s.list3[i];
+    const int cx = c / (8 * 4), cy = c / 4 % 8, cz = c % 4;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int vx = cx - dx, vy = cy - dy, vz = cz - dz;
+          if (vx < 0 || vy < 0 || vz < 0 || vx >= 8 || vy >= 8 || vz >= 4) continue;
+          const int v = at3(vx, vy, vz);
+          if (s.mapd3[v] >= 0) continue;
+          s.mapd3[v] = nd3;
+          s.listd3[nd3++] = v;
+        }
+  }
+  for (int i = 0; i < nd3; ++i) {
+    const int v = s.listd3[i];
+    const int vx = v / (8 * 4), vy = v / 4 % 8, vz = v % 4;
+    float* acc = x + v * 64;
+    std::memcpy(acc, w.c3pre + v * 64, 64 * sizeof(float));
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int ux = vx + dx, uy = vy + dy, uz = vz + dz;
+          if (ux < 0 || uy < 0 || uz < 0 || ux >= 8 || uy >= 8 || uz >= 4) continue;
+          const int us = s.map3[at3(ux, uy, uz)];
+          if (us < 0) continue;
+          Ops::matvec_64x64(acc, s.delta2 + us * 64, w.w3 + tap(dx, dy, dz) * 64 * 64);
+        }
+    Ops::relu(acc, 64);
+  }
+
+  // Leave the maps as found: cost proportional to what was touched.
+  for (int i = 0; i < n1; ++i) s.map1[s.list1[i]] = -1;
+  for (int i = 0; i < n2; ++i) s.map2[s.list2[i]] = -1;
+  for (int i = 0; i < nd2; ++i) s.mapd2[s.listd2[i]] = -1;
+  for (int i = 0; i < n3; ++i) s.map3[s.list3[i]] = -1;
+  for (int i = 0; i < nd3; ++i) s.mapd3[s.listd3[i]] = -1;
+}
+
+template <typename Ops>
+void dense_batch(const DenseView& l, const float* x, int n, int sx, float* h, int sh, bool relu) {
+  for (int b = 0; b < n; ++b) std::memcpy(h + b * sh, l.b, l.out * sizeof(float));
+  // Blocks of rows stay in cache while every segment of the batch uses them.
+  constexpr int kRows = 64;
+  for (int r0 = 0; r0 < l.in; r0 += kRows) {
+    const int r1 = r0 + kRows < l.in ? r0 + kRows : l.in;
+    for (int b = 0; b < n; ++b) Ops::rows_axpy(h + b * sh, x + b * sx, l.w, l.out, r0, r1);
+  }
+  if (relu)
+    for (int b = 0; b < n; ++b) Ops::relu(h + b * sh, l.out);
+}
+
+template <typename Ops>
+void decode(const DecoderWeights& w, const float* desc, const DecoderScratch& s, float* out) {
+  dense_batch<Ops>(w.dense, desc, 1, 0, s.h, 0, true);
+  // Transposed convolutions as gathers: output o collects inputs i with o = 2i + k.
+  auto deconv2x = [](const float* in, int nx, int ny, int nz, const float* wt, float* o) {
+    const int ox = 2 * nx, oy = 2 * ny, oz = 2 * nz;
+    for (int x = 0; x < ox; ++x)
+      for (int y = 0; y < oy; ++y)
+        for (int z = 0; z < oz; ++z) {
+          float* acc = o + ((x * oy + y) * oz + z) * 32;
+          for (int k = 0; k < 32; ++k) acc[k] = 0.f;
+          for (int kx = (x & 1); kx < 3; kx += 2) {
+            const int ix = (x - kx) / 2;
+            if (x - kx < 0 || ix >= nx) continue;
+            for (int ky = (y & 1); ky < 3; ky += 2) {
+              const int iy = (y - ky) / 2;
+              if (y - ky < 0 || iy >= ny) continue;
+              for (int kz = (z & 1); kz < 3; kz += 2) {
+                const int iz = (z - kz) / 2;
+                if (z - kz < 0 || iz >= nz) continue;
+                Ops::matvec_32x32(acc, in + ((ix * ny + iy) * nz + iz) * 32, wt + ((kx * 3 + ky) * 3 + kz) * 32 * 32);
+              }
+            }
+          }
+          Ops::relu(acc, 32);
+        }
+  };
+  deconv2x(s.h, 8, 8, 4, w.w1, s.d1);
+  deconv2x(s.d1, 16, 16, 8, w.w2, s.d2);
+  // Stride 1: output o collects inputs i = o - k + 1.
+  for (int x = 0; x < 32; ++x)
+    for (int y = 0; y < 32; ++y)
+      for (int z = 0; z < 16; ++z) {
+        float acc = 0.f;
+        for (int kx = 0; kx < 3; ++kx) {
+          const int ix = x - kx + 1;
+          if (ix < 0 || ix >= 32) continue;
+          for (int ky = 0; ky < 3; ++ky) {
+            const int iy = y - ky + 1;
+            if (iy < 0 || iy >= 32) continue;
+            for (int kz = 0; kz < 3; ++kz) {
+              const int iz = z - kz + 1;
+              if (iz < 0 || iz >= 16) continue;
+              acc += Ops::dot32(s.d2 + at1(ix, iy, iz) * 32, w.w3 + ((kx * 3 + ky) * 3 + kz) * 32);
+            }
+          }
+        }
+        out[at1(x, y, z)] = 1.f / (1.f + std::exp(-acc));
+      }
+}
+
+template <typename Ops>
+PathKernels make_kernels() {
+  return {&encode_conv<Ops>, &dense_batch<Ops>, &decode<Ops>};
+}
+
+}  // namespace
+}  // namespace segmap::kernels::detail

@@ -1,0 +1,205 @@
+// Inference kernels: the model file, and every path against the dense
+// reference on random weights, random grids and grids made from real scans.
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <random>
+
+#include "core/description/preprocess.hpp"
+#include "core/io/pcd.hpp"
+#include "core/pipeline/front_end.hpp"
+#include "segmap/kernels/inference.hpp"
+#include "test_support.hpp"
+
+namespace segmap::kernels {
+namespace {
+
+using ::testing::HasSubstr;
+
+// max |a - b| <= tol * max |b|: relative to the output's scale.
+void expect_close(const float* a, const float* b, size_t n, float tol, const std::string& what) {
+  float worst = 0, scale = 0;
+  for (size_t i = 0; i < n; ++i) {
+    worst = std::max(worst, std::abs(a[i] - b[i]));
+    scale = std::max(scale, std::abs(b[i]));
+  }
+  EXPECT_LE(worst, tol * std::max(scale, 1e-6f)) << what << " (scale " << scale << ")";
+}
+
+SegmentGrid random_grid(std::mt19937& rng, double fill) {
+  SegmentGrid g;
+  std::uniform_real_distribution<double> u(0, 1);
+  // Occupied voxels clustered on a few random planes, like surfaces, plus noise.
+  for (int x = 0; x < kGridX; ++x)
+    for (int y = 0; y < kGridY; ++y)
+      for (int z = 0; z < kGridZ; ++z) {
+        const bool surface = std::abs(x - 16 + 0.3 * (y - 16)) < 1.0 && u(rng) < 0.8;
+        if (surface || u(rng) < fill) g.occupancy[grid_index(x, y, z)] = 1;
+      }
+  for (int i = 0; i < kGridVoxels; ++i) g.occupied += g.occupancy[i];
+  g.scale = {static_cast<float>(1 + 5 * u(rng)), static_cast<float>(1 + 3 * u(rng)), static_cast<float>(0.5 + 2 * u(rng))};
+  return g;
+}
+
+class Kernels : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() { net_ = new Network(random_model(42)); }
+  static void TearDownTestSuite() { delete net_; }
+  static Network* net_;
+};
+Network* Kernels::net_ = nullptr;
+
+TEST_F(Kernels, EveryPathMatchesTheReferenceOnRandomGrids) {
+  std::mt19937 rng(1);
+  std::vector<SegmentGrid> grids;
+  for (double fill : {0.0, 0.005, 0.03, 0.1}) grids.push_back(random_grid(rng, fill));
+  SegmentGrid empty;
+  grids.push_back(empty);
+  SegmentGrid full;
+  full.occupancy.fill(1);
+  full.scale = {3, 3, 1};
+  grids.push_back(full);
+  const int D = net_->descriptor_size();
+  std::vector<float> truth(grids.size() * D);
+  for (size_t i = 0; i < grids.size(); ++i) reference_describe(net_->model(), grids[i], truth.data() + i * D);
+  size_t nonzero = 0;
+  for (float v : truth) nonzero += v != 0.f;
+  ASSERT_GT(nonzero, truth.size() / 4) << "random weights gave a dead network: the test would prove nothing";
+  for (Isa isa : supported_isas()) {
+    Workspace ws(*net_, 4);  // smaller than the batch: exercises the batch loop
+    std::vector<float> got(truth.size());
+    net_->describe(isa, grids.data(), static_cast<int>(grids.size()), got.data(), &ws);
+    for (size_t i = 0; i < grids.size(); ++i)
+      expect_close(got.data() + i * D, truth.data() + i * D, D, 1e-4f,
+                   std::string(isa_name(isa)) + " grid " + std::to_string(i));
+  }
+}
+
+TEST_F(Kernels, BackgroundIsTheEmptyGridsResponse) {
+  // conv1 on an empty grid is ReLU(bias) everywhere; conv2's background differs at the borders.
+  const auto& bg = net_->background();
+  for (int c = 0; c < 32; ++c) EXPECT_EQ(bg.conv1[c], std::max(0.f, net_->model().conv1.b[c]));
+  bool border_differs = false;
+  for (int c = 0; c < 64; ++c) border_differs |= bg.conv2_pre[c] != bg.conv2_pre[((8 * 16 + 8) * 8 + 4) * 64 + c];
+  EXPECT_TRUE(border_differs);
+}
+
+TEST_F(Kernels, DecodeAndClassifyMatchTheReference) {
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<float> u(0, 1);
+  const int D = net_->descriptor_size();
+  std::vector<float> desc(2 * D);
+  for (auto& v : desc) v = u(rng) < 0.4f ? 0.f : u(rng);
+  std::vector<float> truth(2 * kGridVoxels);
+  for (int i = 0; i < 2; ++i) reference_decode(net_->model(), desc.data() + i * D, truth.data() + i * kGridVoxels);
+  for (Isa isa : supported_isas()) {
+    Workspace ws(*net_, 1);
+    std::vector<float> got(truth.size());
+    net_->decode(isa, desc.data(), 2, got.data(), &ws);
+    expect_close(got.data(), truth.data(), got.size(), 1e-4f, std::string("decode ") + isa_name(isa));
+  }
+  float ref[kSemanticClasses], got[kSemanticClasses];
+  reference_classify(net_->model(), desc.data(), ref);
+  net_->classify(desc.data(), 1, got);
+  expect_close(got, ref, kSemanticClasses, 1e-6f, "classify");
+}
+
+TEST_F(Kernels, RealScanGridsMatchTheReferenceOnEveryPath) {
+  const std::string dir = "data/mulls_demo_16scans/demo_data/pcd";
+  SEGMAP_REQUIRE_SHARED(dir);
+  FrontEnd fe(FrontEndParams{});
+  std::vector<SegmentGrid> grids;
+  for (int i = 0; i < 4 && grids.size() < 24; ++i) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/%06d.pcd", i);
+    auto scan = io::read_pcd(test::shared_path(dir) + name);
+    ASSERT_TRUE(scan.ok()) << scan.error();
+    for (const auto& d : fe.process(*scan, StampedPose{0.1 * i, Eigen::Isometry3d::Identity()}).described)
+      if (grids.size() < 24) grids.push_back(d.grid);
+  }
+  ASSERT_GE(grids.size(), 10u);
+  double occupied = 0;
+  for (const auto& g : grids) occupied += g.occupied;
+  std::cout << "[measured] " << grids.size() << " real segment grids, mean occupancy "
+            << occupied / grids.size() / kGridVoxels * 100 << " %\n";
+  const int D = net_->descriptor_size();
+  std::vector<float> truth(grids.size() * D);
+  for (size_t i = 0; i < grids.size(); ++i) reference_describe(net_->model(), grids[i], truth.data() + i * D);
+  for (Isa isa : supported_isas()) {
+    Workspace ws(*net_, 32);
+    std::vector<float> got(truth.size());
+    net_->describe(isa, grids.data(), static_cast<int>(grids.size()), got.data(), &ws);
+    for (size_t i = 0; i < grids.size(); ++i)
+      expect_close(got.data() + i * D, truth.data() + i * D, D, 1e-4f,
+                   std::string(isa_name(isa)) + " real grid " + std::to_string(i));
+  }
+}
+
+TEST(KernelIsa, EnvironmentForcesAPathOrSaysWhy) {
+  Isa isa;
+  std::string error;
+  ::setenv("SEGMAP_ISA", "scalar", 1);
+  ASSERT_TRUE(select_isa(&isa, &error)) << error;
+  EXPECT_EQ(isa, Isa::kScalar);
+  ::setenv("SEGMAP_ISA", "sse9", 1);
+  EXPECT_FALSE(select_isa(&isa, &error));
+  EXPECT_THAT(error, HasSubstr("SEGMAP_ISA=sse9: unknown"));
+  ::unsetenv("SEGMAP_ISA");
+  ASSERT_TRUE(select_isa(&isa, &error));
+  EXPECT_EQ(isa, supported_isas().back());
+}
+
+TEST(ModelFile, RoundTripAndEveryKindOfDamage) {
+  const auto dir = test::temp_dir("model");
+  const Model m = random_model(3, 32);
+  std::string error;
+  ASSERT_TRUE(save_model(m, dir + "/m.bin", &error)) << error;
+  Model back;
+  ASSERT_TRUE(load_model(dir + "/m.bin", &back, &error)) << error;
+  EXPECT_EQ(back.descriptor_size, 32);
+  EXPECT_EQ(back.dense1.w, m.dense1.w);
+  EXPECT_EQ(back.deconv3.w, m.deconv3.w);
+
+  std::string bytes;
+  {
+    std::ifstream in(dir + "/m.bin", std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  auto reseal = [](std::string b) {  // recompute the checksum after an edit
+    const uint32_t c = crc32(b.data(), b.size() - 4);
+    std::memcpy(b.data() + b.size() - 4, &c, 4);
+    return b;
+  };
+  Model x;
+  EXPECT_FALSE(parse_model(bytes.substr(0, bytes.size() / 2), "m.bin", &x, &error));
+  EXPECT_THAT(error, HasSubstr("checksum mismatch"));
+  std::string flipped = bytes;
+  flipped[bytes.size() / 2] ^= 0x10;
+  EXPECT_FALSE(parse_model(flipped, "m.bin", &x, &error));
+  EXPECT_THAT(error, HasSubstr("m.bin: checksum mismatch"));
+  std::string magic = bytes;
+  magic[0] = 'X';
+  EXPECT_FALSE(parse_model(magic, "m.bin", &x, &error));
+  EXPECT_THAT(error, HasSubstr("bad magic"));
+  std::string version = bytes;
+  version[8] = 9;
+  EXPECT_FALSE(parse_model(reseal(version), "m.bin", &x, &error));
+  EXPECT_THAT(error, HasSubstr("format version 9"));
+  // Claim a conv1 bias of 31 values: the table no longer fits the architecture.
+  std::string shape = bytes;
+  const size_t at = shape.find("enc.conv1.b");
+  ASSERT_NE(at, std::string::npos);
+  const uint32_t dim = 31;
+  std::memcpy(shape.data() + at + 11 + 2, &dim, 4);
+  EXPECT_FALSE(parse_model(reseal(shape), "m.bin", &x, &error));
+  EXPECT_THAT(error, HasSubstr("enc.conv1.b"));
+  EXPECT_FALSE(load_model(dir + "/absent.bin", &x, &error));
+  EXPECT_THAT(error, HasSubstr("absent.bin: cannot open"));
+  Model bad = m;
+  bad.conv2.w.pop_back();
+  EXPECT_FALSE(save_model(bad, dir + "/bad.bin", &error));
+  EXPECT_THAT(error, HasSubstr("enc.conv2.w"));
+}
+
+}  // namespace
+}  // namespace segmap::kernels
