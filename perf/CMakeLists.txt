@@ -4,3 +4,9 @@ target_compile_definitions(perf_frontend PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHA
 
 add_executable(perf_sim sim.cpp)
 target_link_libraries(perf_sim PRIVATE segmap_sim)
+
+find_package(benchmark REQUIRED)
+add_executable(perf_kernels kernels.cpp peak_avx2.cpp)
+set_source_files_properties(peak_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+target_link_libraries(perf_kernels PRIVATE segmap_core benchmark::benchmark)
+target_compile_definitions(perf_kernels PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}")

@@ -72,12 +72,13 @@ constexpr int kFlat = 16384 + 3;
 struct Workspace::Buffers {
   std::vector<int32_t> map1, list1, map2, list2, mapd2, listd2, map3, list3, mapd3, listd3;
   std::vector<float> val1, delta1, c2, delta2;
+  std::vector<int32_t> index1, count1, index2, count2;
   std::vector<float> x, h;             // [batch][16387], [batch][512]
   std::vector<float> dh, dd1, dd2;     // decoder
   detail::EncoderScratch enc() {
-    return {map1.data(), list1.data(), val1.data(), map2.data(), list2.data(), delta1.data(),
-            mapd2.data(), listd2.data(), c2.data(), map3.data(), list3.data(), delta2.data(),
-            mapd3.data(), listd3.data()};
+    return {map1.data(), list1.data(), val1.data(), map2.data(), list2.data(), delta1.data(), index1.data(),
+            count1.data(), mapd2.data(), listd2.data(), c2.data(), map3.data(), list3.data(), delta2.data(),
+            index2.data(), count2.data(), mapd3.data(), listd3.data()};
   }
 };
 
@@ -85,6 +86,7 @@ Workspace::Workspace(const Network&, int max_batch) : b_(std::make_unique<Buffer
   auto& b = *b_;
   b.map1.assign(kGridVoxels, -1); b.list1.resize(kGridVoxels); b.val1.resize(kGridVoxels * 32);
   b.map2.assign(2048, -1); b.list2.resize(2048); b.delta1.resize(2048 * 32);
+  b.index1.resize(2048 * 32); b.count1.resize(2048); b.index2.resize(256 * 64); b.count2.resize(256);
   b.mapd2.assign(2048, -1); b.listd2.resize(2048); b.c2.resize(2048 * 64);
   b.map3.assign(256, -1); b.list3.resize(256); b.delta2.resize(256 * 64);
   b.mapd3.assign(256, -1); b.listd3.resize(256);

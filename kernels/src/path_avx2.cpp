@@ -37,6 +37,19 @@ struct Avx2Ops {
     }
     for (int r = 0; r < R; ++r) _mm256_storeu_ps(acc + 8 * r, a[r]);
   }
+  // acc[COUT] += sum_j val[j] W[idx[j]]: only the non-zero inputs, no branches.
+  template <int COUT>
+  static void sparse_matvec(float* acc, const int32_t* idx, const float* val, int n, const float* w) {
+    constexpr int R = COUT / 8;
+    __m256 a[R];
+    for (int r = 0; r < R; ++r) a[r] = _mm256_loadu_ps(acc + 8 * r);
+    for (int j = 0; j < n; ++j) {
+      const __m256 v = _mm256_broadcast_ss(val + j);
+      const float* row = w + idx[j] * COUT;
+      for (int r = 0; r < R; ++r) a[r] = _mm256_fmadd_ps(v, _mm256_loadu_ps(row + 8 * r), a[r]);
+    }
+    for (int r = 0; r < R; ++r) _mm256_storeu_ps(acc + 8 * r, a[r]);
+  }
   static void matvec_32x64(float* acc, const float* x, const float* w) { matvec<32, 64>(acc, x, w); }
   static void matvec_64x64(float* acc, const float* x, const float* w) { matvec<64, 64>(acc, x, w); }
   static void matvec_32x32(float* acc, const float* x, const float* w) { matvec<32, 32>(acc, x, w); }

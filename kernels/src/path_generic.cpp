@@ -18,6 +18,14 @@ struct GenericOps {
       for (int co = 0; co < COUT; ++co) acc[co] += v * w[ci * COUT + co];
     }
   }
+  template <int COUT>
+  static void sparse_matvec(float* acc, const int32_t* idx, const float* val, int n, const float* w) {
+    for (int j = 0; j < n; ++j) {
+      const float v = val[j];
+      const float* row = w + idx[j] * COUT;
+      for (int co = 0; co < COUT; ++co) acc[co] += v * row[co];
+    }
+  }
   static void matvec_32x64(float* acc, const float* x, const float* w) { matvec<32, 64>(acc, x, w); }
   static void matvec_64x64(float* acc, const float* x, const float* w) { matvec<64, 64>(acc, x, w); }
   static void matvec_32x32(float* acc, const float* x, const float* w) { matvec<32, 32>(acc, x, w); }

@@ -18,6 +18,14 @@ inline int at2(int x, int y, int z) { return (x * 16 + y) * 8 + z; }
 inline int at3(int x, int y, int z) { return (x * 8 + y) * 4 + z; }
 inline int tap(int dx, int dy, int dz) { return ((dx + 1) * 3 + (dy + 1)) * 3 + (dz + 1); }
 
+// Packs the non-zero entries of v[0..n) to its front; their indices into idx.
+inline int compact(float* v, int32_t* idx, int n) {
+  int c = 0;
+  for (int k = 0; k < n; ++k)
+    if (v[k] != 0.f) { v[c] = v[k]; idx[c++] = k; }
+  return c;
+}
+
 template <typename Ops>
 void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScratch& s, float* x) {
   // conv1 by scatter: every occupied voxel adds its tap of W1 to the 27 outputs it reaches.
@@ -60,6 +68,7 @@ void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScrat
       Ops::max_into(d, cs >= 0 ? s.val1 + cs * 32 : w.bg1, 32);
     }
     Ops::sub(d, w.bg1, 32);
+    s.count1[slot] = compact(d, s.index1 + slot * 32, 32);
   }
 
   // conv2: background pre-activation plus the differing cells' contributions.
@@ -78,22 +87,22 @@ void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScrat
           s.listd2[nd2++] = v;
         }
   }
-  for (int i = 0; i < nd2; ++i) {
-    const int v = s.listd2[i];
-    const int vx = v / (16 * 8), vy = v / 8 % 16, vz = v % 8;
-    float* acc = s.c2 + i * 64;
-    std::memcpy(acc, w.c2pre + v * 64, 64 * sizeof(float));
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const int ux = vx + dx, uy = vy + dy, uz = vz + dz;
-          if (ux < 0 || uy < 0 || uz < 0 || ux >= 16 || uy >= 16 || uz >= 8) continue;
-          const int us = s.map2[at2(ux, uy, uz)];
-          if (us < 0) continue;
-          Ops::matvec_32x64(acc, s.delta1 + us * 32, w.w2 + tap(dx, dy, dz) * 32 * 64);
+  // Tap by tap, so that one tap's 8 KB of weights stays in L1 while every
+  // differing cell adds its contribution to the output it reaches.
+  for (int i = 0; i < nd2; ++i) std::memcpy(s.c2 + i * 64, w.c2pre + s.listd2[i] * 64, 64 * sizeof(float));
+  for (int dx = -1; dx <= 1; ++dx)
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dz = -1; dz <= 1; ++dz) {
+        const float* wk = w.w2 + tap(dx, dy, dz) * 32 * 64;
+        for (int i = 0; i < n2; ++i) {
+          const int u = s.list2[i];
+          const int vx = u / (16 * 8) - dx, vy = u / 8 % 16 - dy, vz = u % 8 - dz;
+          if (vx < 0 || vy < 0 || vz < 0 || vx >= 16 || vy >= 16 || vz >= 8) continue;
+          Ops::template sparse_matvec<64>(s.c2 + s.mapd2[at2(vx, vy, vz)] * 64, s.index1 + i * 32, s.delta1 + i * 32,
+                                          s.count1[i], wk);
         }
-    Ops::relu(acc, 64);
-  }
+      }
+  for (int i = 0; i < nd2; ++i) Ops::relu(s.c2 + i * 64, 64);
 
   // pool2 where a child was recomputed.
   int n3 = 0;
@@ -112,6 +121,7 @@ void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScrat
       Ops::max_into(d, cs >= 0 ? s.c2 + cs * 64 : w.c2 + child * 64, 64);
     }
     Ops::sub(d, w.p2 + c * 64, 64);
+    s.count2[slot] = compact(d, s.index2 + slot * 64, 64);
   }
 
   // conv3 straight into the flattened output, which starts as the background.
@@ -131,22 +141,19 @@ void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScrat
           s.listd3[nd3++] = v;
         }
   }
-  for (int i = 0; i < nd3; ++i) {
-    const int v = s.listd3[i];
-    const int vx = v / (8 * 4), vy = v / 4 % 8, vz = v % 4;
-    float* acc = x + v * 64;
-    std::memcpy(acc, w.c3pre + v * 64, 64 * sizeof(float));
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const int ux = vx + dx, uy = vy + dy, uz = vz + dz;
-          if (ux < 0 || uy < 0 || uz < 0 || ux >= 8 || uy >= 8 || uz >= 4) continue;
-          const int us = s.map3[at3(ux, uy, uz)];
-          if (us < 0) continue;
-          Ops::matvec_64x64(acc, s.delta2 + us * 64, w.w3 + tap(dx, dy, dz) * 64 * 64);
+  for (int i = 0; i < nd3; ++i) std::memcpy(x + s.listd3[i] * 64, w.c3pre + s.listd3[i] * 64, 64 * sizeof(float));
+  for (int dx = -1; dx <= 1; ++dx)
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dz = -1; dz <= 1; ++dz) {
+        const float* wk = w.w3 + tap(dx, dy, dz) * 64 * 64;
+        for (int i = 0; i < n3; ++i) {
+          const int u = s.list3[i];
+          const int vx = u / (8 * 4) - dx, vy = u / 4 % 8 - dy, vz = u % 4 - dz;
+          if (vx < 0 || vy < 0 || vz < 0 || vx >= 8 || vy >= 8 || vz >= 4) continue;
+          Ops::template sparse_matvec<64>(x + at3(vx, vy, vz) * 64, s.index2 + i * 64, s.delta2 + i * 64, s.count2[i], wk);
         }
-    Ops::relu(acc, 64);
-  }
+      }
+  for (int i = 0; i < nd3; ++i) Ops::relu(x + s.listd3[i] * 64, 64);
 
   // Leave the maps as found: cost proportional to what was touched.
   for (int i = 0; i < n1; ++i) s.map1[s.list1[i]] = -1;

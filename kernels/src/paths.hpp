@@ -17,11 +17,13 @@ struct EncoderScratch {
   int32_t *map1, *list1;   // 32x32x16 voxels touched by conv1
   float* val1;             // [list1][32]
   int32_t *map2, *list2;   // 16x16x8 pooled cells that differ from the background
-  float* delta1;           // [list2][32]
+  float* delta1;           // [list2][32], non-zero differences packed to the front
+  int32_t *index1, *count1;  // their channels [list2][32], and how many
   int32_t *mapd2, *listd2; // 16x16x8 cells conv2 must recompute
   float* c2;               // [listd2][64]
   int32_t *map3, *list3;   // 8x8x4 pooled cells that differ
-  float* delta2;           // [list3][64]
+  float* delta2;           // [list3][64], packed as delta1
+  int32_t *index2, *count2;
   int32_t *mapd3, *listd3; // 8x8x4 cells conv3 must recompute
 };
 
