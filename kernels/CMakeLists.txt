@@ -6,8 +6,10 @@ add_library(segmap_kernels STATIC
   src/reference.cpp
   src/path_generic.cpp
   src/path_avx2.cpp
+  src/path_avxvnni.cpp
 )
 target_include_directories(segmap_kernels PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # Only the ISA paths get ISA flags; dispatch picks one at run time (cpuid).
 set_source_files_properties(src/path_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+set_source_files_properties(src/path_avxvnni.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma;-mavxvnni")
 target_compile_options(segmap_kernels PRIVATE -O3)

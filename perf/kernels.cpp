@@ -51,9 +51,15 @@ std::vector<SegmentGrid> load_grids() {
   return grids;
 }
 
+Model quantized_random_model(const std::vector<SegmentGrid>& grids) {
+  Model m = random_model(1);
+  quantize_model(&m, std::vector<SegmentGrid>(grids.begin(), grids.begin() + 16));
+  return m;
+}
+
 struct Fixture {
-  Network net{random_model(1)};
   std::vector<SegmentGrid> grids = load_grids();
+  Network net{quantized_random_model(grids)};
   double peak = measure_fma256_gmacs();
   double occupancy = [this] {
     double s = 0;
@@ -91,18 +97,19 @@ void BM_Encoder(benchmark::State& state) {
   auto& f = fixture();
   const Isa isa = static_cast<Isa>(state.range(0));
   const int batch = static_cast<int>(state.range(1));
+  const Precision precision = static_cast<Precision>(state.range(2));
   if (!isa_supported(isa, detect_cpu_features())) { state.SkipWithError("CPU lacks this ISA"); return; }
   Workspace ws(f.net, batch);
   std::vector<float> out(static_cast<size_t>(batch) * 64);
   size_t first = 0;
   for (auto _ : state) {
     const size_t at = first % (f.grids.size() - batch + 1);
-    f.net.describe(isa, f.grids.data() + at, batch, out.data(), &ws);
+    f.net.describe(isa, precision, f.grids.data() + at, batch, out.data(), &ws);
     benchmark::DoNotOptimize(out.data());
     first += batch;
   }
   counters(state, kEncoderMacs, batch);
-  state.SetLabel(isa_name(isa));
+  state.SetLabel(std::string(isa_name(isa)) + (precision == Precision::kInt8 ? " int8" : " fp32"));
 }
 
 void BM_Decoder(benchmark::State& state) {
@@ -111,7 +118,7 @@ void BM_Decoder(benchmark::State& state) {
   if (!isa_supported(isa, detect_cpu_features())) { state.SkipWithError("CPU lacks this ISA"); return; }
   Workspace ws(f.net, 1);
   std::vector<float> desc(64), out(kGridVoxels);
-  f.net.describe(isa, f.grids.data(), 1, desc.data(), &ws);
+  f.net.describe(isa, Precision::kFp32, f.grids.data(), 1, desc.data(), &ws);
   for (auto _ : state) {
     f.net.decode(isa, desc.data(), 1, out.data(), &ws);
     benchmark::DoNotOptimize(out.data());
@@ -124,8 +131,10 @@ void BM_Decoder(benchmark::State& state) {
 
 BENCHMARK(BM_EncoderReference)->Unit(benchmark::kMillisecond)->MinTime(0.5);
 BENCHMARK(BM_Encoder)
-    ->ArgsProduct({{static_cast<int>(Isa::kScalar), static_cast<int>(Isa::kAvx2)}, {1, 32}})
-    ->ArgNames({"isa", "batch"})
+    ->ArgsProduct({{static_cast<int>(Isa::kScalar), static_cast<int>(Isa::kAvx2), static_cast<int>(Isa::kAvx2Vnni)},
+                   {1, 32},
+                   {static_cast<int>(Precision::kFp32), static_cast<int>(Precision::kInt8)}})
+    ->ArgNames({"isa", "batch", "int8"})
     ->Unit(benchmark::kMillisecond)
     ->MinTime(0.5);
 BENCHMARK(BM_Decoder)->Arg(static_cast<int>(Isa::kScalar))->Arg(static_cast<int>(Isa::kAvx2))->ArgName("isa")

@@ -68,7 +68,7 @@ TEST_F(Kernels, EveryPathMatchesTheReferenceOnRandomGrids) {
   for (Isa isa : supported_isas()) {
     Workspace ws(*net_, 4);  // smaller than the batch: exercises the batch loop
     std::vector<float> got(truth.size());
-    net_->describe(isa, grids.data(), static_cast<int>(grids.size()), got.data(), &ws);
+    net_->describe(isa, Precision::kFp32, grids.data(), static_cast<int>(grids.size()), got.data(), &ws);
     for (size_t i = 0; i < grids.size(); ++i)
       expect_close(got.data() + i * D, truth.data() + i * D, D, 1e-4f,
                    std::string(isa_name(isa)) + " grid " + std::to_string(i));
@@ -128,11 +128,79 @@ TEST_F(Kernels, RealScanGridsMatchTheReferenceOnEveryPath) {
   for (Isa isa : supported_isas()) {
     Workspace ws(*net_, 32);
     std::vector<float> got(truth.size());
-    net_->describe(isa, grids.data(), static_cast<int>(grids.size()), got.data(), &ws);
+    net_->describe(isa, Precision::kFp32, grids.data(), static_cast<int>(grids.size()), got.data(), &ws);
     for (size_t i = 0; i < grids.size(); ++i)
       expect_close(got.data() + i * D, truth.data() + i * D, D, 1e-4f,
                    std::string(isa_name(isa)) + " real grid " + std::to_string(i));
   }
+}
+
+double cosine(const float* a, const float* b, int n) {
+  double ab = 0, aa = 0, bb = 0;
+  for (int i = 0; i < n; ++i) { ab += a[i] * b[i]; aa += a[i] * a[i]; bb += b[i] * b[i]; }
+  return aa > 0 && bb > 0 ? ab / std::sqrt(aa * bb) : (aa == bb ? 1.0 : 0.0);
+}
+
+std::vector<SegmentGrid> real_grids(size_t count) {
+  std::vector<SegmentGrid> grids;
+  const std::string dir = test::shared_path("data/mulls_demo_16scans/demo_data/pcd");
+  FrontEnd fe(FrontEndParams{});
+  for (int i = 0; i < 16 && grids.size() < count; ++i) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/%06d.pcd", i);
+    auto scan = io::read_pcd(dir + name);
+    if (!scan) break;
+    for (const auto& d : fe.process(*scan, StampedPose{0.1 * i, Eigen::Isometry3d::Identity()}).described)
+      if (grids.size() < count) grids.push_back(d.grid);
+  }
+  return grids;
+}
+
+TEST(KernelsInt8, PathsMatchTheInt8ReferenceAndTrackFp32OnRealGrids) {
+  SEGMAP_REQUIRE_SHARED("data/mulls_demo_16scans/demo_data/pcd");
+  const auto grids = real_grids(60);
+  ASSERT_GE(grids.size(), 40u);
+  // Calibrate on the first half, evaluate on the rest.
+  const std::vector<SegmentGrid> calib(grids.begin(), grids.begin() + grids.size() / 2);
+  const std::vector<SegmentGrid> eval(grids.begin() + grids.size() / 2, grids.end());
+  Model m = random_model(42);
+  quantize_model(&m, calib);
+  const Network net(m);
+  ASSERT_TRUE(net.has_int8());
+  const int D = net.descriptor_size(), n = static_cast<int>(eval.size());
+  std::vector<float> fp32(n * D), ref8(n * D);
+  for (int i = 0; i < n; ++i) {
+    reference_describe(m, eval[i], fp32.data() + i * D);
+    reference_describe_int8(m, eval[i], ref8.data() + i * D);
+  }
+  for (Isa isa : supported_isas()) {
+    Workspace ws(net, 8);
+    std::vector<float> got(n * D);
+    net.describe(isa, Precision::kInt8, eval.data(), n, got.data(), &ws);
+    for (int i = 0; i < n; ++i)
+      expect_close(got.data() + i * D, ref8.data() + i * D, D, 1e-4f,
+                   std::string("int8 ") + isa_name(isa) + " grid " + std::to_string(i));
+  }
+  // int8 against fp32: direction of every descriptor, and who is whose nearest neighbour.
+  double cos_sum = 0;
+  for (int i = 0; i < n; ++i) cos_sum += cosine(ref8.data() + i * D, fp32.data() + i * D, D);
+  auto nearest = [&](const std::vector<float>& d, int i) {
+    int best = -1;
+    double bd = INFINITY;
+    for (int j = 0; j < n; ++j) {
+      if (j == i) continue;
+      double s = 0;
+      for (int k = 0; k < D; ++k) s += std::pow(d[i * D + k] - d[j * D + k], 2);
+      if (s < bd) { bd = s; best = j; }
+    }
+    return best;
+  };
+  int agree = 0;
+  for (int i = 0; i < n; ++i) agree += nearest(ref8, i) == nearest(fp32, i);
+  std::cout << "[measured] int8 vs fp32 on " << n << " real grids: mean cosine " << cos_sum / n
+            << ", nearest-neighbour agreement " << agree << "/" << n << "\n";
+  EXPECT_GE(cos_sum / n, 0.99);
+  EXPECT_GE(agree, 0.95 * n);
 }
 
 TEST(KernelIsa, EnvironmentForcesAPathOrSaysWhy) {
@@ -195,6 +263,18 @@ TEST(ModelFile, RoundTripAndEveryKindOfDamage) {
   EXPECT_THAT(error, HasSubstr("enc.conv1.b"));
   EXPECT_FALSE(load_model(dir + "/absent.bin", &x, &error));
   EXPECT_THAT(error, HasSubstr("absent.bin: cannot open"));
+  // An int8 model keeps its int8 layers through the file.
+  Model q = random_model(4, 32);
+  std::mt19937 rng(9);
+  std::vector<SegmentGrid> calib;
+  for (int i = 0; i < 3; ++i) calib.push_back(random_grid(rng, 0.03));
+  quantize_model(&q, calib);
+  ASSERT_TRUE(save_model(q, dir + "/q.bin", &error)) << error;
+  Model qb;
+  ASSERT_TRUE(load_model(dir + "/q.bin", &qb, &error)) << error;
+  EXPECT_TRUE(qb.has_int8);
+  EXPECT_EQ(qb.q_dense1.w, q.q_dense1.w);
+  EXPECT_EQ(qb.q_conv3.multiplier, q.q_conv3.multiplier);
   Model bad = m;
   bad.conv2.w.pop_back();
   EXPECT_FALSE(save_model(bad, dir + "/bad.bin", &error));

@@ -17,12 +17,34 @@ namespace {
 constexpr char kMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'N', 'N'};
 constexpr uint32_t kVersion = 1;
 constexpr uint8_t kF32 = 1;
+constexpr uint8_t kI8 = 2;
 
 struct Entry {
   std::string name;
   std::vector<uint32_t> dims;
   const std::vector<float>* data;  // writing
 };
+
+std::vector<std::pair<std::string, std::vector<int8_t>*>> int8_tensors_of(Model& m) {
+  if (!m.has_int8) return {};
+  return {{"q.conv2.w", &m.q_conv2.w}, {"q.conv3.w", &m.q_conv3.w}, {"q.dense1.w", &m.q_dense1.w}};
+}
+
+// The fp32 side of the int8 layers (scales), as 1-element vectors for in_scale.
+struct ScaleRefs {
+  std::vector<std::pair<std::string, std::vector<float>*>> vectors;
+  std::vector<std::pair<std::string, float*>> scalars;
+};
+ScaleRefs int8_scales_of(Model& m) {
+  ScaleRefs r;
+  if (!m.has_int8) return r;
+  for (auto [n, l] : {std::pair<const char*, Int8Layer*>{"q.conv2", &m.q_conv2}, {"q.conv3", &m.q_conv3},
+                      {"q.dense1", &m.q_dense1}}) {
+    r.vectors.emplace_back(std::string(n) + ".w_scale", &l->w_scale);
+    r.scalars.emplace_back(std::string(n) + ".in_scale", &l->in_scale);
+  }
+  return r;
+}
 
 std::vector<std::pair<std::string, std::vector<float>*>> tensors_of(Model& m) {
   std::vector<std::pair<std::string, std::vector<float>*>> t;
@@ -69,6 +91,12 @@ std::vector<uint32_t> expected_dims(const std::string& name, uint32_t D) {
   if (name == "dec.dense1.b") return {8192};
   if (name == "dec.deconv1.w" || name == "dec.deconv2.w") return {3, 3, 3, 32, 32};
   if (name == "dec.deconv3.w") return {3, 3, 3, 32, 1};
+  if (name == "q.conv2.w") return {27, 32, 64};
+  if (name == "q.conv3.w") return {27, 64, 64};
+  if (name == "q.dense1.w") return {16384, 512};
+  if (name == "q.conv2.w_scale" || name == "q.conv3.w_scale") return {64};
+  if (name == "q.dense1.w_scale") return {512};
+  if (name == "q.conv2.in_scale" || name == "q.conv3.in_scale" || name == "q.dense1.in_scale") return {1};
   return {};
 }
 
@@ -156,32 +184,56 @@ bool validate(const Model& m, std::string* error) {
     for (float v : *data)
       if (!std::isfinite(v)) { *error = name + ": non-finite weight"; return false; }
   }
+  for (const auto& [name, data] : int8_tensors_of(mm))
+    if (data->size() != product(expected_dims(name, 0))) {
+      *error = name + ": " + std::to_string(data->size()) + " values where the architecture needs " +
+               std::to_string(product(expected_dims(name, 0)));
+      return false;
+    }
+  const ScaleRefs scales = int8_scales_of(mm);
+  for (const auto& [name, data] : scales.vectors)
+    if (data->size() != product(expected_dims(name, 0))) { *error = name + ": wrong size"; return false; }
+  for (const auto& [name, v] : scales.scalars)
+    if (!(*v > 0) || !std::isfinite(*v)) { *error = name + ": must be a positive finite scale"; return false; }
   return true;
 }
 
 bool save_model(const Model& model, const std::string& path, std::string* error) {
   if (!validate(model, error)) return false;
   Model& m = const_cast<Model&>(model);
-  const auto tensors = tensors_of(m);
+  struct Out {
+    std::string name;
+    uint8_t dtype;
+    const char* data;
+    size_t bytes;
+  };
+  std::vector<Out> outs;
+  for (const auto& [name, data] : tensors_of(m))
+    outs.push_back({name, kF32, reinterpret_cast<const char*>(data->data()), data->size() * 4});
+  for (const auto& [name, data] : int8_tensors_of(m))
+    outs.push_back({name, kI8, reinterpret_cast<const char*>(data->data()), data->size()});
+  const ScaleRefs scales = int8_scales_of(m);
+  for (const auto& [name, data] : scales.vectors)
+    outs.push_back({name, kF32, reinterpret_cast<const char*>(data->data()), data->size() * 4});
+  for (const auto& [name, v] : scales.scalars) outs.push_back({name, kF32, reinterpret_cast<const char*>(v), 4});
   std::string head(kMagic, 8);
   put(head, kVersion);
-  put(head, static_cast<uint32_t>(tensors.size()));
+  put(head, static_cast<uint32_t>(outs.size()));
   // First pass sizes the table, so that payload offsets are known.
   size_t table = 0;
-  for (const auto& [name, data] : tensors)
-    table += 2 + name.size() + 2 + 4 * expected_dims(name, m.descriptor_size).size() + 16;
+  for (const auto& o : outs) table += 2 + o.name.size() + 2 + 4 * expected_dims(o.name, m.descriptor_size).size() + 16;
   size_t offset = (head.size() + table + 63) / 64 * 64;
   std::string payload;
-  for (const auto& [name, data] : tensors) {
-    const auto dims = expected_dims(name, m.descriptor_size);
-    put(head, static_cast<uint16_t>(name.size()));
-    head += name;
-    put(head, kF32);
+  for (const auto& o : outs) {
+    const auto dims = expected_dims(o.name, m.descriptor_size);
+    put(head, static_cast<uint16_t>(o.name.size()));
+    head += o.name;
+    put(head, o.dtype);
     put(head, static_cast<uint8_t>(dims.size()));
     for (uint32_t d : dims) put(head, d);
     put(head, static_cast<uint64_t>(offset + payload.size()));
-    put(head, static_cast<uint64_t>(data->size() * 4));
-    payload.append(reinterpret_cast<const char*>(data->data()), data->size() * 4);
+    put(head, static_cast<uint64_t>(o.bytes));
+    payload.append(o.data, o.bytes);
     payload.resize((payload.size() + 63) / 64 * 64, '\0');
   }
   head.resize(offset, '\0');
@@ -245,7 +297,12 @@ bool parse_model(const std::string& bytes, const std::string& name, Model* out, 
   size_t pos = 16;
   auto need = [&](size_t n) { return pos + n <= end; };
   Model m;
-  std::map<std::string, std::pair<std::vector<uint32_t>, std::pair<uint64_t, uint64_t>>> table;
+  struct Found {
+    std::vector<uint32_t> dims;
+    uint8_t dtype;
+    uint64_t offset, bytes;
+  };
+  std::map<std::string, Found> table;
   for (uint32_t i = 0; i < count; ++i) {
     const size_t entry_at = pos;
     uint16_t len;
@@ -257,7 +314,8 @@ bool parse_model(const std::string& bytes, const std::string& name, Model* out, 
     pos += len;
     const uint8_t dtype = static_cast<uint8_t>(bytes[pos]), rank = static_cast<uint8_t>(bytes[pos + 1]);
     pos += 2;
-    if (dtype != kF32) return fail(tname + ": unsupported dtype " + std::to_string(dtype) + " at offset " + std::to_string(entry_at));
+    if (dtype != kF32 && dtype != kI8)
+      return fail(tname + ": unsupported dtype " + std::to_string(dtype) + " at offset " + std::to_string(entry_at));
     if (rank > 8 || !need(4u * rank + 16)) return fail(tname + ": bad table entry at offset " + std::to_string(entry_at));
     std::vector<uint32_t> dims(rank);
     std::memcpy(dims.data(), bytes.data() + pos, 4u * rank);
@@ -267,32 +325,76 @@ bool parse_model(const std::string& bytes, const std::string& name, Model* out, 
     std::memcpy(&nbytes, bytes.data() + pos + 8, 8);
     pos += 16;
     if (off > end || nbytes > end - off) return fail(tname + ": data at offset " + std::to_string(off) + " runs past the end");
-    if (nbytes != product(dims) * 4) return fail(tname + ": " + std::to_string(nbytes) + " bytes do not match its shape");
+    if (nbytes != product(dims) * (dtype == kF32 ? 4 : 1))
+      return fail(tname + ": " + std::to_string(nbytes) + " bytes do not match its shape");
     if (table.count(tname)) return fail(tname + ": appears twice");
-    table[tname] = {dims, {off, nbytes}};
+    table[tname] = {dims, dtype, off, nbytes};
   }
   auto d2 = table.find("enc.dense2.b");
-  if (d2 == table.end() || d2->second.first.size() != 1) return fail("missing enc.dense2.b (descriptor size)");
-  m.descriptor_size = static_cast<int>(d2->second.first[0]);
+  if (d2 == table.end() || d2->second.dims.size() != 1) return fail("missing enc.dense2.b (descriptor size)");
+  m.descriptor_size = static_cast<int>(d2->second.dims[0]);
+  m.has_int8 = table.count("q.conv2.w") > 0;
   set_shapes(m);
-  for (auto& [tname, data] : tensors_of(m)) {
+  // Takes one tensor out of the table into `dst` after checking shape and type.
+  auto take = [&](const std::string& tname, uint8_t dtype, auto&& dst) -> bool {
     auto it = table.find(tname);
     if (it == table.end()) return fail("missing tensor " + tname);
     const auto want = expected_dims(tname, static_cast<uint32_t>(m.descriptor_size));
-    if (it->second.first != want) {
+    if (it->second.dims != want || it->second.dtype != dtype) {
       std::string got, exp;
-      for (auto d : it->second.first) got += (got.empty() ? "" : "x") + std::to_string(d);
+      for (auto d : it->second.dims) got += (got.empty() ? "" : "x") + std::to_string(d);
       for (auto d : want) exp += (exp.empty() ? "" : "x") + std::to_string(d);
-      return fail(tname + ": shape " + got + " where the architecture needs " + exp);
+      return fail(tname + ": shape " + got + " (dtype " + std::to_string(it->second.dtype) +
+                  ") where the architecture needs " + exp + " (dtype " + std::to_string(dtype) + ")");
     }
-    data->resize(product(want));
-    std::memcpy(data->data(), bytes.data() + it->second.second.first, it->second.second.second);
+    dst(product(want), bytes.data() + it->second.offset, it->second.bytes);
     table.erase(it);
-  }
+    return true;
+  };
+  for (auto& [tname, data] : tensors_of(m))
+    if (!take(tname, kF32, [&, d = data](size_t n, const char* src, size_t nb) {
+          d->resize(n);
+          std::memcpy(d->data(), src, nb);
+        }))
+      return false;
+  for (auto& [tname, data] : int8_tensors_of(m))
+    if (!take(tname, kI8, [&, d = data](size_t n, const char* src, size_t nb) {
+          d->resize(n);
+          std::memcpy(d->data(), src, nb);
+        }))
+      return false;
+  const ScaleRefs scales = int8_scales_of(m);
+  for (auto& [tname, data] : scales.vectors)
+    if (!take(tname, kF32, [&, d = data](size_t n, const char* src, size_t nb) {
+          d->resize(n);
+          std::memcpy(d->data(), src, nb);
+        }))
+      return false;
+  for (auto& [tname, v] : scales.scalars)
+    if (!take(tname, kF32, [&, p = v](size_t, const char* src, size_t) { std::memcpy(p, src, 4); }))
+      return false;
   if (!table.empty()) return fail("unknown tensor " + table.begin()->first);
   if (!validate(m, error)) return fail(*error);
+  if (m.has_int8) prepare_int8(&m);
   *out = std::move(m);
   return true;
+}
+
+void prepare_int8(Model* m) {
+  auto prep = [](Int8Layer& l, int taps, int cin, int cout) {
+    l.taps = taps; l.cin = cin; l.cout = cout;
+    l.packed.resize(l.w.size());
+    for (int t = 0; t < taps; ++t)
+      for (int ci = 0; ci < cin; ++ci)
+        for (int co = 0; co < cout; ++co)
+          l.packed[((static_cast<size_t>(t) * (cin / 4) + ci / 4) * cout + co) * 4 + ci % 4] =
+              l.w[(static_cast<size_t>(t) * cin + ci) * cout + co];
+    l.multiplier.resize(cout);
+    for (int co = 0; co < cout; ++co) l.multiplier[co] = l.in_scale * l.w_scale[co];
+  };
+  prep(m->q_conv2, 27, 32, 64);
+  prep(m->q_conv3, 27, 64, 64);
+  prep(m->q_dense1, 1, 16384, 512);
 }
 
 }  // namespace segmap::kernels

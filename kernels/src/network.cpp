@@ -2,6 +2,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <stdexcept>
 
 #include "paths.hpp"
 #include "segmap/kernels/inference.hpp"
@@ -12,6 +13,7 @@ const char* isa_name(Isa isa) {
   switch (isa) {
     case Isa::kScalar: return "scalar";
     case Isa::kAvx2: return "avx2";
+    case Isa::kAvx2Vnni: return "avx2vnni";
   }
   return "?";
 }
@@ -20,6 +22,7 @@ bool isa_supported(Isa isa, const CpuFeatures& cpu) {
   switch (isa) {
     case Isa::kScalar: return true;
     case Isa::kAvx2: return cpu.avx2 && cpu.fma;
+    case Isa::kAvx2Vnni: return cpu.avx2 && cpu.fma && cpu.avx_vnni;
   }
   return false;
 }
@@ -27,7 +30,7 @@ bool isa_supported(Isa isa, const CpuFeatures& cpu) {
 std::vector<Isa> supported_isas() {
   const CpuFeatures cpu = detect_cpu_features();
   std::vector<Isa> out;
-  for (Isa i : {Isa::kScalar, Isa::kAvx2})
+  for (Isa i : {Isa::kScalar, Isa::kAvx2, Isa::kAvx2Vnni})
     if (isa_supported(i, cpu)) out.push_back(i);
   return out;
 }
@@ -36,11 +39,11 @@ bool select_isa(Isa* isa, std::string* error) {
   const CpuFeatures cpu = detect_cpu_features();
   const char* env = std::getenv("SEGMAP_ISA");
   if (env == nullptr || *env == '\0') {
-    *isa = isa_supported(Isa::kAvx2, cpu) ? Isa::kAvx2 : Isa::kScalar;
+    *isa = isa_supported(Isa::kAvx2Vnni, cpu) ? Isa::kAvx2Vnni : isa_supported(Isa::kAvx2, cpu) ? Isa::kAvx2 : Isa::kScalar;
     return true;
   }
   const std::string want = env;
-  for (Isa i : {Isa::kScalar, Isa::kAvx2}) {
+  for (Isa i : {Isa::kScalar, Isa::kAvx2, Isa::kAvx2Vnni}) {
     if (want != isa_name(i)) continue;
     if (!isa_supported(i, cpu)) {
       *error = "SEGMAP_ISA=" + want + ": this CPU (" + cpu.brand + ") lacks it";
@@ -49,11 +52,11 @@ bool select_isa(Isa* isa, std::string* error) {
     *isa = i;
     return true;
   }
-  if (want == "avx2vnni" || want == "avx512") {
-    *error = "SEGMAP_ISA=" + want + ": that path is not built yet (fp32 paths: scalar, avx2)";
+  if (want == "avx512") {
+    *error = "SEGMAP_ISA=avx512: that path is not built (paths: scalar, avx2, avx2vnni)";
     return false;
   }
-  *error = "SEGMAP_ISA=" + want + ": unknown (scalar, avx2)";
+  *error = "SEGMAP_ISA=" + want + ": unknown (scalar, avx2, avx2vnni)";
   return false;
 }
 
@@ -62,7 +65,8 @@ namespace {
 const detail::PathKernels& kernels_for(Isa isa) {
   static const detail::PathKernels generic = detail::generic_kernels();
   static const detail::PathKernels avx2 = detail::avx2_kernels();
-  return isa == Isa::kAvx2 ? avx2 : generic;
+  static const detail::PathKernels vnni = detail::avx2vnni_kernels();
+  return isa == Isa::kAvx2Vnni ? vnni : isa == Isa::kAvx2 ? avx2 : generic;
 }
 
 constexpr int kFlat = 16384 + 3;
@@ -75,14 +79,15 @@ struct Workspace::Buffers {
   std::vector<int32_t> index1, count1, index2, count2;
   std::vector<float> x, h;             // [batch][16387], [batch][512]
   std::vector<float> dh, dd1, dd2;     // decoder
+  std::vector<uint8_t> qin1, qin2, qx;  // int8 inputs
   detail::EncoderScratch enc() {
     return {map1.data(), list1.data(), val1.data(), map2.data(), list2.data(), delta1.data(), index1.data(),
             count1.data(), mapd2.data(), listd2.data(), c2.data(), map3.data(), list3.data(), delta2.data(),
-            index2.data(), count2.data(), mapd3.data(), listd3.data()};
+            index2.data(), count2.data(), mapd3.data(), listd3.data(), qin1.data(), qin2.data()};
   }
 };
 
-Workspace::Workspace(const Network&, int max_batch) : b_(std::make_unique<Buffers>()), max_batch_(std::max(1, max_batch)) {
+Workspace::Workspace(const Network& net, int max_batch) : b_(std::make_unique<Buffers>()), max_batch_(std::max(1, max_batch)) {
   auto& b = *b_;
   b.map1.assign(kGridVoxels, -1); b.list1.resize(kGridVoxels); b.val1.resize(kGridVoxels * 32);
   b.map2.assign(2048, -1); b.list2.resize(2048); b.delta1.resize(2048 * 32);
@@ -93,13 +98,21 @@ Workspace::Workspace(const Network&, int max_batch) : b_(std::make_unique<Buffer
   b.x.resize(static_cast<size_t>(max_batch_) * kFlat);
   b.h.resize(static_cast<size_t>(max_batch_) * 512);
   b.dh.resize(8192); b.dd1.resize(16 * 16 * 8 * 32); b.dd2.resize(kGridVoxels * 32);
+  // int8 input maps hold the background between calls (kernels restore what they touch).
+  b.qin1.resize(2048 * 32);
+  b.qin2.resize(256 * 64);
+  if (net.model().has_int8) {
+    for (int v = 0; v < 2048; ++v) std::memcpy(b.qin1.data() + v * 32, net.background().q_pool1.data(), 32);
+    std::memcpy(b.qin2.data(), net.background().q_pool2.data(), 256 * 64);
+    b.qx.resize(static_cast<size_t>(max_batch_) * 16384);
+  }
 }
 
 Workspace::~Workspace() = default;
 
 Network::Network(Model model) : model_(std::move(model)), background_(compute_background(model_)) {}
 
-void Network::describe(Isa isa, const SegmentGrid* grids, int n, float* out, Workspace* ws) const {
+void Network::describe(Isa isa, Precision precision, const SegmentGrid* grids, int n, float* out, Workspace* ws) const {
   const auto& k = kernels_for(isa);
   auto& b = *ws->b_;
   const Background& bg = background_;
@@ -107,15 +120,28 @@ void Network::describe(Isa isa, const SegmentGrid* grids, int n, float* out, Wor
                                  model_.conv3.w.data(), bg.conv1.data(), bg.conv2_pre.data(), bg.conv2.data(),
                                  bg.pool2.data(), bg.conv3_pre.data(), bg.conv3.data()};
   const detail::EncoderScratch s = b.enc();
+  const bool int8 = precision == Precision::kInt8 && model_.has_int8;
+  detail::Int8Weights q{};
+  if (int8)
+    q = {model_.q_conv2.packed.data(), model_.q_conv3.packed.data(), model_.q_dense1.packed.data(),
+         model_.q_conv2.multiplier.data(), model_.q_conv3.multiplier.data(), model_.q_dense1.multiplier.data(),
+         model_.conv2.b.data(), model_.conv3.b.data(), 1.f / model_.q_conv2.in_scale, 1.f / model_.q_conv3.in_scale,
+         1.f / model_.q_dense1.in_scale, bg.q_pool1.data(), bg.q_pool2.data(), bg.q_conv2.data(), bg.q_conv3.data(),
+         model_.dense1.w.data(), model_.dense1.b.data()};
   for (int done = 0; done < n; done += ws->max_batch()) {
     const int m = std::min(ws->max_batch(), n - done);
     for (int i = 0; i < m; ++i) {
       float* x = b.x.data() + static_cast<size_t>(i) * kFlat;
-      k.encode_conv(w, grids[done + i].occupancy.data(), s, x);
+      if (int8) k.encode_conv_int8(w, q, grids[done + i].occupancy.data(), s, x);
+      else k.encode_conv(w, grids[done + i].occupancy.data(), s, x);
       std::memcpy(x + 16384, grids[done + i].scale.data(), 3 * sizeof(float));
     }
-    const detail::DenseView d1{model_.dense1.w.data(), model_.dense1.b.data(), model_.dense1.in, model_.dense1.out};
-    k.dense_batch(d1, b.x.data(), m, kFlat, b.h.data(), 512, true);
+    if (int8) {
+      k.dense1_int8(q, b.x.data(), m, kFlat, b.qx.data(), b.h.data(), 512);
+    } else {
+      const detail::DenseView d1{model_.dense1.w.data(), model_.dense1.b.data(), model_.dense1.in, model_.dense1.out};
+      k.dense_batch(d1, b.x.data(), m, kFlat, b.h.data(), 512, true);
+    }
     const detail::DenseView d2{model_.dense2.w.data(), model_.dense2.b.data(), model_.dense2.in, model_.dense2.out};
     k.dense_batch(d2, b.h.data(), m, 512, out + static_cast<size_t>(done) * model_.descriptor_size,
                   model_.descriptor_size, true);

@@ -1,86 +1,20 @@
 // The AVX2 + FMA path (this file alone is compiled with -mavx2 -mfma): the
-// shared algorithm with register-blocked inner kernels.
-#include <immintrin.h>
-
-#include "path_impl.inl"
+// shared algorithm with register-blocked inner kernels; int8 dot products by
+// vpmaddubsw (u7 x s8 pairs, no saturation) + vpmaddwd.
+#include "avx2_ops.hpp"
 
 namespace segmap::kernels::detail {
 namespace {
 
-struct Avx2Ops {
-  static void add(float* a, const float* b, int n) {
-    for (int i = 0; i < n; i += 8) _mm256_storeu_ps(a + i, _mm256_add_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i)));
-  }
-  static void sub(float* a, const float* b, int n) {
-    for (int i = 0; i < n; i += 8) _mm256_storeu_ps(a + i, _mm256_sub_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i)));
-  }
-  static void relu(float* a, int n) {
-    const __m256 z = _mm256_setzero_ps();
-    int i = 0;
-    for (; i + 8 <= n; i += 8) _mm256_storeu_ps(a + i, _mm256_max_ps(_mm256_loadu_ps(a + i), z));
-    for (; i < n; ++i) a[i] = fmax0(a[i], 0.f);
-  }
-  static void max_into(float* a, const float* b, int n) {
-    for (int i = 0; i < n; i += 8) _mm256_storeu_ps(a + i, _mm256_max_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i)));
-  }
-  // acc[COUT] += x[CIN] . W[CIN][COUT], the accumulators held in registers.
-  template <int CIN, int COUT>
-  static void matvec(float* acc, const float* x, const float* w) {
-    constexpr int R = COUT / 8;
-    __m256 a[R];
-    for (int r = 0; r < R; ++r) a[r] = _mm256_loadu_ps(acc + 8 * r);
-    for (int ci = 0; ci < CIN; ++ci) {
-      if (x[ci] == 0.f) continue;  // post-ReLU differences are often exactly zero
-      const __m256 v = _mm256_broadcast_ss(x + ci);
-      const float* row = w + ci * COUT;
-      for (int r = 0; r < R; ++r) a[r] = _mm256_fmadd_ps(v, _mm256_loadu_ps(row + 8 * r), a[r]);
-    }
-    for (int r = 0; r < R; ++r) _mm256_storeu_ps(acc + 8 * r, a[r]);
-  }
-  // acc[COUT] += sum_j val[j] W[idx[j]]: only the non-zero inputs, no branches.
-  template <int COUT>
-  static void sparse_matvec(float* acc, const int32_t* idx, const float* val, int n, const float* w) {
-    constexpr int R = COUT / 8;
-    __m256 a[R];
-    for (int r = 0; r < R; ++r) a[r] = _mm256_loadu_ps(acc + 8 * r);
-    for (int j = 0; j < n; ++j) {
-      const __m256 v = _mm256_broadcast_ss(val + j);
-      const float* row = w + idx[j] * COUT;
-      for (int r = 0; r < R; ++r) a[r] = _mm256_fmadd_ps(v, _mm256_loadu_ps(row + 8 * r), a[r]);
-    }
-    for (int r = 0; r < R; ++r) _mm256_storeu_ps(acc + 8 * r, a[r]);
-  }
-  static void matvec_32x64(float* acc, const float* x, const float* w) { matvec<32, 64>(acc, x, w); }
-  static void matvec_64x64(float* acc, const float* x, const float* w) { matvec<64, 64>(acc, x, w); }
-  static void matvec_32x32(float* acc, const float* x, const float* w) { matvec<32, 32>(acc, x, w); }
-  static float dot32(const float* a, const float* b) {
-    __m256 s = _mm256_mul_ps(_mm256_loadu_ps(a), _mm256_loadu_ps(b));
-    for (int i = 8; i < 32; i += 8) s = _mm256_fmadd_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i), s);
-    const __m128 q = _mm_add_ps(_mm256_castps256_ps128(s), _mm256_extractf128_ps(s, 1));
-    const __m128 p = _mm_add_ps(q, _mm_movehl_ps(q, q));
-    return _mm_cvtss_f32(_mm_add_ss(p, _mm_shuffle_ps(p, p, 1)));
-  }
-  // h[out] += sum over rows r0..r1 of x[r] W[r]: 64 outputs at a time in registers.
-  static void rows_axpy(float* h, const float* x, const float* w, int out, int r0, int r1) {
-    int o = 0;
-    for (; o + 64 <= out; o += 64) {
-      __m256 a[8];
-      for (int k = 0; k < 8; ++k) a[k] = _mm256_loadu_ps(h + o + 8 * k);
-      for (int r = r0; r < r1; ++r) {
-        if (x[r] == 0.f) continue;
-        const __m256 v = _mm256_broadcast_ss(x + r);
-        const float* row = w + static_cast<long>(r) * out + o;
-        for (int k = 0; k < 8; ++k) a[k] = _mm256_fmadd_ps(v, _mm256_loadu_ps(row + 8 * k), a[k]);
-      }
-      for (int k = 0; k < 8; ++k) _mm256_storeu_ps(h + o + 8 * k, a[k]);
-    }
-    for (; o < out; ++o)
-      for (int r = r0; r < r1; ++r) h[o] += x[r] * w[static_cast<long>(r) * out + o];
+struct MaddubsDot {
+  static __m256i dpbusd(__m256i acc, __m256i u8, __m256i s8) {
+    const __m256i pairs = _mm256_maddubs_epi16(u8, s8);
+    return _mm256_add_epi32(acc, _mm256_madd_epi16(pairs, _mm256_set1_epi16(1)));
   }
 };
 
 }  // namespace
 
-PathKernels avx2_kernels() { return make_kernels<Avx2Ops>(); }
+PathKernels avx2_kernels() { return make_kernels<Avx2Ops<MaddubsDot>>(); }
 
 }  // namespace segmap::kernels::detail

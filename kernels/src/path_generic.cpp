@@ -34,6 +34,22 @@ struct GenericOps {
     for (int i = 0; i < 32; ++i) s += a[i] * b[i];
     return s;
   }
+  // acc[COUT] += sum over `groups` of 4 inputs x[4g..4g+3] . w[g][co][0..3] (w rows `stride` bytes apart).
+  template <int COUT>
+  static void dot_u8s8(int32_t* acc, const uint8_t* x, const int8_t* w, int groups, int stride) {
+    for (int g = 0; g < groups; ++g) {
+      const int8_t* wg = w + static_cast<long>(g) * stride;
+      for (int co = 0; co < COUT; ++co)
+        for (int j = 0; j < 4; ++j) acc[co] += x[4 * g + j] * wg[co * 4 + j];
+    }
+  }
+  static void quantize(const float* a, uint8_t* q, int n, float inv) {
+    for (int i = 0; i < n; ++i) q[i] = quantize_u7(a[i], inv);
+  }
+  // out = ReLU(acc * m + offset); out may alias offset.
+  static void requantize(const int32_t* acc, const float* m, const float* offset, float* out, int n) {
+    for (int i = 0; i < n; ++i) out[i] = requantize_relu(acc[i], m[i], offset[i]);
+  }
   static void rows_axpy(float* h, const float* x, const float* w, int out, int r0, int r1) {
     for (int r = r0; r < r1; ++r) {
       const float v = x[r];

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "paths.hpp"
+#include "quant.hpp"
 
 namespace segmap::kernels::detail {
 namespace {
@@ -26,9 +27,10 @@ inline int compact(float* v, int32_t* idx, int n) {
   return c;
 }
 
+// conv1 by scatter: every occupied voxel adds its tap of W1 to the 27 outputs
+// it reaches. Returns how many outputs were touched (list1, val1).
 template <typename Ops>
-void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScratch& s, float* x) {
-  // conv1 by scatter: every occupied voxel adds its tap of W1 to the 27 outputs it reaches.
+int conv1_scatter(const EncoderWeights& w, const uint8_t* occ, const EncoderScratch& s) {
   int n1 = 0;
   for (int ux = 0; ux < 32; ++ux)
     for (int uy = 0; uy < 32; ++uy)
@@ -50,6 +52,32 @@ void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScrat
             }
       }
   for (int i = 0; i < n1; ++i) Ops::relu(s.val1 + i * 32, 32);
+  return n1;
+}
+
+// Cells within one step of the listed cells, in an n-grid of size gx*gy*gz.
+inline int dilate(const int32_t* list, int n, int gx, int gy, int gz, int32_t* map, int32_t* out) {
+  int m = 0;
+  for (int i = 0; i < n; ++i) {
+    const int c = list[i];
+    const int cx = c / (gy * gz), cy = c / gz % gy, cz = c % gz;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int vx = cx - dx, vy = cy - dy, vz = cz - dz;
+          if (vx < 0 || vy < 0 || vz < 0 || vx >= gx || vy >= gy || vz >= gz) continue;
+          const int v = (vx * gy + vy) * gz + vz;
+          if (map[v] >= 0) continue;
+          map[v] = m;
+          out[m++] = v;
+        }
+  }
+  return m;
+}
+
+template <typename Ops>
+void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScratch& s, float* x) {
+  const int n1 = conv1_scatter<Ops>(w, occ, s);
 
   // pool1 where a child differs from the background; keep the difference.
   int n2 = 0;
@@ -72,21 +100,7 @@ void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScrat
   }
 
   // conv2: background pre-activation plus the differing cells' contributions.
-  int nd2 = 0;
-  for (int i = 0; i < n2; ++i) {
-    const int c = s.list2[i];
-    const int cx = c / (16 * 8), cy = c / 8 % 16, cz = c % 8;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const int vx = cx - dx, vy = cy - dy, vz = cz - dz;
-          if (vx < 0 || vy < 0 || vz < 0 || vx >= 16 || vy >= 16 || vz >= 8) continue;
-          const int v = at2(vx, vy, vz);
-          if (s.mapd2[v] >= 0) continue;
-          s.mapd2[v] = nd2;
-          s.listd2[nd2++] = v;
-        }
-  }
+  const int nd2 = dilate(s.list2, n2, 16, 16, 8, s.mapd2, s.listd2);
   // Tap by tap, so that one tap's 8 KB of weights stays in L1 while every
   // differing cell adds its contribution to the output it reaches.
   for (int i = 0; i < nd2; ++i) std::memcpy(s.c2 + i * 64, w.c2pre + s.listd2[i] * 64, 64 * sizeof(float));
@@ -126,21 +140,7 @@ void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScrat
 
   // conv3 straight into the flattened output, which starts as the background.
   std::memcpy(x, w.c3, 256 * 64 * sizeof(float));
-  int nd3 = 0;
-  for (int i = 0; i < n3; ++i) {
-    const int c = s.list3[i];
-    const int cx = c / (8 * 4), cy = c / 4 % 8, cz = c % 4;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const int vx = cx - dx, vy = cy - dy, vz = cz - dz;
-          if (vx < 0 || vy < 0 || vz < 0 || vx >= 8 || vy >= 8 || vz >= 4) continue;
-          const int v = at3(vx, vy, vz);
-          if (s.mapd3[v] >= 0) continue;
-          s.mapd3[v] = nd3;
-          s.listd3[nd3++] = v;
-        }
-  }
+  const int nd3 = dilate(s.list3, n3, 8, 8, 4, s.mapd3, s.listd3);
   for (int i = 0; i < nd3; ++i) std::memcpy(x + s.listd3[i] * 64, w.c3pre + s.listd3[i] * 64, 64 * sizeof(float));
   for (int dx = -1; dx <= 1; ++dx)
     for (int dy = -1; dy <= 1; ++dy)
@@ -228,8 +228,111 @@ void decode(const DecoderWeights& w, const float* desc, const DecoderScratch& s,
 }
 
 template <typename Ops>
+void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8_t* occ, const EncoderScratch& s,
+                      float* x) {
+  const int n1 = conv1_scatter<Ops>(w, occ, s);
+  // pool1 where a child was touched, quantised into conv2's input map.
+  int n2 = 0;
+  float pooled[64];
+  for (int i = 0; i < n1; ++i) {
+    const int v = s.list1[i];
+    const int cx = (v / (32 * 16)) / 2, cy = (v / 16 % 32) / 2, cz = (v % 16) / 2;
+    const int c = at2(cx, cy, cz);
+    if (s.map2[c] >= 0) continue;
+    s.map2[c] = n2;
+    s.list2[n2++] = c;
+    for (int k = 0; k < 32; ++k) pooled[k] = -INFINITY;
+    for (int ch = 0; ch < 8; ++ch) {
+      const int cs = s.map1[at1(2 * cx + (ch >> 2), 2 * cy + ((ch >> 1) & 1), 2 * cz + (ch & 1))];
+      Ops::max_into(pooled, cs >= 0 ? s.val1 + cs * 32 : w.bg1, 32);
+    }
+    Ops::quantize(pooled, s.qin1 + c * 32, 32, q.inv2);
+  }
+  // conv2 by gathering all 27 taps' int8 inputs at every cell that can differ.
+  const int nd2 = dilate(s.list2, n2, 16, 16, 8, s.mapd2, s.listd2);
+  alignas(32) int32_t acc[512];
+  for (int i = 0; i < nd2; ++i) {
+    const int v = s.listd2[i];
+    const int vx = v / (16 * 8), vy = v / 8 % 16, vz = v % 8;
+    for (int k = 0; k < 64; ++k) acc[k] = 0;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int ux = vx + dx, uy = vy + dy, uz = vz + dz;
+          if (ux < 0 || uy < 0 || uz < 0 || ux >= 16 || uy >= 16 || uz >= 8) continue;
+          Ops::template dot_u8s8<64>(acc, s.qin1 + at2(ux, uy, uz) * 32, q.w2 + tap(dx, dy, dz) * 32 * 64, 8, 64 * 4);
+        }
+    Ops::requantize(acc, q.m2, q.b2, s.c2 + i * 64, 64);
+  }
+  // pool2 where a child was recomputed, quantised into conv3's input map.
+  int n3 = 0;
+  for (int i = 0; i < nd2; ++i) {
+    const int v = s.listd2[i];
+    const int cx = (v / (16 * 8)) / 2, cy = (v / 8 % 16) / 2, cz = (v % 8) / 2;
+    const int c = at3(cx, cy, cz);
+    if (s.map3[c] >= 0) continue;
+    s.map3[c] = n3;
+    s.list3[n3++] = c;
+    for (int k = 0; k < 64; ++k) pooled[k] = -INFINITY;
+    for (int ch = 0; ch < 8; ++ch) {
+      const int child = at2(2 * cx + (ch >> 2), 2 * cy + ((ch >> 1) & 1), 2 * cz + (ch & 1));
+      const int cs = s.mapd2[child];
+      Ops::max_into(pooled, cs >= 0 ? s.c2 + cs * 64 : q.c2bg + child * 64, 64);
+    }
+    Ops::quantize(pooled, s.qin2 + c * 64, 64, q.inv3);
+  }
+  std::memcpy(x, q.c3bg, 256 * 64 * sizeof(float));
+  const int nd3 = dilate(s.list3, n3, 8, 8, 4, s.mapd3, s.listd3);
+  for (int i = 0; i < nd3; ++i) {
+    const int v = s.listd3[i];
+    const int vx = v / (8 * 4), vy = v / 4 % 8, vz = v % 4;
+    for (int k = 0; k < 64; ++k) acc[k] = 0;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int ux = vx + dx, uy = vy + dy, uz = vz + dz;
+          if (ux < 0 || uy < 0 || uz < 0 || ux >= 8 || uy >= 8 || uz >= 4) continue;
+          Ops::template dot_u8s8<64>(acc, s.qin2 + at3(ux, uy, uz) * 64, q.w3 + tap(dx, dy, dz) * 64 * 64, 16, 64 * 4);
+        }
+    Ops::requantize(acc, q.m3, q.b3, x + v * 64, 64);
+  }
+  // Restore the input maps to the background and the index maps to -1.
+  for (int i = 0; i < n2; ++i) std::memcpy(s.qin1 + s.list2[i] * 32, q.p1bg, 32);
+  for (int i = 0; i < n3; ++i) std::memcpy(s.qin2 + s.list3[i] * 64, q.p2bg + s.list3[i] * 64, 64);
+  for (int i = 0; i < n1; ++i) s.map1[s.list1[i]] = -1;
+  for (int i = 0; i < n2; ++i) s.map2[s.list2[i]] = -1;
+  for (int i = 0; i < nd2; ++i) s.mapd2[s.listd2[i]] = -1;
+  for (int i = 0; i < n3; ++i) s.map3[s.list3[i]] = -1;
+  for (int i = 0; i < nd3; ++i) s.mapd3[s.listd3[i]] = -1;
+}
+
+template <typename Ops>
+void dense1_int8(const Int8Weights& q, const float* x, int n, int sx, uint8_t* qx, float* h, int sh) {
+  alignas(32) int32_t acc[64];
+  for (int b = 0; b < n; ++b) {
+    const float* xb = x + static_cast<long>(b) * sx;
+    Ops::quantize(xb, qx + static_cast<long>(b) * 16384, 16384, q.inv1);
+    // The three scale inputs stay fp32: bias + s . W[16384..16386], as the reference sums it.
+    float* hb = h + static_cast<long>(b) * sh;
+    for (int o = 0; o < 512; ++o) {
+      float e = q.dense1_b[o];
+      for (int j = 0; j < 3; ++j) e += xb[16384 + j] * q.dense1_w[static_cast<long>(16384 + j) * 512 + o];
+      hb[o] = e;
+    }
+  }
+  // Output tiles outermost: a tile's 2 MB of int8 weights serve the whole batch from cache.
+  for (int t = 0; t < 512; t += 64)
+    for (int b = 0; b < n; ++b) {
+      for (int k = 0; k < 64; ++k) acc[k] = 0;
+      Ops::template dot_u8s8<64>(acc, qx + static_cast<long>(b) * 16384, q.w1 + t * 4, 4096, 512 * 4);
+      float* hb = h + static_cast<long>(b) * sh + t;
+      Ops::requantize(acc, q.m1 + t, hb, hb, 64);
+    }
+}
+
+template <typename Ops>
 PathKernels make_kernels() {
-  return {&encode_conv<Ops>, &dense_batch<Ops>, &decode<Ops>};
+  return {&encode_conv<Ops>, &dense_batch<Ops>, &decode<Ops>, &encode_conv_int8<Ops>, &dense1_int8<Ops>};
 }
 
 }  // namespace

@@ -25,6 +25,17 @@ struct EncoderScratch {
   float* delta2;           // [list3][64], packed as delta1
   int32_t *index2, *count2;
   int32_t *mapd3, *listd3; // 8x8x4 cells conv3 must recompute
+  uint8_t *qin1, *qin2;    // int8 inputs of conv2 [2048][32] and conv3 [256][64], left holding the background
+};
+
+struct Int8Weights {
+  const int8_t *w2, *w3, *w1;      // packed [taps][cin/4][cout][4]; w1 = dense1's 16384 conv rows
+  const float *m2, *m3, *m1;       // requantisation multipliers
+  const float *b2, *b3;            // conv biases (fp32)
+  float inv2, inv3, inv1;          // 1 / input scale of conv2, conv3, dense1
+  const uint8_t *p1bg, *p2bg;      // quantised background inputs of conv2 [32] and conv3 [256][64]
+  const float *c2bg, *c3bg;        // the int8 network's background outputs
+  const float *dense1_w, *dense1_b;  // fp32 dense1 (its 3 scale rows)
 };
 
 struct DenseView {
@@ -48,9 +59,15 @@ struct PathKernels {
   // h[b] = act(bias + x[b] W) for n rows of x (stride sx) into h (stride sh), skipping zero inputs.
   void (*dense_batch)(const DenseView& l, const float* x, int n, int sx, float* h, int sh, bool relu);
   void (*decode)(const DecoderWeights& w, const float* descriptor, const DecoderScratch& s, float* out);
+  // int8: conv1 (fp32) .. conv3 into x, like encode_conv.
+  void (*encode_conv_int8)(const EncoderWeights& w, const Int8Weights& q, const uint8_t* occupancy,
+                           const EncoderScratch& s, float* x);
+  // h[b] = ReLU(dense1(x[b])) with int8 conv rows and fp32 scale rows; qx: [n][16384] scratch.
+  void (*dense1_int8)(const Int8Weights& q, const float* x, int n, int sx, uint8_t* qx, float* h, int sh);
 };
 
 PathKernels generic_kernels();
 PathKernels avx2_kernels();
+PathKernels avx2vnni_kernels();
 
 }  // namespace segmap::kernels::detail

@@ -23,10 +23,11 @@
 
 namespace segmap::kernels {
 
-enum class Isa { kScalar, kAvx2 };
+enum class Isa { kScalar, kAvx2, kAvx2Vnni };
+enum class Precision { kFp32, kInt8 };  // int8 needs a model with int8 layers (quantize_model)
 const char* isa_name(Isa isa);
 bool isa_supported(Isa isa, const CpuFeatures& cpu);
-// SEGMAP_ISA=scalar|avx2 forces a path (false with a reason when unknown, or
+// SEGMAP_ISA=scalar|avx2|avx2vnni forces a path (false with a reason when unknown, or
 // when this CPU lacks it); otherwise the best path this CPU runs.
 bool select_isa(Isa* isa, std::string* error);
 std::vector<Isa> supported_isas();
@@ -39,6 +40,11 @@ struct Background {
   std::vector<float> pool2;      // [8*8*4][64]
   std::vector<float> conv3_pre;  // [8*8*4][64]
   std::vector<float> conv3;
+  // The int8 network's empty-grid response (present when the model has int8 layers).
+  std::vector<uint8_t> q_pool1;  // [32] quantised conv2 input
+  std::vector<float> q_conv2;    // [16*16*8][64]
+  std::vector<uint8_t> q_pool2;  // [8*8*4][64] quantised conv3 input
+  std::vector<float> q_conv3;    // [8*8*4][64]
 };
 
 class Network;
@@ -65,8 +71,10 @@ class Network {
   const Background& background() const { return background_; }
   int descriptor_size() const { return model_.descriptor_size; }
 
-  // out: n x descriptor_size. n <= ws->max_batch().
-  void describe(Isa isa, const SegmentGrid* grids, int n, float* out, Workspace* ws) const;
+  bool has_int8() const { return model_.has_int8; }
+  // out: n x descriptor_size (any n; processed in batches of ws->max_batch()).
+  // kInt8 on a model without int8 layers runs fp32: check has_int8() first.
+  void describe(Isa isa, Precision precision, const SegmentGrid* grids, int n, float* out, Workspace* ws) const;
   // out: n x kGridVoxels probabilities (x-major, z fastest).
   void decode(Isa isa, const float* descriptors, int n, float* out, Workspace* ws) const;
   // logits: n x kSemanticClasses.
@@ -81,6 +89,12 @@ class Network {
 void reference_describe(const Model& m, const SegmentGrid& grid, float* out);
 void reference_decode(const Model& m, const float* descriptor, float* out);
 void reference_classify(const Model& m, const float* descriptor, float* logits);
+// The int8 network as dense loops (integer accumulation, the paths' requantisation).
+void reference_describe_int8(const Model& m, const SegmentGrid& grid, float* out);
+
+// Adds int8 layers: weights per output channel, activation scales from the
+// largest activation each layer sees on the calibration grids.
+void quantize_model(Model* m, const std::vector<SegmentGrid>& calibration);
 // Background maps from the reference layers (used by Network and by tests).
 Background compute_background(const Model& m);
 

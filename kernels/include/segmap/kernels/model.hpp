@@ -14,7 +14,8 @@
 //
 // File format, version 1, little-endian (docs/model-format.md):
 //   "SEGMAPNN" | u32 version | u32 tensor count | tensor table | payload | u32 CRC-32 of all before it
-//   table entry: u16 name length, name, u8 dtype (1 = f32), u8 rank, u32 dims[rank], u64 offset, u64 bytes
+//   table entry: u16 name length, name, u8 dtype (1 = f32, 2 = int8), u8 rank, u32 dims[rank], u64 offset, u64 bytes
+//   int8 models add q.{conv2,conv3,dense1}.{w (int8), w_scale, in_scale}
 #include <array>
 #include <cstdint>
 #include <map>
@@ -35,6 +36,20 @@ struct ConvLayer {
   std::vector<float> b;  // [cout], empty for none
 };
 
+// An int8 layer: weights symmetric per output channel, input activations
+// unsigned 7-bit (0..127, so AVX2's vpmaddubsw pair sums cannot saturate)
+// with one scale from a calibration set: a ~= q * in_scale.
+struct Int8Layer {
+  int taps = 0, cin = 0, cout = 0;
+  std::vector<int8_t> w;        // [taps][cin][cout]
+  std::vector<float> w_scale;   // [cout]
+  float in_scale = 1.f;
+  // Derived when the model is prepared: w packed [taps][cin/4][cout][4] for
+  // the dot-product instructions, and in_scale * w_scale per output.
+  std::vector<int8_t> packed;
+  std::vector<float> multiplier;
+};
+
 struct Model {
   int descriptor_size = 64;
   ConvLayer conv1, conv2, conv3;
@@ -42,7 +57,13 @@ struct Model {
   DenseLayer sem1, sem2;               // semantics head
   DenseLayer dec_dense;                // decoder
   ConvLayer deconv1, deconv2, deconv3;
+  // Optional int8 encoder (conv2, conv3, dense1's 16384 conv inputs; the rest stays fp32).
+  bool has_int8 = false;
+  Int8Layer q_conv2, q_conv3, q_dense1;
 };
+
+// Fills packed and multiplier of every int8 layer (after loading or quantising).
+void prepare_int8(Model* m);
 
 inline constexpr int kSemanticClasses = 3;  // 0 other, 1 car, 2 building
 
