@@ -10,3 +10,12 @@ add_executable(perf_kernels kernels.cpp peak_avx2.cpp)
 set_source_files_properties(peak_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
 target_link_libraries(perf_kernels PRIVATE segmap_core benchmark::benchmark)
 target_compile_definitions(perf_kernels PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}")
+
+# oneDNN is a benchmark anchor only (scripts/install-deps --bench installs it).
+find_package(dnnl CONFIG QUIET)
+if(dnnl_FOUND)
+  add_executable(perf_kernels_onednn kernels_onednn.cpp)
+  target_link_libraries(perf_kernels_onednn PRIVATE DNNL::dnnl benchmark::benchmark)
+else()
+  message(STATUS "oneDNN not found: perf_kernels_onednn (the benchmark anchor) is not built")
+endif()

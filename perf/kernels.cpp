@@ -131,13 +131,15 @@ void BM_Decoder(benchmark::State& state) {
 
 BENCHMARK(BM_EncoderReference)->Unit(benchmark::kMillisecond)->MinTime(0.5);
 BENCHMARK(BM_Encoder)
-    ->ArgsProduct({{static_cast<int>(Isa::kScalar), static_cast<int>(Isa::kAvx2), static_cast<int>(Isa::kAvx2Vnni)},
+    ->ArgsProduct({{static_cast<int>(Isa::kScalar), static_cast<int>(Isa::kAvx2), static_cast<int>(Isa::kAvx2Vnni),
+                    static_cast<int>(Isa::kAvx512)},
                    {1, 32},
                    {static_cast<int>(Precision::kFp32), static_cast<int>(Precision::kInt8)}})
     ->ArgNames({"isa", "batch", "int8"})
     ->Unit(benchmark::kMillisecond)
     ->MinTime(0.5);
-BENCHMARK(BM_Decoder)->Arg(static_cast<int>(Isa::kScalar))->Arg(static_cast<int>(Isa::kAvx2))->ArgName("isa")
+BENCHMARK(BM_Decoder)->Arg(static_cast<int>(Isa::kScalar))->Arg(static_cast<int>(Isa::kAvx2))
+    ->Arg(static_cast<int>(Isa::kAvx512))->ArgName("isa")
     ->Unit(benchmark::kMillisecond)->MinTime(0.5);
 
 int main(int argc, char** argv) {

@@ -40,6 +40,14 @@ for r in 0 1; do
 done
 check 0 "segment reads the simulator's output" "$segmap" segment "$tmp/sim/robot_0" --quiet
 
+check 2 "model without verb" "$segmap" model
+check 0 "random model" "$segmap" model random --out "$tmp/m.bin" --descriptor 32 --calibrate "$tmp/sim/robot_0"
+check 0 "model info" "$segmap" model info "$tmp/m.bin"
+echo "$LAST_OUT" | grep -q "descriptor 32.*int8 encoder layers: yes" || { echo "FAIL: model info: $LAST_OUT"; fail=1; }
+head -c 1000 "$tmp/m.bin" > "$tmp/cut.bin"
+check 1 "truncated model" "$segmap" model info "$tmp/cut.bin"
+echo "$LAST_OUT" | grep -q "cut.bin: checksum mismatch" || { echo "FAIL: truncated model text: $LAST_OUT"; fail=1; }
+
 pcd="$shared/data/mulls_demo_16scans/demo_data/pcd"
 if [[ -d $pcd ]]; then
   check 0 "segment real scans" "$segmap" segment "$pcd" --frames 0:4 --config "$src/config/kitti.toml" \

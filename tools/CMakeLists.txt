@@ -13,5 +13,6 @@ add_executable(segmap
   segmap/cli.cpp
   segmap/cmd_segment.cpp
   segmap/cmd_sim.cpp
+  segmap/cmd_model.cpp
 )
 target_link_libraries(segmap PRIVATE segmap_core segmap_sim)

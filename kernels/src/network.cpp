@@ -14,6 +14,7 @@ const char* isa_name(Isa isa) {
     case Isa::kScalar: return "scalar";
     case Isa::kAvx2: return "avx2";
     case Isa::kAvx2Vnni: return "avx2vnni";
+    case Isa::kAvx512: return "avx512";
   }
   return "?";
 }
@@ -23,6 +24,7 @@ bool isa_supported(Isa isa, const CpuFeatures& cpu) {
     case Isa::kScalar: return true;
     case Isa::kAvx2: return cpu.avx2 && cpu.fma;
     case Isa::kAvx2Vnni: return cpu.avx2 && cpu.fma && cpu.avx_vnni;
+    case Isa::kAvx512: return cpu.avx2 && cpu.fma && cpu.avx512f && cpu.avx512bw && cpu.avx512vl && cpu.avx512_vnni;
   }
   return false;
 }
@@ -30,7 +32,7 @@ bool isa_supported(Isa isa, const CpuFeatures& cpu) {
 std::vector<Isa> supported_isas() {
   const CpuFeatures cpu = detect_cpu_features();
   std::vector<Isa> out;
-  for (Isa i : {Isa::kScalar, Isa::kAvx2, Isa::kAvx2Vnni})
+  for (Isa i : {Isa::kScalar, Isa::kAvx2, Isa::kAvx2Vnni, Isa::kAvx512})
     if (isa_supported(i, cpu)) out.push_back(i);
   return out;
 }
@@ -39,11 +41,13 @@ bool select_isa(Isa* isa, std::string* error) {
   const CpuFeatures cpu = detect_cpu_features();
   const char* env = std::getenv("SEGMAP_ISA");
   if (env == nullptr || *env == '\0') {
-    *isa = isa_supported(Isa::kAvx2Vnni, cpu) ? Isa::kAvx2Vnni : isa_supported(Isa::kAvx2, cpu) ? Isa::kAvx2 : Isa::kScalar;
+    *isa = Isa::kScalar;
+    for (Isa i : {Isa::kAvx2, Isa::kAvx2Vnni, Isa::kAvx512})
+      if (isa_supported(i, cpu)) *isa = i;
     return true;
   }
   const std::string want = env;
-  for (Isa i : {Isa::kScalar, Isa::kAvx2, Isa::kAvx2Vnni}) {
+  for (Isa i : {Isa::kScalar, Isa::kAvx2, Isa::kAvx2Vnni, Isa::kAvx512}) {
     if (want != isa_name(i)) continue;
     if (!isa_supported(i, cpu)) {
       *error = "SEGMAP_ISA=" + want + ": this CPU (" + cpu.brand + ") lacks it";
@@ -52,11 +56,7 @@ bool select_isa(Isa* isa, std::string* error) {
     *isa = i;
     return true;
   }
-  if (want == "avx512") {
-    *error = "SEGMAP_ISA=avx512: that path is not built (paths: scalar, avx2, avx2vnni)";
-    return false;
-  }
-  *error = "SEGMAP_ISA=" + want + ": unknown (scalar, avx2, avx2vnni)";
+  *error = "SEGMAP_ISA=" + want + ": unknown (scalar, avx2, avx2vnni, avx512)";
   return false;
 }
 
@@ -66,7 +66,13 @@ const detail::PathKernels& kernels_for(Isa isa) {
   static const detail::PathKernels generic = detail::generic_kernels();
   static const detail::PathKernels avx2 = detail::avx2_kernels();
   static const detail::PathKernels vnni = detail::avx2vnni_kernels();
-  return isa == Isa::kAvx2Vnni ? vnni : isa == Isa::kAvx2 ? avx2 : generic;
+  static const detail::PathKernels avx512 = detail::avx512_kernels();
+  switch (isa) {
+    case Isa::kAvx2: return avx2;
+    case Isa::kAvx2Vnni: return vnni;
+    case Isa::kAvx512: return avx512;
+    default: return generic;
+  }
 }
 
 constexpr int kFlat = 16384 + 3;

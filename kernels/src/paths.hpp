@@ -69,5 +69,6 @@ struct PathKernels {
 PathKernels generic_kernels();
 PathKernels avx2_kernels();
 PathKernels avx2vnni_kernels();
+PathKernels avx512_kernels();
 
 }  // namespace segmap::kernels::detail

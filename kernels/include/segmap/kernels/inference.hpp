@@ -23,11 +23,11 @@
 
 namespace segmap::kernels {
 
-enum class Isa { kScalar, kAvx2, kAvx2Vnni };
+enum class Isa { kScalar, kAvx2, kAvx2Vnni, kAvx512 };
 enum class Precision { kFp32, kInt8 };  // int8 needs a model with int8 layers (quantize_model)
 const char* isa_name(Isa isa);
 bool isa_supported(Isa isa, const CpuFeatures& cpu);
-// SEGMAP_ISA=scalar|avx2|avx2vnni forces a path (false with a reason when unknown, or
+// SEGMAP_ISA=scalar|avx2|avx2vnni|avx512 forces a path (false with a reason when unknown, or
 // when this CPU lacks it); otherwise the best path this CPU runs.
 bool select_isa(Isa* isa, std::string* error);
 std::vector<Isa> supported_isas();

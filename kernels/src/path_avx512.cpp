@@ -1,0 +1,67 @@
+// The AVX-512 path (compiled with -mavx512f -mavx512bw -mavx512vl -mavx512vnni
+// plus AVX2/FMA): the AVX2 kernels, with 512-bit registers where a whole
+// 64-channel row fits in four of them: fp32 matrix-vector products and int8
+// dot products (512-bit vpdpbusd).
+#include "avx2_ops.hpp"
+
+namespace segmap::kernels::detail {
+namespace {
+
+struct VnniDot256 {
+  static __m256i dpbusd(__m256i acc, __m256i u8, __m256i s8) { return _mm256_dpbusd_epi32(acc, u8, s8); }
+};
+
+struct Avx512Ops : Avx2Ops<VnniDot256> {
+  template <int COUT>
+  static void sparse_matvec(float* acc, const int32_t* idx, const float* val, int n, const float* w) {
+    if constexpr (COUT % 16 != 0) {
+      Avx2Ops<VnniDot256>::sparse_matvec<COUT>(acc, idx, val, n, w);
+    } else {
+      constexpr int R = COUT / 16;
+      __m512 a[R];
+      for (int r = 0; r < R; ++r) a[r] = _mm512_loadu_ps(acc + 16 * r);
+      for (int j = 0; j < n; ++j) {
+        const __m512 v = _mm512_set1_ps(val[j]);
+        const float* row = w + idx[j] * COUT;
+        for (int r = 0; r < R; ++r) a[r] = _mm512_fmadd_ps(v, _mm512_loadu_ps(row + 16 * r), a[r]);
+      }
+      for (int r = 0; r < R; ++r) _mm512_storeu_ps(acc + 16 * r, a[r]);
+    }
+  }
+  template <int COUT>
+  static void dot_u8s8(int32_t* acc, const uint8_t* x, const int8_t* w, int groups, int stride) {
+    constexpr int R = COUT / 16;
+    __m512i a[R];
+    for (int r = 0; r < R; ++r) a[r] = _mm512_loadu_si512(acc + 16 * r);
+    for (int g = 0; g < groups; ++g) {
+      int32_t four;
+      std::memcpy(&four, x + 4 * g, 4);
+      const __m512i xb = _mm512_set1_epi32(four);
+      const int8_t* wg = w + static_cast<long>(g) * stride;
+      for (int r = 0; r < R; ++r) a[r] = _mm512_dpbusd_epi32(a[r], xb, _mm512_loadu_si512(wg + 64 * r));
+    }
+    for (int r = 0; r < R; ++r) _mm512_storeu_si512(acc + 16 * r, a[r]);
+  }
+  static void rows_axpy(float* h, const float* x, const float* w, int out, int r0, int r1) {
+    int o = 0;
+    for (; o + 64 <= out; o += 64) {
+      __m512 a[4];
+      for (int k = 0; k < 4; ++k) a[k] = _mm512_loadu_ps(h + o + 16 * k);
+      for (int r = r0; r < r1; ++r) {
+        if (x[r] == 0.f) continue;
+        const __m512 v = _mm512_set1_ps(x[r]);
+        const float* row = w + static_cast<long>(r) * out + o;
+        for (int k = 0; k < 4; ++k) a[k] = _mm512_fmadd_ps(v, _mm512_loadu_ps(row + 16 * k), a[k]);
+      }
+      for (int k = 0; k < 4; ++k) _mm512_storeu_ps(h + o + 16 * k, a[k]);
+    }
+    for (; o < out; ++o)
+      for (int r = r0; r < r1; ++r) h[o] += x[r] * w[static_cast<long>(r) * out + o];
+  }
+};
+
+}  // namespace
+
+PathKernels avx512_kernels() { return make_kernels<Avx512Ops>(); }
+
+}  // namespace segmap::kernels::detail
