@@ -15,6 +15,7 @@ add_library(segmap_core STATIC
   description/eigen_features.cpp
   description/preprocess.cpp
   description/segment_history.cpp
+  recognition/recognition.cpp
   pipeline/front_end.cpp
   config/config.cpp
 )
