@@ -15,9 +15,17 @@ add_library(segmap_core STATIC
   description/eigen_features.cpp
   description/preprocess.cpp
   description/segment_history.cpp
+  matching/target_map.cpp
   recognition/recognition.cpp
+  recognition/refine.cpp
+  backend/pose_graph.cpp
   pipeline/front_end.cpp
+  pipeline/localizer.cpp
+  pipeline/batch.cpp
+  pipeline/replay.cpp
   config/config.cpp
 )
 target_include_directories(segmap_core PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(segmap_core PUBLIC segmap_kernels Eigen3::Eigen PRIVATE tomlplusplus::tomlplusplus)
+find_package(Ceres REQUIRED)
+target_link_libraries(segmap_core PUBLIC segmap_kernels Eigen3::Eigen
+                      PRIVATE tomlplusplus::tomlplusplus Ceres::ceres lz4)

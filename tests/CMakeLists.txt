@@ -20,6 +20,8 @@ segmap_test(test_frontend_real)
 segmap_test(test_sim)
 segmap_test(test_kernels)
 segmap_test(test_recognition)
+segmap_test(test_replay)
+target_link_libraries(test_replay PRIVATE segmap_sim)
 target_link_libraries(test_sim PRIVATE segmap_sim)
 
 add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $<TARGET_FILE:segmap>

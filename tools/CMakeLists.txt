@@ -14,5 +14,6 @@ add_executable(segmap
   segmap/cmd_segment.cpp
   segmap/cmd_sim.cpp
   segmap/cmd_model.cpp
+  segmap/cmd_replay.cpp
 )
 target_link_libraries(segmap PRIVATE segmap_core segmap_sim)

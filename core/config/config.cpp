@@ -157,6 +157,41 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     if (!p.IsValid(&e)) s.invalid(e);
   };
 
+  auto& loc = cfg.localization;
+  sections["matching"] = [&](Section& s) {
+    auto& p = loc.matching;
+    s.integer("knn", &p.knn, 1, 1000);
+    s.integer("min_map_segments", &p.min_map_segments, 0, 100000000);
+    s.number("min_time_between_segments_s", &p.min_time_between_segments_s, 0, 1e6);
+    s.number("duplicate_distance_m", &p.duplicate_distance_m, 0, 100);
+    s.boolean("exclude_vehicles", &p.exclude_vehicles);
+    std::string e;
+    if (!p.IsValid(&e)) s.invalid(e);
+  };
+  sections["recognition"] = [&](Section& s) {
+    auto& p = loc.recognition;
+    const int kind = s.choice("recognizer", {"greedy", "partitioned", "incremental"});
+    if (kind >= 0) p.kind = static_cast<RecognizerParams::Kind>(kind);
+    s.number("resolution_m", &p.resolution_m, 0.001, 100);
+    s.integer("min_cluster_size", &p.min_cluster_size, 3, 100000);
+    s.number("max_consistency_distance_for_caching_m", &p.max_consistency_distance_for_caching_m, 0.001, 1000);
+    s.number("min_time_between_localizations_s", &loc.min_time_between_localizations_s, 0, 1e6);
+    std::string e;
+    if (!p.IsValid(&e)) s.invalid(e);
+  };
+  sections["backend"] = [&](Section& s) {
+    auto& p = loc.backend;
+    s.number("odometry_sigma_translation_m", &p.odometry_sigma_translation_m, 1e-6, 1e3);
+    s.number("odometry_sigma_rotation_rad", &p.odometry_sigma_rotation_rad, 1e-6, 10);
+    s.number("closure_sigma_translation_m", &p.closure_sigma_translation_m, 1e-6, 1e3);
+    s.number("closure_sigma_rotation_rad", &p.closure_sigma_rotation_rad, 1e-6, 10);
+    s.number("cauchy_scale", &p.cauchy_scale, 1e-6, 1e6);
+    s.integer("max_iterations", &p.max_iterations, 1, 100000);
+    s.number("max_solver_time_s", &p.max_solver_time_s, 1e-3, 3600);
+    std::string e;
+    if (!p.IsValid(&e)) s.invalid(e);
+  };
+
   for (auto&& [k, v] : root) {
     const std::string key(k.str());
     if (!sections.count(key)) {
@@ -171,6 +206,8 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     bind(s);
     s.finish();
   }
+  // The recognizer's partitions follow the local map's size.
+  cfg.localization.recognition.local_map_radius_m = cfg.front_end.local_map.radius_m;
   if (!errors.empty()) {
     std::string all = errors.front();
     for (size_t i = 1; i < errors.size(); ++i) all += "\n" + errors[i];

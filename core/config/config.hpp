@@ -7,11 +7,13 @@
 
 #include "core/common/result.hpp"
 #include "core/pipeline/front_end.hpp"
+#include "core/pipeline/localizer.hpp"
 
 namespace segmap {
 
 struct Config {
   FrontEndParams front_end;
+  LocalizerParams localization;
 };
 
 Result<Config> load_config(const std::string& path);

@@ -18,6 +18,13 @@ bool RecognizerParams::IsValid(std::string* error) const {
   return true;
 }
 
+namespace {
+// Consistent, and not claiming that one segment corresponds to two.
+bool compatible(const Match& a, const Match& b, float resolution) {
+  return a.source != b.source && a.target != b.target && consistency_distance(a, b) <= resolution;
+}
+}  // namespace
+
 float consistency_distance(const Match& a, const Match& b) {
   return std::abs((a.source_centroid - b.source_centroid).norm() - (a.target_centroid - b.target_centroid).norm());
 }
@@ -160,10 +167,25 @@ MatchPartition partition_matches(const std::vector<Match>& matches, double cell_
 
 namespace {
 
-Recognition clique_recognition(const std::vector<Match>& matches, const ConsistencyGraph& g, int min_size) {
+// The clique's rigid fit; members it leaves farther than the resolution from
+// their target are dropped (pairwise consistency does not imply one rigid
+// motion), and the fit is redone on the rest.
+Recognition clique_recognition(const std::vector<Match>& matches, const ConsistencyGraph& g, int min_size,
+                               double resolution) {
   Recognition r;
   for (uint32_t i : find_maximum_clique(g, static_cast<size_t>(min_size))) r.matches.push_back(matches[i]);
-  if (!r.matches.empty()) r.transform = estimate_transform(r.matches);
+  if (r.matches.empty()) return r;
+  for (int round = 0; round < 2; ++round) {
+    r.transform = estimate_transform(r.matches);
+    std::vector<Match> inliers;
+    for (const auto& m : r.matches)
+      if ((r.transform * m.source_centroid.cast<double>() - m.target_centroid.cast<double>()).norm() <= resolution)
+        inliers.push_back(m);
+    if (inliers.size() == r.matches.size()) break;
+    r.matches = std::move(inliers);
+    if (static_cast<int>(r.matches.size()) < min_size) return {};
+  }
+  r.transform = estimate_transform(r.matches);
   return r;
 }
 
@@ -179,7 +201,7 @@ std::vector<Recognition> recognize_greedy(const std::vector<Match>& matches, con
     for (size_t j = 0; j < matches.size(); ++j) {
       if (j == i || taken[j]) continue;
       bool ok = true;
-      for (size_t k : set) ok &= consistency_distance(matches[j], matches[k]) <= res;
+      for (size_t k : set) ok &= compatible(matches[j], matches[k], res);
       if (ok) set.push_back(j);
     }
     if (static_cast<int>(set.size()) < p.min_cluster_size) continue;
@@ -207,7 +229,7 @@ std::vector<Recognition> recognize_partitioned(const std::vector<Match>& matches
   auto test_cells = [&](const std::vector<size_t>& a, const std::vector<size_t>& b, bool same) {
     for (size_t x = 0; x < a.size(); ++x)
       for (size_t y = same ? x + 1 : 0; y < b.size(); ++y)
-        if (consistency_distance(matches[a[x]], matches[b[y]]) <= res)
+        if (compatible(matches[a[x]], matches[b[y]], res))
           g.add_edge(static_cast<uint32_t>(a[x]), static_cast<uint32_t>(b[y]));
   };
   for (int row = 0; row < part.height; ++row)
@@ -222,7 +244,7 @@ std::vector<Recognition> recognize_partitioned(const std::vector<Match>& matches
         test_cells(cell, part.at(r, c), false);
       }
     }
-  Recognition rec = clique_recognition(matches, g, p.min_cluster_size);
+  Recognition rec = clique_recognition(matches, g, p.min_cluster_size, p.resolution_m);
   if (rec.matches.empty()) return {};
   return {rec};
 }
@@ -279,7 +301,7 @@ std::vector<Recognition> IncrementalRecognizer::recognize(const std::vector<Matc
       const float d = distance(matches[i], matches[static_cast<size_t>(j)]);
       if (d > d_max) continue;
       keep.push_back(other);
-      if (d <= res && static_cast<size_t>(j) > i) g.add_edge(static_cast<uint32_t>(i), static_cast<uint32_t>(j));
+      if (d <= res && static_cast<size_t>(j) > i && compatible(matches[i], matches[static_cast<size_t>(j)], res)) g.add_edge(static_cast<uint32_t>(i), static_cast<uint32_t>(j));
     }
     c.consistent = std::move(keep);
   }
@@ -315,7 +337,8 @@ std::vector<Recognition> IncrementalRecognizer::recognize(const std::vector<Matc
           const uint32_t other = static_cast<uint32_t>(slot_of_match[j]);
           c.consistent.push_back(other);
           slots_[other].consistent.push_back(s);
-          if (d <= res) g.add_edge(static_cast<uint32_t>(std::min(i, j)), static_cast<uint32_t>(std::max(i, j)));
+          if (d <= res && compatible(matches[i], matches[j], res))
+            g.add_edge(static_cast<uint32_t>(std::min(i, j)), static_cast<uint32_t>(std::max(i, j)));
         }
         slot_of_match[i] = s;
         match_of_slot[s] = static_cast<int64_t>(i);
@@ -324,7 +347,7 @@ std::vector<Recognition> IncrementalRecognizer::recognize(const std::vector<Matc
   // 4. The pair -> slot map of this call.
   slot_of_.clear();
   for (size_t i = 0; i < matches.size(); ++i) slot_of_[key(matches[i])] = static_cast<uint32_t>(slot_of_match[i]);
-  Recognition rec = clique_recognition(matches, g, params_.min_cluster_size);
+  Recognition rec = clique_recognition(matches, g, params_.min_cluster_size, params_.resolution_m);
   if (rec.matches.empty()) return {};
   return {rec};
 }

@@ -9,11 +9,12 @@ namespace segmap::cli {
 const Command& segment_command();
 const Command& sim_command();
 const Command& model_command();
+const Command& replay_command();
 }
 
 int main(int argc, char** argv) {
   using namespace segmap::cli;
-  const Command* commands[] = {&segment_command(), &sim_command(), &model_command()};
+  const Command* commands[] = {&segment_command(), &sim_command(), &model_command(), &replay_command()};
   auto overview = [&](FILE* out) {
     std::fprintf(out, "usage: segmap <command> [options]\n\ncommands:\n");
     for (const Command* c : commands) std::fprintf(out, "  %-10s %s\n", c->name.c_str(), c->summary.c_str());

@@ -1,0 +1,166 @@
+#include "core/backend/pose_graph.hpp"
+
+#include <ceres/ceres.h>
+#include <ceres/manifold.h>
+
+#include <algorithm>
+
+namespace segmap {
+
+bool BackendParams::IsValid(std::string* error) const {
+  for (double s : {odometry_sigma_translation_m, odometry_sigma_rotation_rad, closure_sigma_translation_m,
+                   closure_sigma_rotation_rad})
+    if (!(s > 0)) { *error = "backend: every sigma must be > 0"; return false; }
+  if (!(cauchy_scale > 0)) { *error = "backend.cauchy_scale: must be > 0"; return false; }
+  if (max_iterations < 1) { *error = "backend.max_iterations: must be >= 1"; return false; }
+  if (!(max_solver_time_s > 0)) { *error = "backend.max_solver_time_s: must be > 0"; return false; }
+  return true;
+}
+
+namespace {
+
+// Residual of a relative-pose measurement Z between poses A and B:
+// [R_Z^T (R_A^T (t_B - t_A) - t_Z); 2 vec(q_Z^-1 q_A^-1 q_B)], whitened by the sigmas.
+struct RelativePoseError {
+  Eigen::Vector3d t_z;
+  Eigen::Quaterniond q_z;
+  Eigen::Matrix<double, 6, 1> inv_sigma;
+
+  template <typename T>
+  bool operator()(const T* ta, const T* qa, const T* tb, const T* qb, T* out) const {
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> pa(ta), pb(tb);
+    const Eigen::Map<const Eigen::Quaternion<T>> ra(qa), rb(qb);
+    const Eigen::Quaternion<T> ra_inv = ra.conjugate();
+    const Eigen::Matrix<T, 3, 1> t_ab = ra_inv * (pb - pa);
+    const Eigen::Quaternion<T> q_ab = ra_inv * rb;
+    const Eigen::Quaternion<T> dq = q_z.template cast<T>().conjugate() * q_ab;
+    Eigen::Map<Eigen::Matrix<T, 6, 1>> r(out);
+    r.template head<3>() = q_z.template cast<T>().conjugate() * (t_ab - t_z.template cast<T>());
+    r.template tail<3>() = T(2.0) * dq.vec();
+    for (int i = 0; i < 6; ++i) r[i] *= T(inv_sigma[i]);
+    return true;
+  }
+};
+
+}  // namespace
+
+void PoseGraph::set(Node& n, const Eigen::Isometry3d& T) {
+  const Eigen::Quaterniond q(T.linear());
+  n.t[0] = T.translation().x(); n.t[1] = T.translation().y(); n.t[2] = T.translation().z();
+  n.q[0] = q.x(); n.q[1] = q.y(); n.q[2] = q.z(); n.q[3] = q.w();
+}
+
+NodeId PoseGraph::add_keyframe(int robot, double time, const Eigen::Isometry3d& odometry) {
+  auto& list = nodes_[robot];
+  if (!parent_.count(robot)) parent_[robot] = robot;
+  Node n{time, odometry, {}, {}};
+  if (list.empty()) {
+    set(n, odometry);
+  } else {
+    // Chain the new odometry increment onto the current estimate of the previous keyframe.
+    const Node& prev = list.back();
+    const Eigen::Isometry3d prev_est = [&] {
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      T.linear() = Eigen::Quaterniond(prev.q[3], prev.q[0], prev.q[1], prev.q[2]).toRotationMatrix();
+      T.translation() = Eigen::Vector3d(prev.t[0], prev.t[1], prev.t[2]);
+      return T;
+    }();
+    set(n, prev_est * (prev.odometry.inverse() * odometry));
+  }
+  list.push_back(n);
+  return {robot, list.size() - 1};
+}
+
+int PoseGraph::component(int robot) const {
+  auto it = parent_.find(robot);
+  if (it == parent_.end()) return robot;
+  while (it->second != it->first) it = parent_.find(it->second);
+  return it->first;
+}
+
+bool PoseGraph::add_closure(const Closure& c) {
+  if (!nodes_.count(c.a.robot) || !nodes_.count(c.b.robot) || c.a.index >= nodes_[c.a.robot].size() ||
+      c.b.index >= nodes_[c.b.robot].size())
+    return false;
+  const int ca = component(c.a.robot), cb = component(c.b.robot);
+  if (ca != cb) {
+    // First link of two components: the one with the larger root moves into the
+    // other's frame through the closure (so robot 0's frame stays the world).
+    const int keep = std::min(ca, cb), move = std::max(ca, cb);
+    const Eigen::Isometry3d correction = move == cb ? (pose(c.a) * c.a_T_b) * pose(c.b).inverse()
+                                                    : (pose(c.b) * c.a_T_b.inverse()) * pose(c.a).inverse();
+    for (auto& [robot, list] : nodes_)
+      if (component(robot) == move)
+        for (auto& n : list) {
+          Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+          T.linear() = Eigen::Quaterniond(n.q[3], n.q[0], n.q[1], n.q[2]).toRotationMatrix();
+          T.translation() = Eigen::Vector3d(n.t[0], n.t[1], n.t[2]);
+          set(n, correction * T);
+        }
+    parent_[move] = keep;
+  }
+  closures_.push_back(c);
+  return true;
+}
+
+Eigen::Isometry3d PoseGraph::pose(const NodeId& id) const {
+  const Node& n = nodes_.at(id.robot).at(id.index);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::Quaterniond(n.q[3], n.q[0], n.q[1], n.q[2]).normalized().toRotationMatrix();
+  T.translation() = Eigen::Vector3d(n.t[0], n.t[1], n.t[2]);
+  return T;
+}
+
+size_t PoseGraph::keyframes(int robot) const {
+  auto it = nodes_.find(robot);
+  return it == nodes_.end() ? 0 : it->second.size();
+}
+
+double PoseGraph::time(const NodeId& n) const { return nodes_.at(n.robot).at(n.index).time; }
+
+NodeId PoseGraph::nearest(int robot, double t) const {
+  const auto& list = nodes_.at(robot);
+  auto it = std::lower_bound(list.begin(), list.end(), t, [](const Node& n, double v) { return n.time < v; });
+  size_t i = static_cast<size_t>(it - list.begin());
+  if (i == list.size()) i = list.size() - 1;
+  if (i > 0 && std::abs(list[i - 1].time - t) < std::abs(list[i].time - t)) --i;
+  return {robot, i};
+}
+
+void PoseGraph::optimise() {
+  if (closures_.empty()) return;
+  ceres::Problem::Options popts;
+  popts.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(popts);
+  ceres::EigenQuaternionManifold quaternion;
+  auto add = [&](Node& a, Node& b, const Eigen::Isometry3d& z, double st, double sr, bool robust) {
+    RelativePoseError e{z.translation(), Eigen::Quaterniond(z.linear()), {}};
+    e.inv_sigma << 1 / st, 1 / st, 1 / st, 1 / sr, 1 / sr, 1 / sr;
+    auto* cost = new ceres::AutoDiffCostFunction<RelativePoseError, 6, 3, 4, 3, 4>(new RelativePoseError(e));
+    problem.AddResidualBlock(cost, robust ? new ceres::CauchyLoss(params_.cauchy_scale) : nullptr, a.t, a.q, b.t, b.q);
+    problem.SetManifold(a.q, &quaternion);
+    problem.SetManifold(b.q, &quaternion);
+  };
+  for (auto& [robot, list] : nodes_)
+    for (size_t i = 1; i < list.size(); ++i)
+      add(list[i - 1], list[i], list[i - 1].odometry.inverse() * list[i].odometry, params_.odometry_sigma_translation_m,
+          params_.odometry_sigma_rotation_rad, false);
+  for (const auto& c : closures_)
+    add(nodes_[c.a.robot][c.a.index], nodes_[c.b.robot][c.b.index], c.a_T_b, params_.closure_sigma_translation_m,
+        params_.closure_sigma_rotation_rad, true);
+  // Gauge: the first keyframe of each component's root robot stays where it is.
+  for (auto& [robot, list] : nodes_)
+    if (component(robot) == robot && !list.empty() && problem.HasParameterBlock(list[0].t)) {
+      problem.SetParameterBlockConstant(list[0].t);
+      problem.SetParameterBlockConstant(list[0].q);
+    }
+  ceres::Solver::Options opts;
+  opts.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  opts.max_num_iterations = params_.max_iterations;
+  opts.max_solver_time_in_seconds = params_.max_solver_time_s;
+  opts.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(opts, &problem, &summary);
+}
+
+}  // namespace segmap

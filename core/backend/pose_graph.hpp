@@ -1,0 +1,72 @@
+#pragma once
+// The multi-robot pose graph (Ceres): per-robot keyframe poses (translation +
+// unit quaternion), odometry edges between consecutive keyframes, and
+// loop-closure / inter-robot edges from recognitions under a Cauchy loss.
+// Robots start in unknown relative frames: a robot joins the optimised
+// component (robot 0's frame is the world) with its first closure to it.
+#include <map>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+namespace segmap {
+
+struct BackendParams {
+  // Standard deviations: translation (m) and rotation (rad), as the reference's noise models.
+  double odometry_sigma_translation_m = 0.5, odometry_sigma_rotation_rad = 0.015;
+  double closure_sigma_translation_m = 0.05, closure_sigma_rotation_rad = 0.015;
+  double cauchy_scale = 1.0;
+  int max_iterations = 50;
+  double max_solver_time_s = 1.0;  // the bounded budget of one incremental optimisation
+  bool IsValid(std::string* error) const;
+};
+
+struct NodeId {
+  int robot = 0;
+  size_t index = 0;  // keyframe index of that robot
+  bool operator<(const NodeId& o) const { return robot != o.robot ? robot < o.robot : index < o.index; }
+};
+
+struct Closure {
+  NodeId a, b;
+  Eigen::Isometry3d a_T_b = Eigen::Isometry3d::Identity();  // pose of b in a's keyframe
+};
+
+class PoseGraph {
+ public:
+  explicit PoseGraph(const BackendParams& params) : params_(params) {}
+
+  // Appends a keyframe of `robot` at its odometry pose (robot's own frame).
+  NodeId add_keyframe(int robot, double time, const Eigen::Isometry3d& odometry);
+  // A closure between two keyframes; links robots. Returns false if it refers to unknown nodes.
+  bool add_closure(const Closure& c);
+  // Optimises the component linked to robot 0 (and each other component on its own).
+  void optimise();
+
+  // Current estimate of a keyframe in the world frame of its component.
+  Eigen::Isometry3d pose(const NodeId& n) const;
+  bool linked(int robot_a, int robot_b) const { return component(robot_a) == component(robot_b); }
+  size_t keyframes(int robot) const;
+  double time(const NodeId& n) const;
+  // The keyframe of `robot` nearest in time to t.
+  NodeId nearest(int robot, double t) const;
+  const std::vector<Closure>& closures() const { return closures_; }
+
+ private:
+  struct Node {
+    double time;
+    Eigen::Isometry3d odometry;
+    double t[3];
+    double q[4];  // x y z w (Eigen order)
+  };
+  int component(int robot) const;
+  void set(Node& n, const Eigen::Isometry3d& T);
+
+  BackendParams params_;
+  std::map<int, std::vector<Node>> nodes_;
+  std::vector<Closure> closures_;
+  std::map<int, int> parent_;  // union-find over robots (components)
+};
+
+}  // namespace segmap

@@ -1,0 +1,110 @@
+#include "core/matching/target_map.hpp"
+
+#include <flann/flann.hpp>
+
+#include <algorithm>
+
+namespace segmap {
+
+bool MatchingParams::IsValid(std::string* error) const {
+  if (knn < 1 || knn > 1000) { *error = "matching.knn: must be in [1, 1000]"; return false; }
+  if (min_map_segments < 0) { *error = "matching.min_map_segments: must be >= 0"; return false; }
+  if (!(min_time_between_segments_s >= 0)) { *error = "matching.min_time_between_segments_s: must be >= 0"; return false; }
+  if (!(duplicate_distance_m >= 0)) { *error = "matching.duplicate_distance_m: must be >= 0"; return false; }
+  return true;
+}
+
+struct TargetMap::Index {
+  int dim = 0;
+  std::vector<float> rows;            // row-major descriptors
+  std::vector<SegmentId> ids;
+  std::unique_ptr<flann::Index<flann::L2<float>>> flann;
+};
+
+TargetMap::TargetMap(const MatchingParams& params) : params_(params) {}
+TargetMap::~TargetMap() = default;
+
+void TargetMap::upsert(const MapSegment& s) {
+  segments_[s.id] = s;
+  dirty_ = true;
+}
+
+void TargetMap::erase(SegmentId id) {
+  if (segments_.erase(id)) dirty_ = true;
+}
+
+const MapSegment* TargetMap::find(SegmentId id) const {
+  auto it = segments_.find(id);
+  return it == segments_.end() ? nullptr : &it->second;
+}
+
+std::vector<SegmentId> TargetMap::filter_duplicates() {
+  if (segments_.size() <= 2 || params_.duplicate_distance_m <= 0) return {};
+  // Same-robot segments only: other robots' centroids are in other frames.
+  const float d2 = static_cast<float>(params_.duplicate_distance_m * params_.duplicate_distance_m);
+  std::vector<SegmentId> remove;
+  std::map<int, std::vector<const MapSegment*>> by_robot;
+  for (const auto& [id, s] : segments_) by_robot[s.robot].push_back(&s);
+  for (auto& [robot, list] : by_robot) {
+    std::sort(list.begin(), list.end(), [](const MapSegment* a, const MapSegment* b) { return a->time < b->time; });
+    std::vector<bool> gone(list.size(), false);
+    for (size_t i = 0; i < list.size(); ++i) {
+      if (gone[i]) continue;
+      for (size_t j = i + 1; j < list.size(); ++j) {
+        if (gone[j] || (list[i]->centroid - list[j]->centroid).squaredNorm() > d2) continue;
+        // Keep the older geometry (i), with the newer description.
+        MapSegment& keep = segments_[list[i]->id];
+        keep.descriptor = list[j]->descriptor;
+        keep.semantic = list[j]->semantic;
+        gone[j] = true;
+        remove.push_back(list[j]->id);
+      }
+    }
+  }
+  for (SegmentId id : remove) segments_.erase(id);
+  if (!remove.empty()) dirty_ = true;
+  return remove;
+}
+
+void TargetMap::rebuild() const {
+  if (!dirty_) return;
+  dirty_ = false;
+  index_ = std::make_unique<Index>();
+  for (const auto& [id, s] : segments_) {
+    if (s.descriptor.empty() || (params_.exclude_vehicles && s.semantic == kSemanticVehicle)) continue;
+    if (index_->dim == 0) index_->dim = static_cast<int>(s.descriptor.size());
+    if (static_cast<int>(s.descriptor.size()) != index_->dim) continue;
+    index_->rows.insert(index_->rows.end(), s.descriptor.begin(), s.descriptor.end());
+    index_->ids.push_back(id);
+  }
+  if (index_->ids.empty()) return;
+  flann::Matrix<float> data(index_->rows.data(), index_->ids.size(), static_cast<size_t>(index_->dim));
+  // Exact search throughout. At 7 dimensions (eigen features) a kd-tree wins;
+  // at 64 (CNN) brute force beats an exact kd-tree from ~10k rows on
+  // (../shared/docs/performance-notes.md), and linear search is best below 2k rows.
+  if (index_->dim <= 16 && index_->ids.size() > 2000)
+    index_->flann = std::make_unique<flann::Index<flann::L2<float>>>(data, flann::KDTreeSingleIndexParams(10));
+  else
+    index_->flann = std::make_unique<flann::Index<flann::L2<float>>>(data, flann::LinearIndexParams());
+  index_->flann->buildIndex();
+}
+
+void TargetMap::knn(const std::vector<float>& descriptor, int k, std::vector<Neighbour>* out) const {
+  out->clear();
+  rebuild();
+  if (!index_ || !index_->flann || static_cast<int>(descriptor.size()) != index_->dim) return;
+  k = std::min<int>(k, static_cast<int>(index_->ids.size()));
+  std::vector<float> q(descriptor);
+  std::vector<int> idx(static_cast<size_t>(k));
+  std::vector<float> dist(static_cast<size_t>(k));
+  flann::Matrix<float> query(q.data(), 1, q.size());
+  flann::Matrix<int> indices(idx.data(), 1, static_cast<size_t>(k));
+  flann::Matrix<float> dists(dist.data(), 1, static_cast<size_t>(k));
+  flann::SearchParams sp(flann::FLANN_CHECKS_UNLIMITED);
+  sp.sorted = true;
+  index_->flann->knnSearch(query, indices, dists, static_cast<size_t>(k), sp);
+  for (int i = 0; i < k; ++i)
+    if (idx[i] >= 0) out->push_back({index_->ids[static_cast<size_t>(idx[i])], dist[i]});
+}
+
+}  // namespace segmap

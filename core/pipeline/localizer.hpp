@@ -1,0 +1,94 @@
+#pragma once
+// The localization step (reference §9-10), shared by `segmap replay` and the
+// daemon's localization thread: segment batches from the robots' front ends ->
+// kNN candidates against the target map -> geometric verification -> closures
+// in the pose graph -> the batch's segments into the map.
+//
+// Frames. A front end works in its robot's odometry frame. Here every segment
+// is kept relative to the keyframe it was observed at, so its position in the
+// world follows the pose graph: world = pose(keyframe) * local. Robots begin
+// in their own frames (separate components) until a closure links them.
+#include <map>
+#include <memory>
+#include <vector>
+
+#include "core/backend/pose_graph.hpp"
+#include "core/matching/target_map.hpp"
+#include "core/recognition/recognition.hpp"
+
+namespace segmap {
+
+struct LocalizerParams {
+  MatchingParams matching;
+  RecognizerParams recognition;
+  BackendParams backend;
+  double min_time_between_localizations_s = 1.0;  // per robot pair: one closure per place, not one per scan
+  // ICP of the matched segments' points refines the centroid transform; kept
+  // when at least this fraction of the source points ends within 0.3 m.
+  double icp_min_inlier_fraction = 0.5;
+  bool IsValid(std::string* error) const;
+};
+
+struct SegmentObservation {
+  SegmentId id = 0;
+  Eigen::Vector3f centroid = Eigen::Vector3f::Zero();  // odometry frame of the robot
+  std::vector<float> descriptor;
+  int semantic = 0;
+  size_t points = 0;
+  std::vector<Eigen::Vector3f> sample;  // up to 256 of its points, odometry frame (ICP refinement)
+};
+
+// What one scan of one robot hands to localization.
+struct SegmentBatch {
+  int robot = 0;
+  double time = 0.0;
+  Eigen::Isometry3d odometry = Eigen::Isometry3d::Identity();
+  std::vector<SegmentObservation> described;  // views described in this scan
+  std::vector<SegmentMerge> merges;
+  std::vector<SegmentId> retired;
+};
+
+struct Localization {
+  double time = 0.0;
+  int source_robot = 0, target_robot = 0;
+  size_t pairs = 0;
+  NodeId a, b;  // target keyframe, source keyframe
+  Eigen::Isometry3d a_T_b = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d transform = Eigen::Isometry3d::Identity();  // target world <- source world (before optimising)
+};
+
+class Localizer {
+ public:
+  explicit Localizer(const LocalizerParams& params);
+  const std::vector<Localization>& process(const SegmentBatch& batch);
+
+  const PoseGraph& graph() const { return graph_; }
+  const TargetMap& map() const { return map_; }
+  const std::vector<Localization>& all() const { return all_; }
+  Eigen::Vector3f world_centroid(SegmentId id) const;
+
+ private:
+  struct Placed {
+    NodeId link;
+    Eigen::Vector3f local = Eigen::Vector3f::Zero();
+    double time = 0.0;
+    std::vector<Eigen::Vector3f> local_sample;  // relative to the link keyframe
+  };
+  std::vector<Eigen::Vector3f> world_sample(const Placed& p) const;
+  struct Source {
+    SegmentObservation obs;
+    Placed where;
+    std::vector<Neighbour> neighbours;  // cached until re-described
+  };
+
+  LocalizerParams params_;
+  TargetMap map_;
+  PoseGraph graph_;
+  std::map<SegmentId, Placed> placed_;                    // map segments
+  std::map<int, std::map<SegmentId, Source>> sources_;    // per robot: segments of its local map
+  std::map<std::pair<int, int>, std::unique_ptr<Recognizer>> recognizers_;
+  std::map<std::pair<int, int>, double> last_localization_;
+  std::vector<Localization> step_, all_;
+};
+
+}  // namespace segmap

@@ -1,0 +1,109 @@
+#include "core/pipeline/replay.hpp"
+
+#include <cmath>
+#include <memory>
+
+#include "core/pipeline/batch.hpp"
+
+namespace segmap {
+
+double absolute_trajectory_error(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& truth) {
+  if (est.size() < 3 || est.size() != truth.size()) return 0.0;
+  Eigen::Matrix3Xd a(3, est.size()), b(3, est.size());
+  for (size_t i = 0; i < est.size(); ++i) {
+    a.col(static_cast<Eigen::Index>(i)) = est[i];
+    b.col(static_cast<Eigen::Index>(i)) = truth[i];
+  }
+  const Eigen::Matrix4d T = Eigen::umeyama(a, b, false);
+  double s = 0;
+  for (size_t i = 0; i < est.size(); ++i)
+    s += ((T.topLeftCorner<3, 3>() * est[i] + T.topRightCorner<3, 1>()) - truth[i]).squaredNorm();
+  return std::sqrt(s / static_cast<double>(est.size()));
+}
+
+Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& config,
+                            const std::function<void(const ReplayLocalization&)>& on_localization) {
+  struct Robot {
+    io::KittiSequence seq;
+    std::vector<Eigen::Isometry3d> odometry;
+    std::unique_ptr<FrontEnd> front_end;
+    size_t next = 0;
+    std::vector<NodeId> nodes;
+  };
+  std::vector<Robot> robots(dirs.size());
+  for (size_t r = 0; r < dirs.size(); ++r) {
+    auto seq = io::open_kitti_sequence(dirs[r]);
+    if (!seq) return Error{seq.error()};
+    robots[r].seq = std::move(*seq);
+    robots[r].odometry = !robots[r].seq.odometry.empty() ? robots[r].seq.odometry : robots[r].seq.poses;
+    if (robots[r].odometry.empty()) return Error{dirs[r] + ": neither odometry.txt nor poses.txt"};
+    // Disjoint segment id ranges per robot.
+    robots[r].front_end =
+        std::make_unique<FrontEnd>(config.front_end, static_cast<int>(r), (static_cast<SegmentId>(r) << 40) + 1);
+  }
+  auto time_of = [&](const Robot& rb, size_t i) {
+    return rb.seq.times.empty() ? 0.1 * static_cast<double>(i) : rb.seq.times[i];
+  };
+  Localizer localizer(config.localization);
+  const Describer describer;  // eigen features until a trained model exists
+  ReplayResult result;
+  SegmentBatch batch;
+  while (true) {
+    int pick = -1;  // the robot whose next scan is earliest (ties: lower index)
+    for (size_t r = 0; r < robots.size(); ++r) {
+      const Robot& rb = robots[r];
+      if (rb.next >= rb.seq.scan_files.size()) continue;
+      if (pick < 0 || time_of(rb, rb.next) < time_of(robots[static_cast<size_t>(pick)], robots[static_cast<size_t>(pick)].next))
+        pick = static_cast<int>(r);
+    }
+    if (pick < 0) break;
+    Robot& rb = robots[static_cast<size_t>(pick)];
+    const size_t i = rb.next++;
+    auto scan = io::read_kitti_bin(rb.seq.scan_files[i]);
+    if (!scan) return Error{scan.error()};
+    const StampedPose odom{time_of(rb, i), rb.odometry[i]};
+    const FrameResult& fr = rb.front_end->process(*scan, odom);
+    make_batch(fr, *rb.front_end, pick, odom, describer, &batch);
+    for (const Localization& loc : localizer.process(batch)) {
+      ReplayLocalization rl{loc};
+      const Robot& ra = robots[static_cast<size_t>(loc.a.robot)];
+      const Robot& rbb = robots[static_cast<size_t>(loc.b.robot)];
+      if (!ra.seq.poses.empty() && !rbb.seq.poses.empty()) {
+        const Eigen::Isometry3d truth = ra.seq.poses[loc.a.index].inverse() * rbb.seq.poses[loc.b.index];
+        const Eigen::Isometry3d err = loc.a_T_b.inverse() * truth;
+        rl.truth_known = true;
+        rl.translation_error_m = err.translation().norm();
+        rl.rotation_error_deg = Eigen::AngleAxisd(err.linear()).angle() * 180.0 / M_PI;
+        rl.is_true = rl.translation_error_m < 1.0 && rl.rotation_error_deg < 2.0;
+      }
+      if (on_localization) on_localization(rl);
+      result.localizations.push_back(rl);
+    }
+    rb.nodes.push_back({pick, localizer.graph().keyframes(pick) - 1});  // every scan is a keyframe
+  }
+  for (size_t r = 0; r < robots.size(); ++r) {
+    Robot& rb = robots[r];
+    ReplayRobot out;
+    out.dir = dirs[r];
+    out.scans = rb.nodes.size();
+    for (const auto& [id, seg] : rb.front_end->history().segments()) out.segments += seg.merged_into == kNoId;
+    std::vector<Eigen::Vector3d> odo, est, gt;
+    for (size_t i = 0; i < rb.nodes.size(); ++i) {
+      const Eigen::Isometry3d p = localizer.graph().pose(rb.nodes[i]);
+      out.optimised.push_back({time_of(rb, i), p});
+      odo.push_back(rb.odometry[i].translation());
+      est.push_back(p.translation());
+      if (!rb.seq.poses.empty()) gt.push_back(rb.seq.poses[i].translation());
+    }
+    if (!gt.empty()) {
+      out.has_truth = true;
+      out.ate_odometry_m = absolute_trajectory_error(odo, gt);
+      out.ate_optimised_m = absolute_trajectory_error(est, gt);
+    }
+    result.robots.push_back(std::move(out));
+  }
+  result.map_segments = localizer.map().size();
+  return result;
+}
+
+}  // namespace segmap

@@ -1,0 +1,43 @@
+#pragma once
+// Replay of recorded robots (KITTI-layout folders) through the whole pipeline
+// in one thread, interleaved by time stamp: the single-threaded twin of the
+// daemon, on the same FrontEnd and Localizer.
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/common/result.hpp"
+#include "core/config/config.hpp"
+#include "core/io/kitti.hpp"
+
+namespace segmap {
+
+struct ReplayLocalization {
+  Localization localization;
+  bool truth_known = false, is_true = false;
+  double translation_error_m = 0, rotation_error_deg = 0;
+};
+
+struct ReplayRobot {
+  std::string dir;
+  size_t scans = 0, segments = 0;
+  bool has_truth = false;
+  double ate_odometry_m = 0, ate_optimised_m = 0;
+  std::vector<StampedPose> optimised;  // one per scan, world frame of its component
+};
+
+struct ReplayResult {
+  std::vector<ReplayLocalization> localizations;
+  std::vector<ReplayRobot> robots;
+  size_t map_segments = 0;
+};
+
+// A localization is true when its relative pose is within 1 m and 2 degrees of
+// the ground truth (poses.txt).
+Result<ReplayResult> replay(const std::vector<std::string>& robot_dirs, const Config& config,
+                            const std::function<void(const ReplayLocalization&)>& on_localization = nullptr);
+
+// RMSE of positions after the best rigid alignment of est onto truth.
+double absolute_trajectory_error(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& truth);
+
+}  // namespace segmap

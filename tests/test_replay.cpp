@@ -1,0 +1,165 @@
+// Matching, the pose graph and the whole replay on simulated robots with
+// exact ground truth.
+#include <cstdio>
+#include <fstream>
+#include <random>
+
+#include "core/backend/pose_graph.hpp"
+#include "core/matching/target_map.hpp"
+#include "core/pipeline/replay.hpp"
+#include "test_support.hpp"
+#include "tools/sim/simulate.hpp"
+
+namespace segmap {
+namespace {
+
+TEST(TargetMap, KnnEqualsBruteForceForEveryIndexKind) {
+  for (int dim : {7, 64})
+    for (int n : {100, 3000}) {  // linear search, and (7-d, 3000) a kd-tree
+      std::mt19937 rng(dim * 1000 + n);
+      std::uniform_real_distribution<float> u(0, 1);
+      MatchingParams p;
+      p.exclude_vehicles = true;
+      TargetMap map(p);
+      std::vector<std::vector<float>> rows;
+      for (int i = 0; i < n; ++i) {
+        MapSegment s;
+        s.id = i + 1;
+        s.descriptor.resize(dim);
+        for (auto& v : s.descriptor) v = u(rng);
+        s.semantic = i % 10 == 0 ? kSemanticVehicle : 0;  // vehicles stay out
+        rows.push_back(s.descriptor);
+        map.upsert(s);
+      }
+      for (int q = 0; q < 20; ++q) {
+        std::vector<float> query(dim);
+        for (auto& v : query) v = u(rng);
+        std::vector<std::pair<float, SegmentId>> truth;
+        for (int i = 0; i < n; ++i) {
+          if (i % 10 == 0) continue;
+          float d = 0;
+          for (int k = 0; k < dim; ++k) d += (rows[i][k] - query[k]) * (rows[i][k] - query[k]);
+          truth.push_back({d, i + 1});
+        }
+        std::sort(truth.begin(), truth.end());
+        std::vector<Neighbour> got;
+        map.knn(query, 10, &got);
+        ASSERT_EQ(got.size(), 10u);
+        for (int k = 0; k < 10; ++k) EXPECT_EQ(got[k].id, truth[k].second) << "dim " << dim << " n " << n;
+      }
+    }
+}
+
+TEST(TargetMap, DuplicatesOfOneRobotMergeKeepingTheOlderGeometry) {
+  MatchingParams p;
+  TargetMap map(p);
+  map.upsert({1, 0, 10.0, {0, 0, 0}, {1, 0}, 0, 100});
+  map.upsert({2, 0, 20.0, {1.5f, 0, 0}, {0, 1}, 2, 120});  // within 2 m, newer
+  map.upsert({3, 1, 20.0, {0.5f, 0, 0}, {5, 5}, 0, 80});   // another robot's frame: untouched
+  map.upsert({4, 0, 30.0, {10, 0, 0}, {9, 9}, 0, 50});
+  const auto removed = map.filter_duplicates();
+  EXPECT_EQ(removed, std::vector<SegmentId>({2}));
+  ASSERT_NE(map.find(1), nullptr);
+  EXPECT_EQ(map.find(1)->descriptor, std::vector<float>({0, 1}));  // the newer description
+  EXPECT_EQ(map.find(1)->semantic, 2);
+  EXPECT_NE(map.find(3), nullptr);
+  EXPECT_EQ(map.size(), 3u);
+}
+
+TEST(PoseGraph, ClosuresLinkRobotsAndPullDriftBack) {
+  // Two robots on one straight line; robot 1 starts 50 m ahead in its own frame.
+  // Their odometry over-reports distance by 2 %; exact closures pull it back.
+  std::vector<Eigen::Isometry3d> truth[2];
+  BackendParams bp;
+  PoseGraph g(bp);
+  for (int r = 0; r < 2; ++r)
+    for (int i = 0; i <= 100; ++i) {
+      Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+      t.translation() = Eigen::Vector3d(50.0 * r + i, 0, 0);
+      truth[r].push_back(t);
+      Eigen::Isometry3d odo = Eigen::Isometry3d::Identity();
+      odo.translation() = Eigen::Vector3d(1.02 * i, 0, 0);
+      g.add_keyframe(r, i, odo);
+    }
+  EXPECT_FALSE(g.linked(0, 1));
+  EXPECT_FALSE(g.add_closure({{0, 500}, {1, 0}, Eigen::Isometry3d::Identity()}));
+  for (int i = 50; i <= 100; i += 10) {
+    const NodeId a{0, static_cast<size_t>(i)}, b{1, static_cast<size_t>(i - 50)};
+    ASSERT_TRUE(g.add_closure({a, b, truth[0][i].inverse() * truth[1][i - 50]}));
+  }
+  EXPECT_TRUE(g.linked(0, 1));
+  const double before = (g.pose({0, 100}).translation() - Eigen::Vector3d(100, 0, 0)).norm();
+  g.optimise();
+  // Robot 1 now sits in robot 0's frame, and where they met the poses agree.
+  for (int i = 50; i <= 100; i += 10)
+    EXPECT_LT((g.pose({0, static_cast<size_t>(i)}).translation() - g.pose({1, static_cast<size_t>(i - 50)}).translation()).norm(),
+              0.2);
+  EXPECT_NEAR(g.pose({1, 0}).translation().x(), 50.0, 1.5);
+  EXPECT_GT(before, 1.5);
+}
+
+std::vector<std::string> simulate_robots(const sim::Route& route, uint64_t seed, int robots, const std::string& name) {
+  sim::WorldParams wp;
+  wp.seed = seed;
+  auto world = sim::generate_world(route, wp);
+  EXPECT_TRUE(world.ok()) << world.error();
+  sim::SimParams sp;
+  sp.first_frame = 0;
+  sp.last_frame = route.samples.size();
+  sp.robots = robots;
+  sp.threads = 2;
+  const auto dir = test::temp_dir(name);
+  EXPECT_TRUE(sim::simulate(*world, sp, dir, nullptr).ok());
+  std::vector<std::string> dirs;
+  for (int r = 0; r < robots; ++r) dirs.push_back(dir + "/robot_" + std::to_string(r));
+  return dirs;
+}
+
+void expect_good_replay(const std::vector<std::string>& dirs, const std::string& what) {
+  Config config;
+  auto result = replay(dirs, config);
+  ASSERT_TRUE(result.ok()) << result.error();
+  size_t true_count = 0, false_count = 0;
+  bool cross = false;
+  for (const auto& l : result->localizations) {
+    ASSERT_TRUE(l.truth_known);
+    (l.is_true ? true_count : false_count)++;
+    cross |= l.localization.source_robot != l.localization.target_robot;
+  }
+  std::printf("[measured] %s: %zu true, %zu false localizations; ATE odometry / optimised:", what.c_str(), true_count,
+              false_count);
+  for (const auto& r : result->robots) std::printf(" %.2f / %.2f m", r.ate_odometry_m, r.ate_optimised_m);
+  std::printf("\n");
+  EXPECT_GE(true_count, 1u) << what;
+  EXPECT_EQ(false_count, 0u) << what;
+  EXPECT_TRUE(cross) << what << ": the robots were never linked";
+  double odo = 0, opt = 0;
+  for (const auto& r : result->robots) { odo += r.ate_odometry_m; opt += r.ate_optimised_m; }
+  EXPECT_LT(opt, odo) << what;
+}
+
+TEST(Replay, TwoRobotsOnTheSameStreetsAreLinkedWithoutFalseLocalizations) {
+  for (uint64_t seed : {7, 8}) {
+    const auto dirs = simulate_robots(sim::loop_route(600), seed, 2, "replay_loop_" + std::to_string(seed));
+    expect_good_replay(dirs, "loop:600 seed " + std::to_string(seed));
+  }
+}
+
+TEST(Replay, RobotsDrivingOppositeWaysFindEachOther) {
+  // Out along part of the loop and back: robot 1 drives robot 0's streets the other way.
+  const sim::Route loop = sim::loop_route(320);
+  sim::Route route;
+  route.name = "out-and-back";
+  for (size_t i = 0; i < loop.samples.size(); ++i) route.samples.push_back(loop.samples[i]);
+  for (size_t i = loop.samples.size(); i-- > 0;) {
+    sim::RouteSample s = loop.samples[i];
+    s.yaw += M_PI;
+    s.time = 0.1 * static_cast<double>(route.samples.size());
+    route.samples.push_back(s);
+  }
+  const auto dirs = simulate_robots(route, 5, 2, "replay_opposite");
+  expect_good_replay(dirs, "opposite directions");
+}
+
+}  // namespace
+}  // namespace segmap
