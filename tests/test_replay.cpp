@@ -2,11 +2,15 @@
 // exact ground truth.
 #include <cstdio>
 #include <fstream>
+#include <cstring>
 #include <random>
+#include <tuple>
 
 #include "core/backend/pose_graph.hpp"
 #include "core/matching/target_map.hpp"
+#include "core/common/files.hpp"
 #include "core/pipeline/replay.hpp"
+#include "segmap/kernels/model.hpp"
 #include "test_support.hpp"
 #include "tools/sim/simulate.hpp"
 
@@ -159,6 +163,90 @@ TEST(Replay, RobotsDrivingOppositeWaysFindEachOther) {
   }
   const auto dirs = simulate_robots(route, 5, 2, "replay_opposite");
   expect_good_replay(dirs, "opposite directions");
+}
+
+}  // namespace
+}  // namespace segmap
+
+namespace segmap {
+namespace {
+
+TEST(Replay, SavedMapLocalizesANewSequenceAndCorruptFilesAreRefused) {
+  // The map from the first half of the loop; the second half revisits its start.
+  const sim::Route route = sim::loop_route(600);
+  sim::WorldParams wp;
+  wp.seed = 3;
+  auto world = sim::generate_world(route, wp);
+  ASSERT_TRUE(world.ok());
+  const auto dir = test::temp_dir("replay_map");
+  for (auto [name, a, b] : {std::tuple{"a", 0, 300}, std::tuple{"b", 300, 600}}) {
+    sim::SimParams sp;
+    sp.first_frame = static_cast<size_t>(a);
+    sp.last_frame = static_cast<size_t>(b);
+    sp.threads = 2;
+    ASSERT_TRUE(sim::simulate(*world, sp, dir + "/" + name, nullptr).ok());
+  }
+  Config config;
+  ReplayOptions save;
+  save.map_out = dir + "/map.bin";
+  auto first = replay({dir + "/a/robot_0"}, config, save);
+  ASSERT_TRUE(first.ok()) << first.error();
+  ASSERT_GT(first->map_bytes, 0u);
+  const std::string saved = *read_file(save.map_out);
+
+  ReplayOptions load;
+  load.map_in = save.map_out;
+  auto second = replay({dir + "/b/robot_0"}, config, load);
+  ASSERT_TRUE(second.ok()) << second.error();
+  EXPECT_EQ(second->first_robot, 1);
+  EXPECT_EQ(second->map_segments, first->map_segments);  // not extended
+  auto a = io::open_kitti_sequence(dir + "/a/robot_0"), b = io::open_kitti_sequence(dir + "/b/robot_0");
+  size_t good = 0, same_place = 0;
+  for (const auto& l : second->localizations) {
+    const auto& loc = l.localization;
+    ASSERT_EQ(loc.a.robot, 0);
+    ASSERT_EQ(loc.b.robot, 1);
+    const Eigen::Isometry3d truth = a->poses[loc.a.index].inverse() * b->poses[loc.b.index];
+    const Eigen::Isometry3d err = loc.a_T_b.inverse() * truth;
+    const bool ok = err.translation().norm() < 1.0 && Eigen::AngleAxisd(err.linear()).angle() < 2.0 * M_PI / 180;
+    if (!ok)
+      std::printf("  t %.1f: %zu pairs, error %.2f m %.2f deg\n", loc.time, loc.pairs, err.translation().norm(),
+                  Eigen::AngleAxisd(err.linear()).angle() * 180 / M_PI);
+    good += ok;
+    same_place += err.translation().norm() < 2.0 && Eigen::AngleAxisd(err.linear()).angle() < 3.0 * M_PI / 180;
+  }
+  std::printf("[measured] localization only: %zu of %zu localizations true; map %.1f kB\n", good,
+              second->localizations.size(), first->map_bytes / 1024.0);
+  // Neither the map robot's drift nor the new robot's is corrected in this
+  // mode; measured 13 of 15 within 1 m / 2 deg, the other two at 1.02 m.
+  ASSERT_GE(second->localizations.size(), 1u);
+  EXPECT_EQ(same_place, second->localizations.size()) << "a localization at the wrong place";
+  EXPECT_GE(good * 10, second->localizations.size() * 8);
+
+  // Damaged maps are refused with the reason; a failed load keeps the localizer as it was.
+  auto refuse = [&](const std::string& bytes, const std::string& why) {
+    const std::string path = dir + "/bad.bin";
+    std::ofstream(path, std::ios::binary) << bytes;
+    Localizer loc{LocalizerParams{}};
+    ASSERT_TRUE(loc.load(save.map_out).ok());
+    const size_t before = loc.map().size();
+    auto s = loc.load(path);
+    ASSERT_FALSE(s.ok()) << why;
+    EXPECT_THAT(s.error(), ::testing::HasSubstr(why));
+    EXPECT_EQ(loc.map().size(), before);
+  };
+  refuse(saved.substr(0, saved.size() / 3), "checksum mismatch");
+  std::string flipped = saved;
+  flipped[saved.size() / 2] ^= 1;
+  refuse(flipped, "bad.bin: checksum mismatch");
+  refuse("SEGMAPXX" + saved.substr(8), "bad magic");
+  std::string version = saved;
+  version[8] = 7;
+  const uint32_t crc = kernels::crc32(version.data(), version.size() - 4);
+  std::memcpy(version.data() + version.size() - 4, &crc, 4);
+  refuse(version, "map format version 7");
+  // The saved map is untouched by all of this.
+  EXPECT_EQ(*read_file(save.map_out), saved);
 }
 
 }  // namespace

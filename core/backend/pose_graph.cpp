@@ -5,6 +5,8 @@
 
 #include <algorithm>
 
+#include "core/common/binary.hpp"
+
 namespace segmap {
 
 bool BackendParams::IsValid(std::string* error) const {
@@ -161,6 +163,96 @@ void PoseGraph::optimise() {
   opts.num_threads = 1;
   ceres::Solver::Summary summary;
   ceres::Solve(opts, &problem, &summary);
+}
+
+}  // namespace segmap
+
+namespace segmap {
+
+std::vector<int> PoseGraph::robots() const {
+  std::vector<int> out;
+  for (const auto& [r, list] : nodes_) out.push_back(r);
+  return out;
+}
+
+namespace {
+void put_iso(ByteWriter* w, const Eigen::Isometry3d& T) {
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) w->put(T.matrix()(r, c));
+}
+bool get_iso(ByteReader* rd, Eigen::Isometry3d* T, const char* what) {
+  *T = Eigen::Isometry3d::Identity();
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c)
+      if (!rd->get(&T->matrix()(r, c), what)) return false;
+  return true;
+}
+}  // namespace
+
+void PoseGraph::serialize(ByteWriter* w) const {
+  w->put(static_cast<uint32_t>(nodes_.size()));
+  for (const auto& [robot, list] : nodes_) {
+    w->put(static_cast<int32_t>(robot));
+    w->put(static_cast<int32_t>(component(robot)));
+    w->put(static_cast<uint32_t>(list.size()));
+    for (const auto& n : list) {
+      w->put(n.time);
+      put_iso(w, n.odometry);
+      w->put_bytes(n.t, sizeof n.t);
+      w->put_bytes(n.q, sizeof n.q);
+    }
+  }
+  w->put(static_cast<uint32_t>(closures_.size()));
+  for (const auto& c : closures_) {
+    w->put(static_cast<int32_t>(c.a.robot));
+    w->put(static_cast<uint64_t>(c.a.index));
+    w->put(static_cast<int32_t>(c.b.robot));
+    w->put(static_cast<uint64_t>(c.b.index));
+    put_iso(w, c.a_T_b);
+  }
+}
+
+bool PoseGraph::deserialize(ByteReader* r) {
+  nodes_.clear();
+  closures_.clear();
+  parent_.clear();
+  uint32_t robots = 0;
+  if (!r->get_count(&robots, 12, "robot count")) return false;
+  for (uint32_t k = 0; k < robots; ++k) {
+    int32_t robot, root;
+    uint32_t n;
+    if (!r->get(&robot, "robot id") || !r->get(&root, "robot component") || !r->get_count(&n, 8 + 96 + 56, "keyframe count"))
+      return false;
+    if (nodes_.count(robot)) return r->fail("robot " + std::to_string(robot) + " twice");
+    parent_[robot] = root;
+    auto& list = nodes_[robot];
+    list.resize(n);
+    for (auto& node : list) {
+      if (!r->get(&node.time, "keyframe time") || !get_iso(r, &node.odometry, "keyframe odometry") ||
+          !r->get_bytes(node.t, sizeof node.t, "keyframe translation") || !r->get_bytes(node.q, sizeof node.q, "keyframe rotation"))
+        return false;
+      const double qn = std::sqrt(node.q[0] * node.q[0] + node.q[1] * node.q[1] + node.q[2] * node.q[2] + node.q[3] * node.q[3]);
+      if (!(std::abs(qn - 1.0) < 1e-3)) return r->fail("keyframe rotation is not a unit quaternion");
+    }
+  }
+  for (const auto& [robot, root] : parent_)
+    if (!parent_.count(root)) return r->fail("robot " + std::to_string(robot) + " linked to unknown robot");
+  uint32_t closures = 0;
+  if (!r->get_count(&closures, 24 + 96, "closure count")) return false;
+  for (uint32_t k = 0; k < closures; ++k) {
+    int32_t ra, rb;
+    uint64_t ia, ib;
+    Closure c;
+    if (!r->get(&ra, "closure") || !r->get(&ia, "closure") || !r->get(&rb, "closure") || !r->get(&ib, "closure") ||
+        !get_iso(r, &c.a_T_b, "closure pose"))
+      return false;
+    c.a = {ra, static_cast<size_t>(ia)};
+    c.b = {rb, static_cast<size_t>(ib)};
+    if (!nodes_.count(ra) || !nodes_.count(rb) || ia >= nodes_[ra].size() || ib >= nodes_[rb].size())
+      return r->fail("closure between unknown keyframes");
+    closures_.push_back(c);
+  }
+  return true;
 }
 
 }  // namespace segmap

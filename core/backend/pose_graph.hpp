@@ -52,6 +52,11 @@ class PoseGraph {
   // The keyframe of `robot` nearest in time to t.
   NodeId nearest(int robot, double t) const;
   const std::vector<Closure>& closures() const { return closures_; }
+  std::vector<int> robots() const;
+
+  // The whole graph as bytes (part of the map file) and back.
+  void serialize(class ByteWriter* w) const;
+  bool deserialize(class ByteReader* r);
 
  private:
   struct Node {

@@ -23,6 +23,8 @@ struct TargetMap::Index {
 
 TargetMap::TargetMap(const MatchingParams& params) : params_(params) {}
 TargetMap::~TargetMap() = default;
+TargetMap::TargetMap(TargetMap&&) noexcept = default;
+TargetMap& TargetMap::operator=(TargetMap&&) noexcept = default;
 
 void TargetMap::upsert(const MapSegment& s) {
   segments_[s.id] = s;

@@ -45,6 +45,8 @@ class TargetMap {
  public:
   explicit TargetMap(const MatchingParams& params);
   ~TargetMap();
+  TargetMap(TargetMap&&) noexcept;
+  TargetMap& operator=(TargetMap&&) noexcept;
 
   // Insert or replace by id (the latest view wins); erase merged-away ids.
   void upsert(const MapSegment& s);

@@ -1,8 +1,12 @@
 #include "core/pipeline/localizer.hpp"
 
 #include <algorithm>
+#include <cstring>
 
+#include "core/common/binary.hpp"
+#include "core/common/files.hpp"
 #include "core/recognition/refine.hpp"
+#include "segmap/kernels/model.hpp"
 
 namespace segmap {
 
@@ -102,8 +106,10 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
     const IcpResult icp = refine_icp(src_pts, tgt_pts, r.transform, 0.3, 30);
     if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) loc.transform = icp.transform;
     loc.a_T_b = graph_.pose(loc.a).inverse() * loc.transform * graph_.pose(loc.b);
-    if (!graph_.add_closure({loc.a, loc.b, loc.a_T_b})) continue;
-    graph_.optimise();
+    if (!params_.localization_only) {
+      if (!graph_.add_closure({loc.a, loc.b, loc.a_T_b})) continue;
+      graph_.optimise();
+    }
     last_localization_[{batch.robot, target_robot}] = batch.time;
     step_.push_back(loc);
     all_.push_back(loc);
@@ -111,7 +117,7 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
   }
   // Without a localization this scan, its descriptions join the target map
   // (a localizing scan's segments would duplicate what they matched).
-  if (!localized) {
+  if (!localized && !params_.localization_only) {
     for (const auto& obs : batch.described) {
       const Source& s = sources[obs.id];
       map_.upsert({obs.id, batch.robot, batch.time, obs.centroid, obs.descriptor, obs.semantic, obs.points});
@@ -120,6 +126,101 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
     for (SegmentId id : map_.filter_duplicates()) placed_.erase(id);
   }
   return step_;
+}
+
+}  // namespace segmap
+
+namespace segmap {
+namespace {
+constexpr char kMapMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'M', 'P'};
+constexpr uint32_t kMapVersion = 1;
+}  // namespace
+
+Status Localizer::save(const std::string& path, size_t* bytes) const {
+  ByteWriter w;
+  w.put_bytes(kMapMagic, 8);
+  w.put(kMapVersion);
+  graph_.serialize(&w);
+  w.put(static_cast<uint32_t>(map_.size()));
+  for (const auto& [id, s] : map_.segments()) {
+    const Placed& p = placed_.at(id);
+    w.put(static_cast<int64_t>(id));
+    w.put(static_cast<int32_t>(s.robot));
+    w.put(s.time);
+    w.put_bytes(s.centroid.data(), 12);
+    w.put(static_cast<uint32_t>(s.descriptor.size()));
+    w.put_bytes(s.descriptor.data(), s.descriptor.size() * 4);
+    w.put(static_cast<int32_t>(s.semantic));
+    w.put(static_cast<uint64_t>(s.points));
+    w.put(static_cast<int32_t>(p.link.robot));
+    w.put(static_cast<uint64_t>(p.link.index));
+    w.put_bytes(p.local.data(), 12);
+    w.put(static_cast<uint32_t>(p.local_sample.size()));
+    for (const auto& q : p.local_sample) w.put_bytes(q.data(), 12);
+  }
+  w.put(kernels::crc32(w.str().data(), w.str().size()));
+  if (bytes) *bytes = w.str().size();
+  return write_file_atomically(path, w.str());
+}
+
+Status Localizer::load(const std::string& path) {
+  auto bytes = read_file(path);
+  if (!bytes) return Error{bytes.error()};
+  const std::string& b = *bytes;
+  if (b.size() < 16 || std::memcmp(b.data(), kMapMagic, 8) != 0) return Error{path + ": not a segmap map file (bad magic at offset 0)"};
+  uint32_t version, crc;
+  std::memcpy(&version, b.data() + 8, 4);
+  if (version != kMapVersion)
+    return Error{path + ": map format version " + std::to_string(version) + " (this build reads version 1)"};
+  std::memcpy(&crc, b.data() + b.size() - 4, 4);
+  if (crc != kernels::crc32(b.data(), b.size() - 4)) return Error{path + ": checksum mismatch (file truncated or corrupt)"};
+  ByteReader r(b, b.size() - 4, path);
+  uint32_t skip;
+  r.get_bytes(&skip, 4, "magic");
+  r.get_bytes(&skip, 4, "magic");
+  r.get(&skip, "version");
+  PoseGraph graph(params_.backend);
+  if (!graph.deserialize(&r)) return Error{r.error()};
+  TargetMap map(params_.matching);
+  std::map<SegmentId, Placed> placed;
+  uint32_t n = 0;
+  if (!r.get_count(&n, 64, "segment count")) return Error{r.error()};
+  for (uint32_t k = 0; k < n; ++k) {
+    MapSegment s;
+    Placed p;
+    int64_t id = 0;
+    int32_t robot = 0, semantic = 0, link_robot = 0;
+    uint32_t dim = 0, samples = 0;
+    uint64_t points = 0, link_index = 0;
+    if (!r.get(&id, "segment id") || !r.get(&robot, "segment robot") || !r.get(&s.time, "segment time") ||
+        !r.get_bytes(s.centroid.data(), 12, "segment centroid") || !r.get_count(&dim, 4, "descriptor size"))
+      return Error{r.error()};
+    s.descriptor.resize(dim);
+    if (!r.get_bytes(s.descriptor.data(), dim * 4u, "descriptor") || !r.get(&semantic, "semantic") ||
+        !r.get(&points, "points") || !r.get(&link_robot, "link robot") || !r.get(&link_index, "link keyframe") ||
+        !r.get_bytes(p.local.data(), 12, "local centroid") || !r.get_count(&samples, 12, "sample size"))
+      return Error{r.error()};
+    p.local_sample.resize(samples);
+    for (auto& q : p.local_sample)
+      if (!r.get_bytes(q.data(), 12, "sample point")) return Error{r.error()};
+    if (link_index >= graph.keyframes(link_robot)) return Error{path + ": segment " + std::to_string(id) + " links to an unknown keyframe"};
+    s.id = id;
+    s.robot = robot;
+    s.semantic = semantic;
+    s.points = points;
+    p.link = {link_robot, static_cast<size_t>(link_index)};
+    p.time = s.time;
+    map.upsert(s);
+    placed[id] = std::move(p);
+  }
+  if (r.offset() != b.size() - 4) return Error{path + ": " + std::to_string(b.size() - 4 - r.offset()) + " unexpected bytes at offset " + std::to_string(r.offset())};
+  // Everything parsed: only now replace the state.
+  graph_ = std::move(graph);
+  map_ = std::move(map);
+  placed_ = std::move(placed);
+  sources_.clear();
+  recognizers_.clear();
+  return Status::Ok();
 }
 
 }  // namespace segmap

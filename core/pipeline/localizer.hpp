@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "core/backend/pose_graph.hpp"
+#include "core/common/result.hpp"
 #include "core/matching/target_map.hpp"
 #include "core/recognition/recognition.hpp"
 
@@ -26,6 +27,9 @@ struct LocalizerParams {
   // ICP of the matched segments' points refines the centroid transform; kept
   // when at least this fraction of the source points ends within 0.3 m.
   double icp_min_inlier_fraction = 0.5;
+  // Localize new sequences against a loaded map without extending it: no
+  // closures, no new map segments.
+  bool localization_only = false;
   bool IsValid(std::string* error) const;
 };
 
@@ -66,6 +70,12 @@ class Localizer {
   const TargetMap& map() const { return map_; }
   const std::vector<Localization>& all() const { return all_; }
   Eigen::Vector3f world_centroid(SegmentId id) const;
+
+  // The target map and the pose graph, versioned and checksummed, written
+  // atomically (temp file, fsync, rename, fsync of the folder).
+  Status save(const std::string& path, size_t* bytes = nullptr) const;
+  // Replaces the map and graph by a file's; on any error nothing changes.
+  Status load(const std::string& path);
 
  private:
   struct Placed {

@@ -21,7 +21,7 @@ double absolute_trajectory_error(const std::vector<Eigen::Vector3d>& est, const 
   return std::sqrt(s / static_cast<double>(est.size()));
 }
 
-Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& config,
+Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& config, const ReplayOptions& options,
                             const std::function<void(const ReplayLocalization&)>& on_localization) {
   struct Robot {
     io::KittiSequence seq;
@@ -30,6 +30,15 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     size_t next = 0;
     std::vector<NodeId> nodes;
   };
+  LocalizerParams lp = config.localization;
+  lp.localization_only = !options.map_in.empty();
+  Localizer localizer(lp);
+  int first = 0;  // robot ids continue after a loaded map's robots
+  if (!options.map_in.empty()) {
+    auto s = localizer.load(options.map_in);
+    if (!s) return Error{s.error()};
+    for (int r : localizer.graph().robots()) first = std::max(first, r + 1);
+  }
   std::vector<Robot> robots(dirs.size());
   for (size_t r = 0; r < dirs.size(); ++r) {
     auto seq = io::open_kitti_sequence(dirs[r]);
@@ -38,13 +47,12 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     robots[r].odometry = !robots[r].seq.odometry.empty() ? robots[r].seq.odometry : robots[r].seq.poses;
     if (robots[r].odometry.empty()) return Error{dirs[r] + ": neither odometry.txt nor poses.txt"};
     // Disjoint segment id ranges per robot.
-    robots[r].front_end =
-        std::make_unique<FrontEnd>(config.front_end, static_cast<int>(r), (static_cast<SegmentId>(r) << 40) + 1);
+    const int id = first + static_cast<int>(r);
+    robots[r].front_end = std::make_unique<FrontEnd>(config.front_end, id, (static_cast<SegmentId>(id) << 40) + 1);
   }
   auto time_of = [&](const Robot& rb, size_t i) {
     return rb.seq.times.empty() ? 0.1 * static_cast<double>(i) : rb.seq.times[i];
   };
-  Localizer localizer(config.localization);
   const Describer describer;  // eigen features until a trained model exists
   ReplayResult result;
   SegmentBatch batch;
@@ -63,12 +71,15 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     if (!scan) return Error{scan.error()};
     const StampedPose odom{time_of(rb, i), rb.odometry[i]};
     const FrameResult& fr = rb.front_end->process(*scan, odom);
-    make_batch(fr, *rb.front_end, pick, odom, describer, &batch);
+    make_batch(fr, *rb.front_end, first + pick, odom, describer, &batch);
     for (const Localization& loc : localizer.process(batch)) {
       ReplayLocalization rl{loc};
-      const Robot& ra = robots[static_cast<size_t>(loc.a.robot)];
-      const Robot& rbb = robots[static_cast<size_t>(loc.b.robot)];
-      if (!ra.seq.poses.empty() && !rbb.seq.poses.empty()) {
+      // Ground truth is known for the replayed robots (not for a loaded map's).
+      const int ia = loc.a.robot - first, ib = loc.b.robot - first;
+      if (ia >= 0 && ib >= 0 && !robots[static_cast<size_t>(ia)].seq.poses.empty() &&
+          !robots[static_cast<size_t>(ib)].seq.poses.empty()) {
+        const Robot& ra = robots[static_cast<size_t>(ia)];
+        const Robot& rbb = robots[static_cast<size_t>(ib)];
         const Eigen::Isometry3d truth = ra.seq.poses[loc.a.index].inverse() * rbb.seq.poses[loc.b.index];
         const Eigen::Isometry3d err = loc.a_T_b.inverse() * truth;
         rl.truth_known = true;
@@ -79,7 +90,7 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
       if (on_localization) on_localization(rl);
       result.localizations.push_back(rl);
     }
-    rb.nodes.push_back({pick, localizer.graph().keyframes(pick) - 1});  // every scan is a keyframe
+    rb.nodes.push_back({first + pick, localizer.graph().keyframes(first + pick) - 1});  // every scan is a keyframe
   }
   for (size_t r = 0; r < robots.size(); ++r) {
     Robot& rb = robots[r];
@@ -103,6 +114,11 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     result.robots.push_back(std::move(out));
   }
   result.map_segments = localizer.map().size();
+  result.first_robot = first;
+  if (!options.map_out.empty()) {
+    auto s = localizer.save(options.map_out, &result.map_bytes);
+    if (!s) return Error{s.error()};
+  }
   return result;
 }
 

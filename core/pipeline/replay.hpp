@@ -30,11 +30,19 @@ struct ReplayResult {
   std::vector<ReplayLocalization> localizations;
   std::vector<ReplayRobot> robots;
   size_t map_segments = 0;
+  size_t map_bytes = 0;      // of the map written with map_out
+  int first_robot = 0;       // robot id of robot_dirs[0] (after a loaded map's robots)
+};
+
+struct ReplayOptions {
+  std::string map_in;   // localization only, against this saved map
+  std::string map_out;  // save the map and pose graph at the end
 };
 
 // A localization is true when its relative pose is within 1 m and 2 degrees of
 // the ground truth (poses.txt).
 Result<ReplayResult> replay(const std::vector<std::string>& robot_dirs, const Config& config,
+                            const ReplayOptions& options = {},
                             const std::function<void(const ReplayLocalization&)>& on_localization = nullptr);
 
 // RMSE of positions after the best rigid alignment of est onto truth.

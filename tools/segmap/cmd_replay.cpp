@@ -22,7 +22,10 @@ int run_replay(const std::vector<std::string>& dirs, const std::map<std::string,
   }
   for (const auto& d : dirs)
     if (!std::filesystem::is_directory(d)) return usage_error("replay", d + ": no such folder");
-  auto result = replay(dirs, config, [](const ReplayLocalization& l) {
+  ReplayOptions options;
+  if (opt.count("--map-in")) options.map_in = opt.at("--map-in");
+  if (opt.count("--map-out")) options.map_out = opt.at("--map-out");
+  auto result = replay(dirs, config, options, [](const ReplayLocalization& l) {
     std::printf("t %.1f s: robot %d localized against robot %d, %zu pairs%s\n", l.localization.time,
                 l.localization.source_robot, l.localization.target_robot, l.localization.pairs,
                 l.truth_known ? (l.is_true ? " (true)" : " (FALSE)") : "");
@@ -65,7 +68,11 @@ int run_replay(const std::vector<std::string>& dirs, const std::map<std::string,
     if (rb.has_truth) std::printf(", ATE odometry %.2f m, optimised %.2f m", rb.ate_odometry_m, rb.ate_optimised_m);
     std::printf("\n");
   }
-  j.end_array().key("map_segments").value(static_cast<uint64_t>(result->map_segments)).end_object();
+  j.end_array().key("map_segments").value(static_cast<uint64_t>(result->map_segments));
+  if (!options.map_out.empty()) j.key("map_kb").value(static_cast<double>(result->map_bytes) / 1024.0);
+  j.key("localization_only").value(!options.map_in.empty()).end_object();
+  if (!options.map_out.empty())
+    std::printf("wrote %s (%.1f kB)\n", options.map_out.c_str(), static_cast<double>(result->map_bytes) / 1024.0);
   std::printf("%zu localizations (%zu true), map of %zu segments; trajectories in %s\n", result->localizations.size(),
               true_count, result->map_segments, out_dir.c_str());
   if (opt.count("--json")) {
@@ -80,12 +87,14 @@ int run_replay(const std::vector<std::string>& dirs, const std::map<std::string,
 const Command& replay_command() {
   static const Command cmd{
       "replay",
-      "replay ROBOT_DIR... [--config F] [--json out.json] [--out DIR]",
+      "replay ROBOT_DIR... [--config F] [--map-out M] [--map-in M] [--json out.json] [--out DIR]",
       "Run every robot (KITTI-layout folders, e.g. from segmap sim) through front end, matching, verification and\n"
       "the pose graph in one process, interleaved by time. Uses odometry.txt when present, else poses.txt;\n"
       "with poses.txt as ground truth, says which localizations are true (< 1 m, < 2 deg) and the ATE.",
       {{"--config", true, "TOML configuration (default: built-in values)"},
        {"--json", true, "write localizations and per-robot results as JSON"},
+       {"--map-out", true, "save the target map and pose graph at the end (checksummed, atomic)"},
+       {"--map-in", true, "localization only: localize against this saved map without extending it"},
        {"--out", true, "folder for the optimised trajectories, TUM and KITTI (default out/replay)"}},
       run_replay};
   return cmd;
