@@ -19,3 +19,6 @@ if(dnnl_FOUND)
 else()
   message(STATUS "oneDNN not found: perf_kernels_onednn (the benchmark anchor) is not built")
 endif()
+
+add_executable(perf_knn knn.cpp)
+target_link_libraries(perf_knn PRIVATE segmap_core lz4)
