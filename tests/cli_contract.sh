@@ -40,6 +40,17 @@ for r in 0 1; do
 done
 check 0 "segment reads the simulator's output" "$segmap" segment "$tmp/sim/robot_0" --quiet
 
+check 2 "replay without robots" "$segmap" replay
+check 2 "replay of a missing folder" "$segmap" replay "$tmp/nope"
+check 0 "replay two robots with plots and a map" "$segmap" replay "$tmp/sim/robot_0" "$tmp/sim/robot_1" \
+  --json "$tmp/replay.json" --out "$tmp/replay" --map-out "$tmp/map.bin" --plots "$tmp/plots"
+[[ -s $tmp/plots/trajectories.png && -s $tmp/replay/robot_1_optimised.tum && -s $tmp/map.bin ]] \
+  || { echo "FAIL: replay outputs missing"; fail=1; }
+python3 -c "import json,sys; d=json.load(open(sys.argv[1])); assert len(d['robots']) == 2 and 'localizations' in d" \
+  "$tmp/replay.json" || { echo "FAIL: replay JSON"; fail=1; }
+head -c 100 "$tmp/map.bin" > "$tmp/cut.map"
+check 1 "replay against a truncated map" "$segmap" replay "$tmp/sim/robot_0" --map-in "$tmp/cut.map" --out "$tmp/replay2"
+echo "$LAST_OUT" | grep -q "cut.map: checksum mismatch" || { echo "FAIL: truncated map text: $LAST_OUT"; fail=1; }
 check 2 "model without verb" "$segmap" model
 check 0 "random model" "$segmap" model random --out "$tmp/m.bin" --descriptor 32 --calibrate "$tmp/sim/robot_0"
 check 0 "model info" "$segmap" model info "$tmp/m.bin"

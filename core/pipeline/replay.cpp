@@ -106,6 +106,8 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
       est.push_back(p.translation());
       if (!rb.seq.poses.empty()) gt.push_back(rb.seq.poses[i].translation());
     }
+    out.odometry_positions = odo;
+    out.truth_positions = gt;
     if (!gt.empty()) {
       out.has_truth = true;
       out.ate_odometry_m = absolute_trajectory_error(odo, gt);

@@ -24,6 +24,7 @@ struct ReplayRobot {
   bool has_truth = false;
   double ate_odometry_m = 0, ate_optimised_m = 0;
   std::vector<StampedPose> optimised;  // one per scan, world frame of its component
+  std::vector<Eigen::Vector3d> odometry_positions, truth_positions;  // per scan (truth: empty without poses.txt)
 };
 
 struct ReplayResult {

@@ -1,6 +1,7 @@
 // segmap replay: every robot through the whole pipeline in one process,
 // interleaved by time stamp (the single-threaded twin of segmapd).
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 
 #include "core/common/files.hpp"
@@ -11,6 +12,86 @@
 
 namespace segmap::cli {
 namespace {
+
+// Rigid alignment (Umeyama) of a onto b, as a 4x4 matrix (identity when too short).
+Eigen::Matrix4d align(const std::vector<Eigen::Vector3d>& a, const std::vector<Eigen::Vector3d>& b) {
+  if (a.size() < 3 || a.size() != b.size()) return Eigen::Matrix4d::Identity();
+  Eigen::Matrix3Xd A(3, a.size()), B(3, b.size());
+  for (size_t i = 0; i < a.size(); ++i) { A.col(static_cast<long>(i)) = a[i]; B.col(static_cast<long>(i)) = b[i]; }
+  return Eigen::umeyama(A, B, false);
+}
+
+// Trajectories from above, one PNG: ground truth, odometry and optimised
+// (each aligned onto the ground truth when there is one), localizations marked.
+int draw_plots(const ReplayResult& r, const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  std::string data, plot = "set terminal png size 1200,1000\nset output '" + dir + "/trajectories.png'\n"
+                            "set size ratio -1\nset key outside\nset title 'segmap replay: trajectories from above'\nplot ";
+  std::vector<Eigen::Matrix4d> optimised_to_truth(r.robots.size(), Eigen::Matrix4d::Identity());
+  // Linked robots share robot 0's frame: one alignment for them, from robot 0.
+  for (size_t k = 0; k < r.robots.size(); ++k) {
+    std::vector<Eigen::Vector3d> est;
+    for (const auto& p : r.robots[k].optimised) est.push_back(p.pose.translation());
+    optimised_to_truth[k] = align(est, r.robots[k].truth_positions);
+  }
+  auto apply = [](const Eigen::Matrix4d& T, const Eigen::Vector3d& p) -> Eigen::Vector3d {
+    return T.topLeftCorner<3, 3>() * p + T.topRightCorner<3, 1>();
+  };
+  bool first = true;
+  for (size_t k = 0; k < r.robots.size(); ++k) {
+    const auto& rb = r.robots[k];
+    const std::string file = dir + "/robot_" + std::to_string(k) + ".dat";
+    const Eigen::Matrix4d odo_to_truth = align(rb.odometry_positions, rb.truth_positions);
+    std::string rows;
+    char buf[256];
+    for (size_t i = 0; i < rb.optimised.size(); ++i) {
+      const Eigen::Vector3d o = apply(odo_to_truth, rb.odometry_positions[i]);
+      const Eigen::Vector3d e = apply(optimised_to_truth[k], rb.optimised[i].pose.translation());
+      const Eigen::Vector3d t = rb.truth_positions.empty() ? Eigen::Vector3d(NAN, NAN, NAN) : rb.truth_positions[i];
+      std::snprintf(buf, sizeof buf, "%.3f %.3f %.3f %.3f %.3f %.3f\n", o.x(), o.y(), e.x(), e.y(), t.x(), t.y());
+      rows += buf;
+    }
+    auto s = write_file_atomically(file, rows);
+    if (!s) { std::fprintf(stderr, "segmap replay: %s\n", s.error().c_str()); return 1; }
+    const std::string n = std::to_string(k);
+    plot += std::string(first ? "" : ", ") + "'" + file + "' using 5:6 with lines lc rgb 'grey70' lw 4 title 'robot " + n +
+            " truth', '" + file + "' using 1:2 with lines dt 2 title 'robot " + n + " odometry', '" + file +
+            "' using 3:4 with lines lw 2 title 'robot " + n + " optimised'";
+    first = false;
+  }
+  std::string marks;
+  for (const auto& l : r.localizations) {
+    const int k = l.localization.b.robot - r.first_robot;
+    if (k < 0 || static_cast<size_t>(k) >= r.robots.size()) continue;
+    const auto& rb = r.robots[static_cast<size_t>(k)];
+    const size_t i = l.localization.b.index;
+    if (i >= rb.optimised.size()) continue;
+    const Eigen::Vector3d p = apply(optimised_to_truth[static_cast<size_t>(k)], rb.optimised[i].pose.translation());
+    char buf[128];
+    std::snprintf(buf, sizeof buf, "%.3f %.3f %d\n", p.x(), p.y(), !l.truth_known || l.is_true ? 1 : 0);
+    marks += buf;
+  }
+  if (!marks.empty()) {
+    auto s = write_file_atomically(dir + "/localizations.dat", marks);
+    if (!s) { std::fprintf(stderr, "segmap replay: %s\n", s.error().c_str()); return 1; }
+    plot += ", '" + dir + "/localizations.dat' using 1:($3 == 1 ? $2 : 1/0) with points pt 7 ps 1.5 lc rgb 'forest-green' title 'localization'"
+            ", '" + dir + "/localizations.dat' using 1:($3 == 0 ? $2 : 1/0) with points pt 2 ps 2 lc rgb 'red' title 'false localization'";
+  }
+  plot += "\n";
+  const std::string script = dir + "/trajectories.gp";
+  auto s = write_file_atomically(script, plot);
+  if (!s) { std::fprintf(stderr, "segmap replay: %s\n", s.error().c_str()); return 1; }
+  if (std::system("command -v gnuplot >/dev/null 2>&1") != 0) {
+    std::fprintf(stderr, "segmap replay: --plots needs gnuplot (scripts/install-deps installs gnuplot-nox); the data and %s are written\n",
+                 script.c_str());
+    return 1;
+  }
+  const std::string cmd = "gnuplot '" + script + "'";
+  if (std::system(cmd.c_str()) != 0) { std::fprintf(stderr, "segmap replay: gnuplot failed on %s\n", script.c_str()); return 1; }
+  std::printf("wrote %s/trajectories.png\n", dir.c_str());
+  return 0;
+}
 
 int run_replay(const std::vector<std::string>& dirs, const std::map<std::string, std::string>& opt) {
   if (dirs.empty()) return usage_error("replay", "give one or more robot folders (KITTI layout)");
@@ -79,6 +160,7 @@ int run_replay(const std::vector<std::string>& dirs, const std::map<std::string,
     auto s = write_file_atomically(opt.at("--json"), j.str() + "\n");
     if (!s) { std::fprintf(stderr, "segmap replay: %s\n", s.error().c_str()); return 1; }
   }
+  if (opt.count("--plots")) return draw_plots(*result, opt.at("--plots"));
   return 0;
 }
 
@@ -87,7 +169,7 @@ int run_replay(const std::vector<std::string>& dirs, const std::map<std::string,
 const Command& replay_command() {
   static const Command cmd{
       "replay",
-      "replay ROBOT_DIR... [--config F] [--map-out M] [--map-in M] [--json out.json] [--out DIR]",
+      "replay ROBOT_DIR... [--config F] [--map-out M] [--map-in M] [--json out.json] [--out DIR] [--plots DIR]",
       "Run every robot (KITTI-layout folders, e.g. from segmap sim) through front end, matching, verification and\n"
       "the pose graph in one process, interleaved by time. Uses odometry.txt when present, else poses.txt;\n"
       "with poses.txt as ground truth, says which localizations are true (< 1 m, < 2 deg) and the ATE.",
@@ -95,6 +177,7 @@ const Command& replay_command() {
        {"--json", true, "write localizations and per-robot results as JSON"},
        {"--map-out", true, "save the target map and pose graph at the end (checksummed, atomic)"},
        {"--map-in", true, "localization only: localize against this saved map without extending it"},
+       {"--plots", true, "draw the trajectories from above with the localizations (gnuplot PNG) into this folder"},
        {"--out", true, "folder for the optimised trajectories, TUM and KITTI (default out/replay)"}},
       run_replay};
   return cmd;
