@@ -55,6 +55,11 @@ check 2 "model without verb" "$segmap" model
 check 0 "random model" "$segmap" model random --out "$tmp/m.bin" --descriptor 32 --calibrate "$tmp/sim/robot_0"
 check 0 "model info" "$segmap" model info "$tmp/m.bin"
 echo "$LAST_OUT" | grep -q "descriptor 32.*int8 encoder layers: yes" || { echo "FAIL: model info: $LAST_OUT"; fail=1; }
+printf '[description]\ndescriptor = "cnn"\nmodel = "%s"\nint8 = true\n' "$tmp/m.bin" > "$tmp/cnn.toml"
+check 0 "replay with the CNN descriptor" "$segmap" replay "$tmp/sim/robot_0" --config "$tmp/cnn.toml" --out "$tmp/replay_cnn"
+printf '[description]\ndescriptor = "cnn"\nmodel = "%s"\n' "$tmp/absent.bin" > "$tmp/cnn_bad.toml"
+check 1 "replay with a missing model" "$segmap" replay "$tmp/sim/robot_0" --config "$tmp/cnn_bad.toml" --out "$tmp/replay_cnn"
+echo "$LAST_OUT" | grep -q "absent.bin: cannot open" || { echo "FAIL: missing model text: $LAST_OUT"; fail=1; }
 head -c 1000 "$tmp/m.bin" > "$tmp/cut.bin"
 check 1 "truncated model" "$segmap" model info "$tmp/cut.bin"
 echo "$LAST_OUT" | grep -q "cut.bin: checksum mismatch" || { echo "FAIL: truncated model text: $LAST_OUT"; fail=1; }

@@ -47,6 +47,9 @@ TEST(Config, MistakesNameFileLineAndKey) {
       {"[filter]\nremove_ground = 1\n", "t.toml:2: filter.remove_ground: expected true or false"},
       {"filter = 3\n", "t.toml:1: filter: expected a [filter] table"},
       {"[filter\n", "t.toml:1:"},
+      {"[description]\ndescriptor = \"cnn\"\n", "t.toml:2: description.descriptor: \"cnn\" needs description.model"},
+      {"[recognition]\nmin_cluster_size = 2\n", "t.toml:2: recognition.min_cluster_size: 2 is outside [3, 100000]"},
+      {"[backend]\nclosure_sigma_rotation_rad = 0\n", "t.toml:2: backend.closure_sigma_rotation_rad: 0 is outside"},
   };
   for (const auto& c : cases) {
     auto r = parse_config(c.text, "t.toml");

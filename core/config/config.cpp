@@ -45,6 +45,12 @@ class Section {
     if (!n->is_boolean()) return fail(n, key, "expected true or false, got " + type_name(*n));
     *out = n->as_boolean()->get();
   }
+  void string(const char* key, std::string* out) {
+    const toml::node* n = take(key);
+    if (!n) return;
+    if (!n->is_string()) return fail(n, key, "expected a string, got " + type_name(*n));
+    *out = n->as_string()->get();
+  }
   // A string that must be one of `choices`; returns the index chosen, or -1 if absent/bad.
   int choice(const char* key, const std::vector<std::string>& choices) {
     const toml::node* n = take(key);
@@ -153,6 +159,12 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     auto& p = fe.description;
     s.number("min_growth_for_redescription", &p.min_growth_for_redescription, 0, 10);
     s.boolean("keep_view_points", &p.keep_view_points);
+    const int d = s.choice("descriptor", {"eigen", "cnn"});
+    if (d >= 0) p.descriptor = static_cast<DescriptionParams::Descriptor>(d);
+    s.string("model", &p.model);
+    s.boolean("int8", &p.int8);
+    if (p.descriptor == DescriptionParams::Descriptor::kCnn && p.model.empty())
+      s.invalid("description.descriptor: \"cnn\" needs description.model");
     std::string e;
     if (!p.IsValid(&e)) s.invalid(e);
   };

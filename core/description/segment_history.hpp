@@ -18,6 +18,10 @@ namespace segmap {
 struct DescriptionParams {
   double min_growth_for_redescription = 0.1;  // reference: 10 % more points
   bool keep_view_points = true;               // views keep their voxel centroids (training data, PLY)
+  enum class Descriptor { kEigen, kCnn };
+  Descriptor descriptor = Descriptor::kEigen;  // cnn needs `model`
+  std::string model;                           // model file (docs/model-format.md)
+  bool int8 = false;                           // use the model's int8 layers when it has them
 
   bool IsValid(std::string* error) const;
 };

@@ -53,7 +53,22 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
   auto time_of = [&](const Robot& rb, size_t i) {
     return rb.seq.times.empty() ? 0.1 * static_cast<double>(i) : rb.seq.times[i];
   };
-  const Describer describer;  // eigen features until a trained model exists
+  // The descriptor: eigen features, or the CNN of a model file on the best ISA path.
+  Describer describer;
+  std::unique_ptr<kernels::Network> network;
+  std::unique_ptr<kernels::Workspace> workspace;
+  const auto& dp = config.front_end.description;
+  if (dp.descriptor == DescriptionParams::Descriptor::kCnn) {
+    kernels::Model model;
+    std::string error;
+    if (!kernels::load_model(dp.model, &model, &error)) return Error{error};
+    network = std::make_unique<kernels::Network>(std::move(model));
+    workspace = std::make_unique<kernels::Workspace>(*network, 64);
+    if (!kernels::select_isa(&describer.isa, &error)) return Error{error};
+    describer.network = network.get();
+    describer.workspace = workspace.get();
+    describer.precision = dp.int8 && network->has_int8() ? kernels::Precision::kInt8 : kernels::Precision::kFp32;
+  }
   ReplayResult result;
   SegmentBatch batch;
   while (true) {
