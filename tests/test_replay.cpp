@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <fstream>
 #include <cstring>
+#include <map>
 #include <random>
 #include <tuple>
 
@@ -247,6 +248,42 @@ TEST(Replay, SavedMapLocalizesANewSequenceAndCorruptFilesAreRefused) {
   refuse(version, "map format version 7");
   // The saved map is untouched by all of this.
   EXPECT_EQ(*read_file(save.map_out), saved);
+}
+
+}  // namespace
+}  // namespace segmap
+
+namespace segmap {
+namespace {
+
+TEST(Replay, KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected) {
+  SEGMAP_REQUIRE_SHARED("data/kitti00_gt_poses/KITTI_00_gt.txt");
+  auto route = sim::load_route(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"));
+  ASSERT_TRUE(route.ok()) << route.error();
+  const auto dirs = simulate_robots(*route, 7, 5, "replay_kitti5");  // ~908 frames per robot, as the paper's split
+  Config config;
+  auto result = replay(dirs, config);
+  ASSERT_TRUE(result.ok()) << result.error();
+  // Every robot linked to robot 0's component through the closures.
+  std::map<int, int> parent;
+  for (int r = 0; r < 5; ++r) parent[r] = r;
+  auto find = [&](int r) {
+    while (parent[r] != r) r = parent[r];
+    return r;
+  };
+  size_t true_count = 0;
+  for (const auto& l : result->localizations) {
+    true_count += l.is_true;
+    parent[std::max(find(l.localization.a.robot), find(l.localization.b.robot))] =
+        std::min(find(l.localization.a.robot), find(l.localization.b.robot));
+  }
+  std::printf("[measured] KITTI 00, 5 robots: %zu localizations, %zu true; ATE odometry / optimised:",
+              result->localizations.size(), true_count);
+  for (const auto& r : result->robots) std::printf(" %.2f / %.2f m", r.ate_odometry_m, r.ate_optimised_m);
+  std::printf("\n");
+  for (int r = 1; r < 5; ++r) EXPECT_EQ(find(r), 0) << "robot " << r << " never linked";
+  EXPECT_EQ(true_count, result->localizations.size());
+  for (const auto& r : result->robots) EXPECT_LT(r.ate_optimised_m, r.ate_odometry_m) << r.dir;
 }
 
 }  // namespace

@@ -60,14 +60,8 @@ NodeId PoseGraph::add_keyframe(int robot, double time, const Eigen::Isometry3d& 
     set(n, odometry);
   } else {
     // Chain the new odometry increment onto the current estimate of the previous keyframe.
-    const Node& prev = list.back();
-    const Eigen::Isometry3d prev_est = [&] {
-      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-      T.linear() = Eigen::Quaterniond(prev.q[3], prev.q[0], prev.q[1], prev.q[2]).toRotationMatrix();
-      T.translation() = Eigen::Vector3d(prev.t[0], prev.t[1], prev.t[2]);
-      return T;
-    }();
-    set(n, prev_est * (prev.odometry.inverse() * odometry));
+    const Eigen::Isometry3d prev_est = pose({robot, list.size() - 1});
+    set(n, prev_est * (list.back().odometry.inverse() * odometry));
   }
   list.push_back(n);
   return {robot, list.size() - 1};
@@ -93,12 +87,7 @@ bool PoseGraph::add_closure(const Closure& c) {
                                                     : (pose(c.b) * c.a_T_b.inverse()) * pose(c.a).inverse();
     for (auto& [robot, list] : nodes_)
       if (component(robot) == move)
-        for (auto& n : list) {
-          Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-          T.linear() = Eigen::Quaterniond(n.q[3], n.q[0], n.q[1], n.q[2]).toRotationMatrix();
-          T.translation() = Eigen::Vector3d(n.t[0], n.t[1], n.t[2]);
-          set(n, correction * T);
-        }
+        for (size_t i = 0; i < list.size(); ++i) set(list[i], correction * pose({robot, i}));
     parent_[move] = keep;
   }
   closures_.push_back(c);

@@ -63,7 +63,9 @@ class PoseGraph {
     double time;
     Eigen::Isometry3d odometry;
     double t[3];
-    double q[4];  // x y z w (Eigen order)
+    double q[4];  // x y z w (Eigen order); read through pose(), which normalises: the
+                  // solver leaves it unit only to rounding, and chaining unnormalised
+                  // rotations bent whole trajectories (KITTI 00, five robots)
   };
   int component(int robot) const;
   void set(Node& n, const Eigen::Isometry3d& T);
