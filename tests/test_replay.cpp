@@ -55,6 +55,55 @@ TEST(TargetMap, KnnEqualsBruteForceForEveryIndexKind) {
     }
 }
 
+TEST(TargetMap, IncrementalIndexStaysExactThroughInsertsUpdatesAndErasures) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(0, 1);
+  MatchingParams p;
+  TargetMap map(p);
+  std::map<SegmentId, std::vector<float>> truth;
+  SegmentId next = 1;
+  auto random_descriptor = [&] {
+    std::vector<float> d(7);
+    for (auto& v : d) v = u(rng);
+    return d;
+  };
+  for (int round = 0; round < 40; ++round) {
+    // Mostly inserts, some updates and erasures, as a growing map sees them.
+    for (int op = 0; op < 150; ++op) {
+      const double r = u(rng);
+      if (r < 0.75 || truth.empty()) {
+        const SegmentId id = next++;
+        truth[id] = random_descriptor();
+        map.upsert({id, 0, 0.0, Eigen::Vector3f::Zero(), truth[id], 0, 10});
+      } else {
+        auto it = truth.begin();
+        std::advance(it, static_cast<long>(rng() % truth.size()));
+        if (r < 0.9) {
+          it->second = random_descriptor();
+          map.upsert({it->first, 0, 0.0, Eigen::Vector3f::Zero(), it->second, 0, 10});
+        } else {
+          map.erase(it->first);
+          truth.erase(it);
+        }
+      }
+    }
+    for (int q = 0; q < 5; ++q) {
+      const auto query = random_descriptor();
+      std::vector<std::pair<float, SegmentId>> want;
+      for (const auto& [id, d] : truth) {
+        float s = 0;
+        for (int k = 0; k < 7; ++k) s += (d[k] - query[k]) * (d[k] - query[k]);
+        want.push_back({s, id});
+      }
+      std::sort(want.begin(), want.end());
+      std::vector<Neighbour> got;
+      map.knn(query, 20, &got);
+      ASSERT_EQ(got.size(), std::min<size_t>(20, want.size()));
+      for (size_t k = 0; k < got.size(); ++k) ASSERT_EQ(got[k].id, want[k].second) << "round " << round;
+    }
+  }
+}
+
 TEST(TargetMap, DuplicatesOfOneRobotMergeKeepingTheOlderGeometry) {
   MatchingParams p;
   TargetMap map(p);

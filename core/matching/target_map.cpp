@@ -3,6 +3,7 @@
 #include <flann/flann.hpp>
 
 #include <algorithm>
+#include <set>
 
 namespace segmap {
 
@@ -14,11 +15,16 @@ bool MatchingParams::IsValid(std::string* error) const {
   return true;
 }
 
+// The built index covers the map as it was at the last rebuild; segments
+// changed since are searched linearly ("pending") and their old rows skipped
+// ("stale"), until they are a tenth of the map: then it is rebuilt.
 struct TargetMap::Index {
   int dim = 0;
   std::vector<float> rows;            // row-major descriptors
   std::vector<SegmentId> ids;
   std::unique_ptr<flann::Index<flann::L2<float>>> flann;
+  std::map<SegmentId, size_t> row_of;  // id -> row in the built index
+  std::set<SegmentId> stale, pending;
 };
 
 TargetMap::TargetMap(const MatchingParams& params) : params_(params) {}
@@ -28,11 +34,16 @@ TargetMap& TargetMap::operator=(TargetMap&&) noexcept = default;
 
 void TargetMap::upsert(const MapSegment& s) {
   segments_[s.id] = s;
-  dirty_ = true;
+  if (index_) {
+    if (index_->row_of.count(s.id)) index_->stale.insert(s.id);
+    index_->pending.insert(s.id);
+  }
 }
 
 void TargetMap::erase(SegmentId id) {
-  if (segments_.erase(id)) dirty_ = true;
+  if (!segments_.erase(id) || !index_) return;
+  if (index_->row_of.count(id)) index_->stale.insert(id);
+  index_->pending.erase(id);
 }
 
 const MapSegment* TargetMap::find(SegmentId id) const {
@@ -58,24 +69,27 @@ std::vector<SegmentId> TargetMap::filter_duplicates() {
         MapSegment& keep = segments_[list[i]->id];
         keep.descriptor = list[j]->descriptor;
         keep.semantic = list[j]->semantic;
+        if (index_) {
+          if (index_->row_of.count(keep.id)) index_->stale.insert(keep.id);
+          index_->pending.insert(keep.id);
+        }
         gone[j] = true;
         remove.push_back(list[j]->id);
       }
     }
   }
-  for (SegmentId id : remove) segments_.erase(id);
-  if (!remove.empty()) dirty_ = true;
+  for (SegmentId id : remove) erase(id);
   return remove;
 }
 
 void TargetMap::rebuild() const {
-  if (!dirty_) return;
-  dirty_ = false;
+  if (index_ && index_->stale.size() + index_->pending.size() <= std::max<size_t>(256, segments_.size() / 10)) return;
   index_ = std::make_unique<Index>();
   for (const auto& [id, s] : segments_) {
     if (s.descriptor.empty() || (params_.exclude_vehicles && s.semantic == kSemanticVehicle)) continue;
     if (index_->dim == 0) index_->dim = static_cast<int>(s.descriptor.size());
     if (static_cast<int>(s.descriptor.size()) != index_->dim) continue;
+    index_->row_of[id] = index_->ids.size();
     index_->rows.insert(index_->rows.end(), s.descriptor.begin(), s.descriptor.end());
     index_->ids.push_back(id);
   }
@@ -94,19 +108,41 @@ void TargetMap::rebuild() const {
 void TargetMap::knn(const std::vector<float>& descriptor, int k, std::vector<Neighbour>* out) const {
   out->clear();
   rebuild();
-  if (!index_ || !index_->flann || static_cast<int>(descriptor.size()) != index_->dim) return;
-  k = std::min<int>(k, static_cast<int>(index_->ids.size()));
-  std::vector<float> q(descriptor);
-  std::vector<int> idx(static_cast<size_t>(k));
-  std::vector<float> dist(static_cast<size_t>(k));
-  flann::Matrix<float> query(q.data(), 1, q.size());
-  flann::Matrix<int> indices(idx.data(), 1, static_cast<size_t>(k));
-  flann::Matrix<float> dists(dist.data(), 1, static_cast<size_t>(k));
-  flann::SearchParams sp(flann::FLANN_CHECKS_UNLIMITED);
-  sp.sorted = true;
-  index_->flann->knnSearch(query, indices, dists, static_cast<size_t>(k), sp);
-  for (int i = 0; i < k; ++i)
-    if (idx[i] >= 0) out->push_back({index_->ids[static_cast<size_t>(idx[i])], dist[i]});
+  if (!index_ || k <= 0) return;
+  const Index& ix = *index_;
+  if (ix.dim != 0 && static_cast<int>(descriptor.size()) != ix.dim) return;
+  std::vector<Neighbour> found;
+  if (ix.flann && !ix.ids.empty()) {
+    // Ask for enough extra rows to make up for stale ones filtered out.
+    const int want = std::min<int>(k + static_cast<int>(ix.stale.size()), static_cast<int>(ix.ids.size()));
+    std::vector<float> q(descriptor);
+    std::vector<int> idx(static_cast<size_t>(want));
+    std::vector<float> dist(static_cast<size_t>(want));
+    flann::Matrix<float> query(q.data(), 1, q.size());
+    flann::Matrix<int> indices(idx.data(), 1, static_cast<size_t>(want));
+    flann::Matrix<float> dists(dist.data(), 1, static_cast<size_t>(want));
+    flann::SearchParams sp(flann::FLANN_CHECKS_UNLIMITED);
+    sp.sorted = true;
+    ix.flann->knnSearch(query, indices, dists, static_cast<size_t>(want), sp);
+    for (int i = 0; i < want; ++i) {
+      if (idx[i] < 0) continue;
+      const SegmentId id = ix.ids[static_cast<size_t>(idx[i])];
+      if (!ix.stale.count(id)) found.push_back({id, dist[i]});
+    }
+  }
+  // Segments changed since the build, searched linearly.
+  for (SegmentId id : ix.pending) {
+    const MapSegment& s = segments_.at(id);
+    if (s.descriptor.size() != descriptor.size() || (params_.exclude_vehicles && s.semantic == kSemanticVehicle)) continue;
+    float d = 0;
+    for (size_t j = 0; j < descriptor.size(); ++j) d += (s.descriptor[j] - descriptor[j]) * (s.descriptor[j] - descriptor[j]);
+    found.push_back({id, d});
+  }
+  std::sort(found.begin(), found.end(), [](const Neighbour& a, const Neighbour& b) {
+    return a.squared_distance != b.squared_distance ? a.squared_distance < b.squared_distance : a.id < b.id;
+  });
+  if (found.size() > static_cast<size_t>(k)) found.resize(static_cast<size_t>(k));
+  *out = std::move(found);
 }
 
 }  // namespace segmap

@@ -66,10 +66,9 @@ class TargetMap {
   void rebuild() const;
   MatchingParams params_;
   std::map<SegmentId, MapSegment> segments_;
-  // The kNN index, rebuilt lazily after changes.
+  // The kNN index: built lazily, then kept while changes are few (see the .cpp).
   struct Index;
   mutable std::unique_ptr<Index> index_;
-  mutable bool dirty_ = true;
 };
 
 }  // namespace segmap
