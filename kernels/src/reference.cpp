@@ -141,12 +141,6 @@ void reference_classify(const Model& m, const float* descriptor, float* logits) 
 namespace segmap::kernels {
 namespace {
 
-struct Dims8 {
-  int x, y, z;
-  int count() const { return x * y * z; }
-  int at(int i, int j, int k) const { return (i * y + j) * z + k; }
-};
-
 std::vector<uint8_t> quantize_all(const std::vector<float>& a, float scale) {
   std::vector<uint8_t> q(a.size());
   for (size_t i = 0; i < a.size(); ++i) q[i] = detail::quantize_u7(a[i], 1.f / scale);
@@ -154,7 +148,7 @@ std::vector<uint8_t> quantize_all(const std::vector<float>& a, float scale) {
 }
 
 // Integer "same" convolution, then ReLU(acc * multiplier + bias).
-void conv_int8(const std::vector<uint8_t>& in, Dims8 g, const Int8Layer& l, const std::vector<float>& bias,
+void conv_int8(const std::vector<uint8_t>& in, Dims g, const Int8Layer& l, const std::vector<float>& bias,
                std::vector<float>* out) {
   out->assign(static_cast<size_t>(g.count()) * l.cout, 0.f);
   std::vector<int32_t> acc(l.cout);
@@ -177,23 +171,11 @@ void conv_int8(const std::vector<uint8_t>& in, Dims8 g, const Int8Layer& l, cons
       }
 }
 
-void maxpool2_int(const std::vector<float>& in, Dims8 g, int c, std::vector<float>* out) {
-  const Dims8 h{g.x / 2, g.y / 2, g.z / 2};
-  out->assign(static_cast<size_t>(h.count()) * c, -INFINITY);
-  for (int x = 0; x < g.x; ++x)
-    for (int y = 0; y < g.y; ++y)
-      for (int z = 0; z < g.z; ++z)
-        for (int k = 0; k < c; ++k) {
-          float& o = (*out)[static_cast<size_t>(h.at(x / 2, y / 2, z / 2)) * c + k];
-          o = std::max(o, in[static_cast<size_t>(g.at(x, y, z)) * c + k]);
-        }
-}
-
 // pool1 output and everything the int8 network does after it.
 void int8_tail(const Model& m, const std::vector<float>& p1, const float* scale, float* out) {
   std::vector<float> c2, p2, c3;
   conv_int8(quantize_all(p1, m.q_conv2.in_scale), {16, 16, 8}, m.q_conv2, m.conv2.b, &c2);
-  maxpool2_int(c2, {16, 16, 8}, 64, &p2);
+  maxpool2(c2, {16, 16, 8}, 64, &p2);
   conv_int8(quantize_all(p2, m.q_conv3.in_scale), {8, 8, 4}, m.q_conv3, m.conv3.b, &c3);
   const std::vector<uint8_t> qx = quantize_all(c3, m.q_dense1.in_scale);
   std::vector<float> h(512);
@@ -259,7 +241,7 @@ void compute_int8_background(const Model& m, Background* bg) {
   for (int v = 0; v < 2048; ++v) std::memcpy(in1.data() + v * 32, bg->q_pool1.data(), 32);
   conv_int8(in1, {16, 16, 8}, m.q_conv2, m.conv2.b, &bg->q_conv2);
   std::vector<float> p2;
-  maxpool2_int(bg->q_conv2, {16, 16, 8}, 64, &p2);
+  maxpool2(bg->q_conv2, {16, 16, 8}, 64, &p2);
   bg->q_pool2 = quantize_all(p2, m.q_conv3.in_scale);
   conv_int8(bg->q_pool2, {8, 8, 4}, m.q_conv3, m.conv3.b, &bg->q_conv3);
 }
