@@ -2,8 +2,11 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "core/local_map/dynamic_voxel_grid.hpp"
 
@@ -31,9 +34,20 @@ struct PointSet {
   }
 };
 
+// A fresh folder under the system temp dir, removed when the test process
+// exits (simulated sequences run to gigabytes; nothing may pile up).
 inline std::string temp_dir(const std::string& name) {
+  struct Cleaner {
+    std::vector<std::filesystem::path> dirs;
+    ~Cleaner() {
+      std::error_code ec;
+      for (const auto& d : dirs) std::filesystem::remove_all(d, ec);
+    }
+  };
+  static Cleaner cleaner;
   auto dir = std::filesystem::temp_directory_path() / ("segmap_test_" + name + "_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
+  cleaner.dirs.push_back(dir);
   return dir.string();
 }
 
