@@ -23,6 +23,12 @@ segmap_test(test_recognition)
 segmap_test(test_replay)
 target_link_libraries(test_replay PRIVATE segmap_sim)
 target_link_libraries(test_sim PRIVATE segmap_sim)
+segmap_test(test_dataset)
+target_link_libraries(test_dataset PRIVATE segmap_dataset segmap_sim)
+if(SEGMAP_HAVE_TORCH)
+  segmap_test(test_train)
+  target_link_libraries(test_train PRIVATE segmap_train segmap_sim)
+endif()
 
 add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $<TARGET_FILE:segmap>
          ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})

@@ -64,6 +64,25 @@ head -c 1000 "$tmp/m.bin" > "$tmp/cut.bin"
 check 1 "truncated model" "$segmap" model info "$tmp/cut.bin"
 echo "$LAST_OUT" | grep -q "cut.bin: checksum mismatch" || { echo "FAIL: truncated model text: $LAST_OUT"; fail=1; }
 
+check 2 "dataset without verb" "$segmap" dataset
+check 1 "dataset of a folder without labels" "$segmap" dataset build "$tmp/replay" --out "$tmp/x.ds"
+check 0 "dataset from the simulator" "$segmap" dataset build "$tmp/sim/robot_0" "$tmp/sim/robot_1" --out "$tmp/sim.ds"
+check 0 "dataset info" "$segmap" dataset info "$tmp/sim.ds"
+echo "$LAST_OUT" | grep -q "sim.ds: 2 runs" || { echo "FAIL: dataset info: $LAST_OUT"; fail=1; }
+head -c 200 "$tmp/sim.ds" > "$tmp/cut.ds"
+check 1 "truncated dataset" "$segmap" dataset info "$tmp/cut.ds"
+echo "$LAST_OUT" | grep -q "cut.ds: checksum mismatch" || { echo "FAIL: truncated dataset text: $LAST_OUT"; fail=1; }
+check 0 "train --help" "$segmap" train --help
+check 2 "train without --out" "$segmap" train "$tmp/sim.ds"
+if [[ -x "$(dirname "$segmap")/segmap-train" ]]; then
+  check 1 "train on too small a dataset" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --epochs 1
+  echo "$LAST_OUT" | grep -q "need at least one batch" || { echo "FAIL: small dataset text: $LAST_OUT"; fail=1; }
+  check 2 "train with a bad number" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --epochs x
+else
+  check 1 "train without the trainer built" "$segmap" train "$tmp/sim.ds" --out "$tmp/train"
+  echo "$LAST_OUT" | grep -q "install-deps --train" || { echo "FAIL: no-trainer text: $LAST_OUT"; fail=1; }
+fi
+
 pcd="$shared/data/mulls_demo_16scans/demo_data/pcd"
 if [[ -d $pcd ]]; then
   check 0 "segment real scans" "$segmap" segment "$pcd" --frames 0:4 --config "$src/config/kitti.toml" \

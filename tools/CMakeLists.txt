@@ -8,6 +8,13 @@ add_library(segmap_sim STATIC
 )
 target_link_libraries(segmap_sim PUBLIC segmap_core Threads::Threads)
 
+# Training data: observation sequences with ground-truth objects, augmentation.
+add_library(segmap_dataset STATIC
+  dataset/augment.cpp
+  dataset/dataset.cpp
+)
+target_link_libraries(segmap_dataset PUBLIC segmap_core)
+
 add_executable(segmap
   segmap/main.cpp
   segmap/cli.cpp
@@ -15,5 +22,20 @@ add_executable(segmap
   segmap/cmd_sim.cpp
   segmap/cmd_model.cpp
   segmap/cmd_replay.cpp
+  segmap/cmd_dataset.cpp
+  segmap/cmd_train.cpp
 )
-target_link_libraries(segmap PRIVATE segmap_core segmap_sim)
+target_link_libraries(segmap PRIVATE segmap_core segmap_sim segmap_dataset)
+
+# The trainer (libtorch) is optional: its own executable, so that the product's
+# binaries never load libtorch; 'segmap train' runs it from beside itself.
+if(SEGMAP_HAVE_TORCH)
+  add_library(segmap_train STATIC
+    train/export.cpp
+    train/net.cpp
+    train/trainer.cpp
+  )
+  target_link_libraries(segmap_train PUBLIC segmap_dataset ${TORCH_LIBRARIES})
+  add_executable(segmap-train train/main.cpp segmap/cli.cpp)
+  target_link_libraries(segmap-train PRIVATE segmap_train)
+endif()

@@ -24,7 +24,8 @@ float principal_angle_xy(const std::vector<Eigen::Vector3f>& points) {
   return static_cast<float>(std::atan2(major.y(), major.x()));
 }
 
-Alignment preprocess_segment(const std::vector<Eigen::Vector3f>& points, kernels::SegmentGrid* grid) {
+Alignment preprocess_segment(const std::vector<Eigen::Vector3f>& points, kernels::SegmentGrid* grid,
+                             float extra_rotation) {
   Alignment a;
   grid->occupancy.fill(0);
   grid->occupied = 0;
@@ -51,6 +52,12 @@ Alignment preprocess_segment(const std::vector<Eigen::Vector3f>& points, kernels
   for (const auto& p : points) below += rotate_z(p, c, s).y() < y_mid;
   if (2 * below < points.size()) {
     alpha += static_cast<float>(M_PI);
+    c = std::cos(alpha);
+    s = std::sin(alpha);
+    bounds(c, s);
+  }
+  if (extra_rotation != 0.f) {
+    alpha += extra_rotation;
     c = std::cos(alpha);
     s = std::sin(alpha);
     bounds(c, s);

@@ -24,7 +24,10 @@ struct Alignment {
 float principal_angle_xy(const std::vector<Eigen::Vector3f>& points);
 
 // Fills `grid` (occupancy, scale, occupied) and returns the alignment used.
-Alignment preprocess_segment(const std::vector<Eigen::Vector3f>& points, kernels::SegmentGrid* grid);
+// `extra_rotation` (radians, about z, after the alignment) is the training
+// augmentation's random turn (reference §6.2); the runtime passes 0.
+Alignment preprocess_segment(const std::vector<Eigen::Vector3f>& points, kernels::SegmentGrid* grid,
+                             float extra_rotation = 0.f);
 
 // Maps a voxel index (x, y, z) of the grid back to the world frame (centre of the voxel).
 Eigen::Vector3f voxel_to_world(const Alignment& a, int x, int y, int z);

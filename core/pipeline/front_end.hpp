@@ -47,6 +47,8 @@ class FrontEnd {
   const IncrementalSegmenter& segmenter() const { return segmenter_; }
   const SegmentHistory& history() const { return history_; }
   const FrameResult& last() const { return result_; }
+  // The last scan's points after filtering, in the world frame (labels kept).
+  const PointCloud& filtered() const { return filtered_; }
 
  private:
   FrontEndParams params_;

@@ -1,0 +1,306 @@
+// Training data: observation sequences from a simulated world checked against
+// the world's own geometry, the dataset file (round trip, damage refused),
+// segmappy import, class split rules, correspondences and augmentation.
+#include <fstream>
+#include <map>
+#include <random>
+#include <set>
+
+#include "core/common/files.hpp"
+#include "core/description/preprocess.hpp"
+#include "test_support.hpp"
+#include "tools/dataset/augment.hpp"
+#include "tools/dataset/dataset.hpp"
+#include "tools/sim/simulate.hpp"
+
+namespace segmap::dataset {
+namespace {
+
+struct SimulatedSet {
+  sim::World world;
+  Dataset data;
+};
+
+// loop:160 drives 128 m: a few hundred views of ~80 objects.
+const SimulatedSet& simulated() {
+  static SimulatedSet* s = [] {
+    const sim::Route route = sim::loop_route(160);
+    sim::WorldParams wp;
+    wp.seed = 5;
+    auto w = sim::generate_world(route, wp);
+    EXPECT_TRUE(w.ok()) << w.error();
+    sim::SimParams p;
+    p.first_frame = 0;
+    p.last_frame = 160;
+    p.threads = 2;
+    p.world = wp;
+    const std::string dir = test::temp_dir("dataset_sim");
+    EXPECT_TRUE(sim::simulate(*w, p, dir, nullptr).ok());
+    auto* out = new SimulatedSet{std::move(*w), {}};
+    Status st = build_from_sequence(dir + "/robot_0", 0, 0, BuildParams{}, &out->data);
+    EXPECT_TRUE(st.ok()) << st.error();
+    return out;
+  }();
+  return *s;
+}
+
+TEST(Dataset, ViewsCarryTheObjectTheirPointsLieOn) {
+  const auto& s = simulated();
+  const Dataset& d = s.data;
+  ASSERT_GT(d.observations.size(), 200u);
+  std::map<uint32_t, const sim::Object*> objects;
+  for (const auto& o : s.world.objects) objects[o.id] = &o;
+  size_t labelled = 0, on_surface = 0, points = 0, vehicles = 0;
+  std::vector<sim::Primitive> parts;
+  for (const auto& o : d.observations) {
+    if (o.object == 0) continue;
+    ++labelled;
+    ASSERT_TRUE(objects.count(o.object)) << "object " << o.object << " is not in the world";
+    const sim::Object& obj = *objects.at(o.object);
+    EXPECT_EQ(o.semantic, semantic_of_kitti_class(obj.semantic)) << obj.kind;
+    vehicles += o.semantic == kVehicle;
+    sim::Placement at;
+    if (!sim::placement_at(s.world, obj, o.time, &at)) continue;  // a moved car, seen before its change
+    parts.clear();
+    sim::place_parts(obj, at, &parts);
+    for (const auto& p : o.points) {
+      float best = 1e9f;
+      for (const auto& prim : parts) best = std::min(best, std::abs(sim::signed_distance(prim, p)));
+      on_surface += best < 0.15f;  // voxel centroids of 0.1 m voxels, 2 cm range noise
+      ++points;
+    }
+  }
+  const double fraction = double(on_surface) / double(points);
+  std::cout << "[measured] " << d.observations.size() << " views, " << labelled << " with an object, " << vehicles
+            << " vehicle views; " << fraction << " of their points within 0.15 m of that object's surface\n";
+  EXPECT_GT(labelled, d.observations.size() / 2);
+  EXPECT_GT(vehicles, 10u);
+  EXPECT_GT(fraction, 0.9);
+}
+
+TEST(Dataset, SequencesAreContiguousAndGrow) {
+  const Dataset& d = simulated().data;
+  std::set<uint32_t> seen;
+  for (const auto& [b, e] : sequence_ranges(d)) {
+    EXPECT_TRUE(seen.insert(d.observations[b].sequence).second) << "sequence split in two";
+    for (size_t i = b + 1; i < e; ++i) {
+      EXPECT_GT(d.observations[i].view, d.observations[i - 1].view);
+      EXPECT_GE(d.observations[i].time, d.observations[i - 1].time);
+      EXPECT_GE(d.observations[i].points.size(), d.observations[i - 1].points.size());
+    }
+  }
+}
+
+TEST(Dataset, FileRoundTripAndDamageIsRefused) {
+  const Dataset& d = simulated().data;
+  const std::string dir = test::temp_dir("dataset_file");
+  const std::string path = dir + "/a.ds";
+  ASSERT_TRUE(save_dataset(d, path).ok());
+  auto back = load_dataset(path);
+  ASSERT_TRUE(back.ok()) << back.error();
+  ASSERT_EQ(back->observations.size(), d.observations.size());
+  EXPECT_EQ(back->sources, d.sources);
+  for (size_t i = 0; i < d.observations.size(); i += 7) {
+    const auto &a = d.observations[i], &b = back->observations[i];
+    EXPECT_EQ(a.sequence, b.sequence);
+    EXPECT_EQ(a.view, b.view);
+    EXPECT_EQ(a.object, b.object);
+    EXPECT_EQ(a.semantic, b.semantic);
+    EXPECT_EQ(a.time, b.time);
+    ASSERT_EQ(a.points.size(), b.points.size());
+    EXPECT_EQ(a.points.back(), b.points.back());
+  }
+  std::string bytes = *read_file(path);
+  std::string flipped = bytes;
+  flipped[bytes.size() / 2] ^= 0x40;
+  ASSERT_TRUE(write_file_atomically(dir + "/flipped.ds", flipped).ok());
+  EXPECT_THAT(load_dataset(dir + "/flipped.ds").error(), ::testing::HasSubstr("checksum mismatch"));
+  ASSERT_TRUE(write_file_atomically(dir + "/short.ds", bytes.substr(0, bytes.size() / 3)).ok());
+  EXPECT_THAT(load_dataset(dir + "/short.ds").error(), ::testing::HasSubstr("short.ds"));
+  ASSERT_TRUE(write_file_atomically(dir + "/magic.ds", "SEGMAPNN" + bytes.substr(8)).ok());
+  EXPECT_THAT(load_dataset(dir + "/magic.ds").error(), ::testing::HasSubstr("magic SEGMAPDS"));
+}
+
+void write(const std::string& path, const std::string& text) {
+  std::ofstream(path) << text;
+}
+
+TEST(Dataset, ImportsSegmappyDatabases) {
+  const std::string dir = test::temp_dir("segmappy");
+  // Segment 3 (two views), 4 (one view), 9 (one view), 12 (one view); the
+  // first line is the header the reference's reader consumes.
+  write(dir + "/segments_database.csv",
+        "segment_id view x y z\n"
+        "3 0 0 0 0 \n3 0 1 0 0 \n3 1 0 0 0 \n3 1 1 0 0 \n3 1 2 0 0 \n"
+        "4 0 10 0 0 \n4 0 10 1 0 \n"
+        "9 0 20 0 0 \n9 0 20 0 1 \n"
+        "12 0 30 0 0 \n");
+  write(dir + "/merge_events_database.csv", "1000 9 4\n");  // 9 was merged into 4
+  write(dir + "/matches_database.csv", "1.200000000000000000e+01 3.000000000000000000e+00\n");  // 12 ~ 3
+  write(dir + "/labels_database.csv", "3 2\n4 1\n9 1\n12 0\n");
+  auto d = import_segmappy(dir);
+  ASSERT_TRUE(d.ok()) << d.error();
+  ASSERT_EQ(d->observations.size(), 5u);
+  const auto& o = d->observations;
+  EXPECT_EQ(o[0].points.size(), 2u);
+  EXPECT_EQ(o[1].points.size(), 3u);
+  EXPECT_EQ(o[0].sequence, o[1].sequence);
+  EXPECT_EQ(o[1].view, 1u);
+  EXPECT_EQ(o[0].object, o[4].object);  // match group
+  EXPECT_EQ(o[2].object, o[3].object);  // merge
+  EXPECT_NE(o[0].object, o[2].object);
+  EXPECT_EQ(o[0].semantic, kBuilding);
+  EXPECT_EQ(o[2].semantic, kVehicle);
+  EXPECT_TRUE(o[2].centroid.isApprox(Eigen::Vector3f(10, 0.5f, 0)));
+  EXPECT_EQ(assign_classes(*d).count, 2);
+
+  write(dir + "/segments_database.csv", "3 0 0 0 0\n4 0 1 1 1\n3 0 1 1 1\n");
+  EXPECT_THAT(import_segmappy(dir).error(), ::testing::HasSubstr("appears twice"));
+  write(dir + "/segments_database.csv", "3 0 0 0 0\n4 0 1 x 1\n");
+  EXPECT_THAT(import_segmappy(dir).error(), ::testing::HasSubstr("segments_database.csv:2"));
+  write(dir + "/segments_database.csv", "3 0 0 0 0\n");
+  write(dir + "/labels_database.csv", "3 7\n");
+  EXPECT_THAT(import_segmappy(dir).error(), ::testing::HasSubstr("labels_database.csv: label 7"));
+}
+
+// A random dataset: objects seen by several sequences of random lengths.
+Dataset random_dataset(std::mt19937_64& rng) {
+  Dataset d;
+  d.sources = {"a", "b"};
+  std::uniform_int_distribution<int> objects(1, 30), views(1, 6), pts(5, 50), run(0, 1);
+  uint32_t seq = 0;
+  const int n = std::uniform_int_distribution<int>(20, 200)(rng);
+  for (int s = 0; s < n; ++s, ++seq) {
+    const uint32_t obj = objects(rng) == 1 ? 0 : static_cast<uint32_t>(objects(rng));
+    const int v = views(rng);
+    const int r = run(rng);
+    const double t0 = std::uniform_real_distribution<double>(0, 500)(rng);
+    size_t size = pts(rng);
+    for (int k = 0; k < v; ++k) {
+      Observation o;
+      o.sequence = seq;
+      o.view = k;
+      o.object = obj;
+      o.run = static_cast<uint16_t>(r);
+      o.time = t0 + k;
+      size += pts(rng);
+      o.points.assign(size, Eigen::Vector3f::Zero());
+      d.observations.push_back(std::move(o));
+    }
+  }
+  return d;
+}
+
+TEST(Dataset, SplitKeepsEachClassLargestSequenceInTraining) {
+  std::mt19937_64 rng(3);
+  size_t validation = 0, total = 0;
+  for (int trial = 0; trial < 50; ++trial) {
+    const Dataset d = random_dataset(rng);
+    const Classes c = assign_classes(d, 2);
+    const Split s = split_by_sequence(d, c, 0.3, trial);
+    std::set<size_t> train(s.train.begin(), s.train.end());
+    std::set<uint32_t> train_seq, val_seq;
+    for (size_t i : s.train) train_seq.insert(d.observations[i].sequence);
+    for (size_t i : s.validation) {
+      EXPECT_FALSE(train.count(i));
+      val_seq.insert(d.observations[i].sequence);
+    }
+    for (uint32_t q : val_seq) EXPECT_FALSE(train_seq.count(q)) << "a sequence on both sides";
+    // Every validation class is a training class, and its largest last view trains.
+    std::map<int, size_t> largest_train, largest_all;
+    for (const auto& [b, e] : sequence_ranges(d)) {
+      const int cls = c.of_observation[e - 1];
+      if (cls < 0) continue;
+      largest_all[cls] = std::max(largest_all[cls], d.observations[e - 1].points.size());
+      if (train.count(e - 1)) largest_train[cls] = std::max(largest_train[cls], d.observations[e - 1].points.size());
+    }
+    for (auto [cls, n] : largest_all) EXPECT_EQ(largest_train[cls], n);
+    // Objects below the class size and object 0 are left out.
+    for (size_t i = 0; i < d.observations.size(); ++i)
+      if (d.observations[i].object == 0) { EXPECT_EQ(c.of_observation[i], -1); }
+    EXPECT_EQ(s.train.size() + s.validation.size(),
+              size_t(std::count_if(c.of_observation.begin(), c.of_observation.end(), [](int k) { return k >= 0; })));
+    validation += val_seq.size();
+    total += val_seq.size() + train_seq.size();
+  }
+  EXPECT_GT(validation, total / 10);
+  EXPECT_LT(validation, total / 3);
+}
+
+TEST(Dataset, CorrespondencesAreOtherPassesOfTheSameObject) {
+  std::mt19937_64 rng(4);
+  for (int trial = 0; trial < 30; ++trial) {
+    const Dataset d = random_dataset(rng);
+    const auto seqs = sequence_ranges(d);
+    std::set<std::pair<size_t, size_t>> got;
+    for (auto p : correspondences(d, 60.0)) got.insert(p);
+    for (size_t a = 0; a < seqs.size(); ++a)
+      for (size_t b = a + 1; b < seqs.size(); ++b) {
+        const auto &fa = d.observations[seqs[a].first], &la = d.observations[seqs[a].second - 1];
+        const auto &fb = d.observations[seqs[b].first], &lb = d.observations[seqs[b].second - 1];
+        const bool same = la.object != 0 && la.object == lb.object;
+        const bool apart = fa.run != fb.run || la.time + 60 < fb.time || lb.time + 60 < fa.time;
+        EXPECT_EQ(got.count({a, b}), size_t(same && apart));
+      }
+  }
+}
+
+std::vector<Eigen::Vector3f> random_cloud(std::mt19937_64& rng) {
+  std::normal_distribution<float> g(0.f, 1.f);
+  std::uniform_real_distribution<float> u(0.2f, 3.f);
+  const Eigen::Vector3f size(u(rng), u(rng), u(rng)), at(50 * g(rng), 50 * g(rng), g(rng));
+  std::vector<Eigen::Vector3f> pts(std::uniform_int_distribution<int>(20, 3000)(rng));
+  for (auto& p : pts) p = at + Eigen::Vector3f(g(rng), g(rng), g(rng)).cwiseProduct(size);
+  return pts;
+}
+
+TEST(Augment, PlaneSliceRemovesLessThanHalfOnOneSideOfAPlane) {
+  std::mt19937_64 rng(5);
+  int removed_some = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    auto pts = random_cloud(rng);
+    const auto before = pts;
+    remove_plane_slice(&pts, 0.5f, 8.f, rng);
+    const double removed = 1.0 - double(pts.size()) / double(before.size());
+    EXPECT_LT(removed, 0.5);
+    removed_some += removed > 0;
+    // What is kept is a subsequence of the input (order kept, nothing new).
+    size_t j = 0;
+    for (const auto& p : pts) {
+      while (j < before.size() && before[j] != p) ++j;
+      ASSERT_LT(j, before.size());
+      ++j;
+    }
+  }
+  EXPECT_GT(removed_some, 280);
+}
+
+TEST(Augment, PlainGridIsTheRuntimePreprocessingAndTurnsKeepHeight) {
+  std::mt19937_64 rng(6);
+  AugmentParams only_turn;
+  only_turn.remove_random_max = 0.f;
+  only_turn.remove_plane_max = 0.f;
+  std::vector<Eigen::Vector3f> scratch;
+  for (int trial = 0; trial < 100; ++trial) {
+    const auto pts = random_cloud(rng);
+    kernels::SegmentGrid plain, runtime, turned;
+    make_grid(pts, AugmentParams{}, nullptr, &scratch, &plain);
+    preprocess_segment(pts, &runtime);
+    EXPECT_EQ(plain.occupancy, runtime.occupancy);
+    EXPECT_EQ(plain.scale, runtime.scale);
+    make_grid(pts, only_turn, &rng, &scratch, &turned);
+    EXPECT_FLOAT_EQ(turned.scale[2], runtime.scale[2]);  // a turn about z keeps the height
+    // ... and the footprint's diagonal bounds the turned extents.
+    const float diag = std::hypot(runtime.scale[0], runtime.scale[1]);
+    EXPECT_LE(std::hypot(turned.scale[0], turned.scale[1]), 1.5f * diag + 1e-3f);
+    EXPECT_GT(turned.occupied, 0);
+  }
+  AugmentParams bad;
+  bad.remove_plane_max = 1.5f;
+  std::string why;
+  EXPECT_FALSE(bad.IsValid(&why));
+  EXPECT_THAT(why, ::testing::HasSubstr("remove_plane_max"));
+}
+
+}  // namespace
+}  // namespace segmap::dataset

@@ -1,0 +1,158 @@
+// The trainer (built with libtorch only): the exported model file computes
+// what the libtorch network computes (through the kernels' reference and
+// optimised paths), training lowers the loss, and --resume continues a run.
+#include <random>
+
+#include "core/description/preprocess.hpp"
+#include "segmap/kernels/inference.hpp"
+#include "test_support.hpp"
+#include "tools/dataset/dataset.hpp"
+#include "tools/sim/simulate.hpp"
+#include "tools/train/export.hpp"
+#include "tools/train/trainer.hpp"
+
+namespace segmap::train {
+namespace {
+
+std::vector<kernels::SegmentGrid> random_grids(int n, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<float> g(0.f, 1.f);
+  std::uniform_real_distribution<float> u(0.3f, 4.f);
+  std::vector<kernels::SegmentGrid> grids(n);
+  for (auto& grid : grids) {
+    const Eigen::Vector3f size(u(rng), u(rng), 0.5f * u(rng));
+    std::vector<Eigen::Vector3f> pts(std::uniform_int_distribution<int>(50, 2000)(rng));
+    for (auto& p : pts) p = Eigen::Vector3f(g(rng), g(rng), g(rng)).cwiseProduct(size);
+    preprocess_segment(pts, &grid);
+  }
+  return grids;
+}
+
+float max_abs(const float* a, size_t n) {
+  float m = 0.f;
+  for (size_t i = 0; i < n; ++i) m = std::max(m, std::abs(a[i]));
+  return m;
+}
+
+TEST(Train, ExportedModelComputesWhatTheTorchNetworkComputes) {
+  torch::manual_seed(3);
+  SegMapNet net(64, 10);
+  SemanticsNet sem(64);
+  {
+    // Batch-norm statistics far from the identity, so that folding matters.
+    torch::NoGradGuard no_grad;
+    net->bn_dense1->running_mean.uniform_(0.0, 0.3);
+    net->bn_dense1->running_var.uniform_(0.2, 3.0);
+    net->bn_dense1->weight.uniform_(0.5, 2.0);
+    net->bn_dense1->bias.uniform_(-0.2, 0.2);
+  }
+  net->eval();
+  sem->eval();
+  const kernels::Model model = to_model(*net, sem.get());
+  std::string why;
+  ASSERT_TRUE(kernels::validate(model, &why)) << why;
+  const auto grids = random_grids(6, 9);
+
+  torch::NoGradGuard no_grad;
+  auto x = torch::zeros({6, 1, kernels::kGridX, kernels::kGridY, kernels::kGridZ});
+  auto s = torch::zeros({6, 3});
+  for (int k = 0; k < 6; ++k) {
+    for (int v = 0; v < kernels::kGridVoxels; ++v) x.data_ptr<float>()[k * kernels::kGridVoxels + v] = grids[k].occupancy[v];
+    for (int a = 0; a < 3; ++a) s.data_ptr<float>()[k * 3 + a] = grids[k].scale[a];
+  }
+  const auto desc = net->encode(x, s).contiguous();
+  const auto recon = torch::sigmoid(net->decode_logits(desc)).contiguous();
+  const auto logits = sem->forward(desc).contiguous();
+
+  kernels::Network network(model);
+  kernels::Isa best;
+  ASSERT_TRUE(kernels::select_isa(&best, &why)) << why;
+  kernels::Workspace ws(network, 8);
+  std::vector<float> fast(6 * 64);
+  network.describe(best, kernels::Precision::kFp32, grids.data(), 6, fast.data(), &ws);
+  int nonzero = 0;
+  for (int k = 0; k < 6; ++k) {
+    const float* t = desc.data_ptr<float>() + k * 64;
+    std::vector<float> ref(64), dec(kernels::kGridVoxels), lg(3);
+    kernels::reference_describe(model, grids[k], ref.data());
+    const float tol = 1e-4f * std::max(1.f, max_abs(t, 64));
+    for (int i = 0; i < 64; ++i) {
+      EXPECT_NEAR(ref[i], t[i], tol) << "segment " << k << " value " << i;
+      EXPECT_NEAR(fast[k * 64 + i], t[i], tol) << "segment " << k << " value " << i << " on " << kernels::isa_name(best);
+      nonzero += t[i] > 0.f;
+    }
+    kernels::reference_decode(model, t, dec.data());
+    const float* r = recon.data_ptr<float>() + k * kernels::kGridVoxels;
+    for (int v = 0; v < kernels::kGridVoxels; v += 13) ASSERT_NEAR(dec[v], r[v], 1e-4f) << "voxel " << v;
+    kernels::reference_classify(model, t, lg.data());
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(lg[c], logits.data_ptr<float>()[k * 3 + c], 1e-4f * std::max(1.f, std::abs(lg[c])));
+  }
+  EXPECT_GT(nonzero, 6 * 10) << "a descriptor of zeros compares nothing";
+}
+
+// A small simulated dataset: loop:120 (96 m), a few hundred views.
+const dataset::Dataset& small_dataset() {
+  static dataset::Dataset* d = [] {
+    const sim::Route route = sim::loop_route(120);
+    auto w = sim::generate_world(route, sim::WorldParams{});
+    EXPECT_TRUE(w.ok());
+    sim::SimParams p;
+    p.first_frame = 0;
+    p.last_frame = 120;
+    p.threads = 2;
+    const std::string dir = test::temp_dir("train_sim");
+    EXPECT_TRUE(sim::simulate(*w, p, dir, nullptr).ok());
+    auto* out = new dataset::Dataset;
+    EXPECT_TRUE(dataset::build_from_sequence(dir + "/robot_0", 0, 0, dataset::BuildParams{}, out).ok());
+    return out;
+  }();
+  return *d;
+}
+
+TEST(Train, LearnsAndResumes) {
+  const auto& data = small_dataset();
+  ASSERT_GT(data.observations.size(), 200u);
+  TrainParams p;
+  p.epochs = 2;
+  p.batch = 32;
+  p.semantics_epochs = 20;
+  p.calibration_samples = 20;
+  const std::string dir = test::temp_dir("train_run");
+  auto full = train(data, p, dir + "/full", false, {});
+  ASSERT_TRUE(full.ok()) << full.error();
+  ASSERT_EQ(full->epochs.size(), 2u);
+  std::cout << "[measured] " << full->classes << " classes, " << full->train_observations << " training views; loss "
+            << full->epochs[0].loss << " -> " << full->epochs[1].loss << ", validation Lr " << full->epochs[0].val_lr
+            << " -> " << full->epochs[1].val_lr << "; semantics " << full->semantics_train_accuracy << "\n";
+  EXPECT_LT(full->epochs[1].loss, full->epochs[0].loss);
+  EXPECT_LT(full->epochs[1].val_lr, full->epochs[0].val_lr);
+  kernels::Model m;
+  std::string why;
+  ASSERT_TRUE(kernels::load_model(dir + "/full/model.segmapnn", &m, &why)) << why;
+  EXPECT_TRUE(m.has_int8);
+  // The semantics head does at least as well as always answering the most common class.
+  size_t count[3] = {0, 0, 0}, labelled = 0;
+  for (const auto& o : data.observations)
+    if (o.object != 0) { ++count[o.semantic]; ++labelled; }
+  const double majority = double(*std::max_element(count, count + 3)) / double(labelled);
+  EXPECT_GE(full->semantics_train_accuracy, majority - 0.02);
+
+  // One epoch, then --resume to two: the first epoch is kept as it was.
+  p.epochs = 1;
+  p.semantics_epochs = 1;
+  auto first = train(data, p, dir + "/resumed", false, {});
+  ASSERT_TRUE(first.ok()) << first.error();
+  p.epochs = 2;
+  auto resumed = train(data, p, dir + "/resumed", true, {});
+  ASSERT_TRUE(resumed.ok()) << resumed.error();
+  ASSERT_EQ(resumed->epochs.size(), 2u);
+  EXPECT_EQ(resumed->epochs[0].loss, first->epochs[0].loss);
+  EXPECT_EQ(resumed->epochs[0].seconds, first->epochs[0].seconds);
+  p.descriptor_size = 32;
+  auto other = train(data, p, dir + "/resumed", true, {});
+  ASSERT_FALSE(other.ok());
+  EXPECT_THAT(other.error(), ::testing::HasSubstr("checkpoint of another run"));
+}
+
+}  // namespace
+}  // namespace segmap::train

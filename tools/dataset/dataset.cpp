@@ -1,0 +1,436 @@
+#include "tools/dataset/dataset.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <map>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+#include "core/common/binary.hpp"
+#include "core/common/files.hpp"
+#include "core/common/flat_hash_map.hpp"
+#include "core/io/kitti.hpp"
+#include "segmap/kernels/model.hpp"
+
+namespace segmap::dataset {
+namespace {
+
+constexpr char kMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'D', 'S'};
+constexpr uint32_t kVersion = 1;
+
+// Majority label of one voxel (Boyer-Moore vote over the points that fell in it).
+struct Vote {
+  uint32_t label = 0;
+  int32_t count = 0;
+  void add(uint32_t l) {
+    if (count == 0) { label = l; count = 1; }
+    else count += label == l ? 1 : -1;
+  }
+};
+
+// Labelled voxels near the robot, keyed like the local map's cells.
+class LabelVotes {
+ public:
+  void add(uint64_t key, uint32_t label) {
+    const uint32_t i = index_.insert(key, static_cast<uint32_t>(votes_.size()));
+    if (i == votes_.size()) { votes_.push_back({}); keys_.push_back(key); }
+    votes_[i].add(label);
+  }
+  uint32_t label(uint64_t key) const {
+    const uint32_t i = index_.find(key);
+    return i == FlatHashMap::kMissing ? 0 : votes_[i].label;
+  }
+  // Keeps only voxels for which keep(key) holds: the whole route would not fit.
+  template <typename Keep>
+  void prune(Keep keep) {
+    std::vector<uint64_t> keys;
+    std::vector<Vote> votes;
+    for (size_t i = 0; i < keys_.size(); ++i)
+      if (keep(keys_[i])) { keys.push_back(keys_[i]); votes.push_back(votes_[i]); }
+    index_ = FlatHashMap(keys.size() * 2 + 1024);
+    for (size_t i = 0; i < keys.size(); ++i) index_.insert(keys[i], static_cast<uint32_t>(i));
+    keys_ = std::move(keys);
+    votes_ = std::move(votes);
+  }
+
+ private:
+  FlatHashMap index_{1 << 16};
+  std::vector<uint64_t> keys_;
+  std::vector<Vote> votes_;
+};
+
+}  // namespace
+
+uint8_t semantic_of_kitti_class(uint16_t c) {
+  // SemanticKITTI: 10 car, 13 bus, 15 motorcycle, 16 on-rails, 18 truck, 20 other-vehicle,
+  // 252-259 the moving variants; 50 building.
+  if (c == 10 || c == 13 || c == 15 || c == 16 || c == 18 || c == 20 || (c >= 252 && c <= 259)) return kVehicle;
+  if (c == 50) return kBuilding;
+  return kOtherClass;
+}
+
+bool BuildParams::IsValid(std::string* error) const {
+  if (!(min_purity > 0.5 && min_purity <= 1.0)) { *error = "min_purity must be in (0.5, 1]"; return false; }
+  if (!front_end.description.keep_view_points) { *error = "the dataset needs the views' points (keep_view_points)"; return false; }
+  return true;
+}
+
+Status build_from_sequence(const std::string& dir, uint16_t run, uint32_t object_offset, const BuildParams& params,
+                           Dataset* out, const std::function<void(size_t, size_t)>& progress) {
+  std::string why;
+  if (!params.IsValid(&why)) return Error{"dataset: " + why};
+  auto seq = io::open_kitti_sequence(dir);
+  if (!seq) return Error{seq.error()};
+  if (seq->label_files.size() != seq->scan_files.size())
+    return Error{dir + ": the dataset needs labels/NNNNNN.label for every scan (ground-truth objects)"};
+  if (seq->poses.size() != seq->scan_files.size())
+    return Error{dir + ": the dataset needs poses.txt (ground truth) for every scan"};
+
+  FrontEnd fe(params.front_end, run);
+  LabelVotes votes;
+  const double prune_radius = params.front_end.local_map.radius_m + 10.0;
+  const double voxel = params.front_end.local_map.voxel_size_m;
+  const size_t n = seq->scan_files.size();
+  std::map<SegmentId, uint32_t> sequence_of;  // this run's segment id -> dataset sequence
+  uint32_t next_sequence = 0;
+  for (const auto& o : out->observations) next_sequence = std::max(next_sequence, o.sequence + 1);
+  std::map<uint32_t, size_t> object_points;
+
+  for (size_t i = 0; i < n; ++i) {
+    auto scan = io::read_kitti_bin(seq->scan_files[i]);
+    if (!scan) return Error{scan.error()};
+    auto labels = io::read_semantic_kitti_labels(seq->label_files[i], scan->size());
+    if (!labels) return Error{labels.error()};
+    scan->label = std::move(*labels);
+    const StampedPose pose{seq->times.empty() ? 0.1 * static_cast<double>(i) : seq->times[i], seq->poses[i]};
+    const FrameResult& r = fe.process(*scan, pose);
+    const PointCloud& pts = fe.filtered();
+    for (size_t k = 0; k < pts.size(); ++k)
+      votes.add(DynamicVoxelGrid::key_of(fe.local_map().cell_of(pts.point(k))), pts.label[k]);
+
+    for (const DescribedView& d : r.described) {
+      const Segment* seg = fe.history().find(d.id);
+      if (seg == nullptr || d.view_index >= seg->views.size()) continue;
+      const SegmentView& v = seg->views[d.view_index];
+      if (v.points.size() < params.min_points) continue;
+      std::map<uint32_t, size_t> count;
+      for (const auto& p : v.points) ++count[votes.label(DynamicVoxelGrid::key_of(fe.local_map().cell_of(p)))];
+      auto best = std::max_element(count.begin(), count.end(),
+                                   [](const auto& a, const auto& b) { return a.second < b.second; });
+      const uint32_t label = best->first;
+      const bool pure = static_cast<double>(best->second) >= params.min_purity * static_cast<double>(v.points.size());
+      Observation o;
+      auto [it, fresh] = sequence_of.try_emplace(d.id, next_sequence);
+      if (fresh) ++next_sequence;
+      o.sequence = it->second;
+      o.view = static_cast<uint32_t>(d.view_index);
+      const uint32_t instance = io::instance_id(label);
+      o.object = pure && instance != 0 ? instance + object_offset : 0;
+      o.semantic = semantic_of_kitti_class(io::semantic_class(label));
+      o.run = run;
+      o.time = v.time;
+      o.centroid = v.centroid;
+      o.points = v.points;
+      out->observations.push_back(std::move(o));
+    }
+    if (i % 100 == 99) {
+      const Eigen::Vector3d robot = seq->poses[i].translation();
+      votes.prune([&](uint64_t key) {
+        const Eigen::Vector3d c = DynamicVoxelGrid::cell_of_key(key).cast<double>() * voxel;
+        return (c - robot).head<2>().norm() < prune_radius;
+      });
+    }
+    if (progress) progress(i + 1, n);
+  }
+  out->sources.resize(std::max<size_t>(out->sources.size(), run + 1u));
+  out->sources[run] = dir;
+  // Views of one sequence were appended frame by frame, interleaved with
+  // others: make sequences contiguous (stable, so views stay in order).
+  std::stable_sort(out->observations.begin(), out->observations.end(),
+                   [](const Observation& a, const Observation& b) { return a.sequence < b.sequence; });
+  return Status::Ok();
+}
+
+Status save_dataset(const Dataset& d, const std::string& path) {
+  ByteWriter w;
+  w.put_bytes(kMagic, 8);
+  w.put(kVersion);
+  w.put(static_cast<uint32_t>(d.sources.size()));
+  for (const auto& s : d.sources) {
+    w.put(static_cast<uint32_t>(s.size()));
+    w.put_bytes(s.data(), s.size());
+  }
+  w.put(static_cast<uint64_t>(d.observations.size()));
+  for (const auto& o : d.observations) {
+    w.put(o.sequence); w.put(o.view); w.put(o.object); w.put(o.semantic); w.put(o.run); w.put(o.time);
+    w.put(o.centroid.x()); w.put(o.centroid.y()); w.put(o.centroid.z());
+    w.put(static_cast<uint32_t>(o.points.size()));
+    w.put_bytes(o.points.data(), o.points.size() * sizeof(Eigen::Vector3f));
+  }
+  w.put(kernels::crc32(w.str().data(), w.str().size()));
+  return write_file_atomically(path, w.str());
+}
+
+Result<Dataset> load_dataset(const std::string& path) {
+  auto bytes = read_file(path);
+  if (!bytes) return Error{bytes.error()};
+  const std::string& b = *bytes;
+  if (b.size() < 8 + 4 + 4 + 8 + 4 || b.compare(0, 8, std::string(kMagic, 8)) != 0)
+    return Error{path + ": not a segmap dataset file (magic SEGMAPDS expected)"};
+  uint32_t crc = 0;
+  std::memcpy(&crc, b.data() + b.size() - 4, 4);
+  if (crc != kernels::crc32(b.data(), b.size() - 4)) return Error{path + ": checksum mismatch (file truncated or corrupt)"};
+  ByteReader r(b, b.size() - 4, path);
+  char magic[8];
+  uint32_t version = 0, nsources = 0;
+  r.get_bytes(magic, 8, "magic");
+  r.get(&version, "version");
+  if (version != kVersion)
+    return Error{path + ": dataset version " + std::to_string(version) + ", this build reads " + std::to_string(kVersion)};
+  Dataset d;
+  if (!r.get_count(&nsources, 4, "source count")) return Error{r.error()};
+  for (uint32_t i = 0; i < nsources; ++i) {
+    uint32_t len = 0;
+    if (!r.get_count(&len, 1, "source name")) return Error{r.error()};
+    std::string s(len, '\0');
+    r.get_bytes(s.data(), len, "source name");
+    d.sources.push_back(std::move(s));
+  }
+  uint64_t nobs = 0;
+  if (!r.get(&nobs, "observation count")) return Error{r.error()};
+  constexpr size_t kObsHeader = 4 * 3 + 1 + 2 + 8 + 12 + 4;
+  if (nobs > (b.size() - r.offset()) / kObsHeader) { r.fail("observation count"); return Error{r.error()}; }
+  d.observations.resize(nobs);
+  for (auto& o : d.observations) {
+    float c[3];
+    uint32_t np = 0;
+    bool ok = r.get(&o.sequence, "sequence") && r.get(&o.view, "view") && r.get(&o.object, "object") &&
+              r.get(&o.semantic, "semantic") && r.get(&o.run, "run") && r.get(&o.time, "time") &&
+              r.get(&c[0], "centroid") && r.get(&c[1], "centroid") && r.get(&c[2], "centroid") &&
+              r.get_count(&np, sizeof(Eigen::Vector3f), "point count");
+    if (!ok) return Error{r.error()};
+    o.centroid = {c[0], c[1], c[2]};
+    o.points.resize(np);
+    r.get_bytes(o.points.data(), np * sizeof(Eigen::Vector3f), "points");
+    if (o.semantic > kBuilding) { r.fail("semantic class " + std::to_string(o.semantic)); return Error{r.error()}; }
+  }
+  if (r.offset() != b.size() - 4) { r.fail("trailing bytes"); return Error{r.error()}; }
+  return d;
+}
+
+// ---- segmappy import ----
+namespace {
+
+// Space-separated numeric rows. The reference's reader takes the first line
+// as a header (reference §13.2): a first line that is not numeric is skipped.
+Result<std::vector<std::vector<double>>> read_rows(const std::string& path, size_t min_columns) {
+  auto text = read_file(path);
+  if (!text) return Error{text.error()};
+  std::vector<std::vector<double>> rows;
+  std::istringstream in(*text);
+  std::string line;
+  int number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    std::vector<double> row;
+    const char* p = line.data();
+    const char* end = p + line.size();
+    bool bad = false;
+    while (p < end) {
+      while (p < end && (*p == ' ' || *p == '\t' || *p == ',' || *p == '\r')) ++p;
+      if (p >= end) break;
+      double v = 0;
+      auto [q, ec] = std::from_chars(p, end, v);
+      if (ec != std::errc()) { bad = true; break; }
+      row.push_back(v);
+      p = q;
+    }
+    if (row.empty() && !bad) continue;
+    if (bad || row.size() < min_columns) {
+      if (number == 1 && rows.empty()) continue;  // header line
+      return Error{path + ":" + std::to_string(number) + ": expected " + std::to_string(min_columns) +
+                   " or more numbers"};
+    }
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+bool exists(const std::string& path) { return read_file(path).ok(); }
+
+struct UnionFind {
+  std::map<int64_t, int64_t> parent;
+  int64_t find(int64_t a) {
+    auto it = parent.try_emplace(a, a).first;
+    if (it->second == a) return a;
+    return it->second = find(it->second);
+  }
+  void join(int64_t a, int64_t b) { parent[find(a)] = find(b); }
+};
+
+}  // namespace
+
+Result<Dataset> import_segmappy(const std::string& folder) {
+  const std::string segments_path = folder + "/segments_database.csv";
+  auto rows = read_rows(segments_path, 5);
+  if (!rows) return Error{rows.error()};
+  Dataset d;
+  d.sources.push_back(folder);
+  std::map<std::pair<int64_t, int64_t>, size_t> index;  // (segment id, view) -> observation
+  std::vector<int64_t> segment_of;
+  for (size_t i = 0; i < rows->size(); ++i) {
+    const auto& r = (*rows)[i];
+    const auto key = std::make_pair(static_cast<int64_t>(r[0]), static_cast<int64_t>(r[1]));
+    auto [it, fresh] = index.try_emplace(key, d.observations.size());
+    if (fresh) {
+      if (!d.observations.empty() && segment_of.back() == key.first && d.observations.back().view > key.second)
+        return Error{segments_path + ": views of segment " + std::to_string(key.first) + " out of order"};
+      d.observations.emplace_back();
+      d.observations.back().view = static_cast<uint32_t>(key.second);
+      segment_of.push_back(key.first);
+    } else if (it->second + 1 != d.observations.size()) {
+      return Error{segments_path + ": segment " + std::to_string(key.first) + " view " + std::to_string(key.second) +
+                   " appears twice (not contiguous)"};
+    }
+    d.observations[it->second].points.emplace_back(r[2], r[3], r[4]);
+  }
+  if (d.observations.empty()) return Error{segments_path + ": no points"};
+
+  // Objects: segments joined by merge events and match groups.
+  UnionFind objects;
+  for (int64_t s : segment_of) objects.find(s);
+  const std::string merges_path = folder + "/merge_events_database.csv";
+  if (exists(merges_path)) {
+    auto m = read_rows(merges_path, 3);
+    if (!m) return Error{m.error()};
+    for (const auto& r : *m) objects.join(static_cast<int64_t>(r[1]), static_cast<int64_t>(r[2]));
+  }
+  const std::string matches_path = folder + "/matches_database.csv";
+  if (exists(matches_path)) {
+    auto m = read_rows(matches_path, 1);
+    if (!m) return Error{m.error()};
+    for (const auto& r : *m)
+      for (size_t k = 1; k < r.size(); ++k) objects.join(static_cast<int64_t>(r[0]), static_cast<int64_t>(r[k]));
+  }
+  std::map<int64_t, uint32_t> object_id, sequence_id;
+  std::map<int64_t, uint8_t> semantic;
+  const std::string labels_path = folder + "/labels_database.csv";
+  if (exists(labels_path)) {
+    auto l = read_rows(labels_path, 2);
+    if (!l) return Error{l.error()};
+    for (size_t i = 0; i < l->size(); ++i) {
+      const double v = (*l)[i][1];
+      if (v != 0 && v != 1 && v != 2)
+        return Error{labels_path + ": label " + std::to_string(v) + " (expected 0 other, 1 car, 2 building)"};
+      semantic[static_cast<int64_t>((*l)[i][0])] = static_cast<uint8_t>(v);
+    }
+  }
+  std::map<std::pair<int64_t, int64_t>, double> times;
+  const std::string times_path = folder + "/timestamps_database.csv";
+  if (exists(times_path)) {
+    auto t = read_rows(times_path, 3);
+    if (!t) return Error{t.error()};
+    for (const auto& r : *t) times[{static_cast<int64_t>(r[0]), static_cast<int64_t>(r[1])}] = r[2] * 1e-9;
+  }
+  for (size_t i = 0; i < d.observations.size(); ++i) {
+    Observation& o = d.observations[i];
+    const int64_t s = segment_of[i];
+    o.sequence = sequence_id.try_emplace(s, static_cast<uint32_t>(sequence_id.size())).first->second;
+    o.object = object_id.try_emplace(objects.find(s), static_cast<uint32_t>(object_id.size() + 1)).first->second;
+    if (auto it = semantic.find(s); it != semantic.end()) o.semantic = it->second;
+    if (auto it = times.find({s, o.view}); it != times.end()) o.time = it->second;
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (const auto& p : o.points) c += p.cast<double>();
+    o.centroid = (c / static_cast<double>(o.points.size())).cast<float>();
+  }
+  return d;
+}
+
+void append(Dataset* a, Dataset b) {
+  uint32_t seq0 = 0;
+  for (const auto& o : a->observations) seq0 = std::max(seq0, o.sequence + 1);
+  const uint16_t run0 = static_cast<uint16_t>(a->sources.size());
+  for (auto& o : b.observations) {
+    o.sequence += seq0;
+    o.run = static_cast<uint16_t>(o.run + run0);
+    a->observations.push_back(std::move(o));
+  }
+  for (auto& s : b.sources) a->sources.push_back(std::move(s));
+}
+
+Classes assign_classes(const Dataset& d, size_t min_class_size) {
+  std::map<uint32_t, size_t> size;
+  for (const auto& o : d.observations)
+    if (o.object != 0) ++size[o.object];
+  Classes c;
+  std::map<uint32_t, int> number;
+  c.of_observation.assign(d.observations.size(), -1);
+  for (size_t i = 0; i < d.observations.size(); ++i) {
+    const uint32_t obj = d.observations[i].object;
+    if (obj == 0 || size[obj] < min_class_size) continue;
+    auto [it, fresh] = number.try_emplace(obj, c.count);
+    if (fresh) ++c.count;
+    c.of_observation[i] = it->second;
+  }
+  return c;
+}
+
+std::vector<std::pair<size_t, size_t>> sequence_ranges(const Dataset& d) {
+  std::vector<std::pair<size_t, size_t>> r;
+  for (size_t i = 0; i < d.observations.size(); ++i) {
+    if (i == 0 || d.observations[i].sequence != d.observations[i - 1].sequence) r.emplace_back(i, i);
+    r.back().second = i + 1;
+  }
+  return r;
+}
+
+Split split_by_sequence(const Dataset& d, const Classes& c, double fraction, uint64_t seed) {
+  const auto seqs = sequence_ranges(d);
+  // Per class: the sequence whose last view is largest.
+  std::map<int, std::pair<size_t, size_t>> largest;  // class -> (points, sequence)
+  for (size_t s = 0; s < seqs.size(); ++s) {
+    const size_t last = seqs[s].second - 1;
+    const int cls = c.of_observation[last];
+    if (cls < 0) continue;
+    const size_t pts = d.observations[last].points.size();
+    auto [it, fresh] = largest.try_emplace(cls, pts, s);
+    if (!fresh && pts > it->second.first) it->second = {pts, s};
+  }
+  std::mt19937_64 rng(seed);
+  std::bernoulli_distribution to_validation(fraction);
+  Split split;
+  for (size_t s = 0; s < seqs.size(); ++s) {
+    const int cls = c.of_observation[seqs[s].first];
+    if (cls < 0) continue;
+    const bool validation = largest[cls].second != s && to_validation(rng);
+    for (size_t i = seqs[s].first; i < seqs[s].second; ++i)
+      if (c.of_observation[i] >= 0) (validation ? split.validation : split.train).push_back(i);
+  }
+  return split;
+}
+
+std::vector<std::pair<size_t, size_t>> correspondences(const Dataset& d, double min_gap_s) {
+  const auto seqs = sequence_ranges(d);
+  std::map<uint32_t, std::vector<size_t>> by_object;
+  for (size_t s = 0; s < seqs.size(); ++s) {
+    const uint32_t obj = d.observations[seqs[s].second - 1].object;
+    if (obj != 0) by_object[obj].push_back(s);
+  }
+  std::vector<std::pair<size_t, size_t>> out;
+  for (const auto& [obj, list] : by_object) {
+    for (size_t i = 0; i < list.size(); ++i)
+      for (size_t j = i + 1; j < list.size(); ++j) {
+        const auto& a = seqs[list[i]];
+        const auto& b = seqs[list[j]];
+        const Observation& a0 = d.observations[a.first];
+        const Observation& b0 = d.observations[b.first];
+        const double a_end = d.observations[a.second - 1].time, b_end = d.observations[b.second - 1].time;
+        const bool apart = a0.run != b0.run || a_end + min_gap_s < b0.time || b_end + min_gap_s < a0.time;
+        if (apart) out.emplace_back(list[i], list[j]);
+      }
+  }
+  return out;
+}
+
+}  // namespace segmap::dataset

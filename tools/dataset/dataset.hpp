@@ -1,0 +1,98 @@
+#pragma once
+// Training and evaluation data for the descriptor (reference §5.5, §12.4):
+// segment observation sequences (the views of one segment as it grows), each
+// labelled with the ground-truth object it belongs to. A class of the
+// paper's N-way classification is one object: all views of all sequences
+// (passes, robots) that observed it.
+//
+// Built from simulated (or SemanticKITTI-labelled) sequences by running the
+// front end on the ground-truth poses and giving every view the instance that
+// most of its voxels' labelled points carry; or imported from the reference
+// implementation's segmappy CSV databases (§13.2), where classes come from
+// merge events and match groups instead.
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/common/result.hpp"
+#include "core/pipeline/front_end.hpp"
+
+namespace segmap::dataset {
+
+// The semantics head's classes (reference §7.4).
+enum Semantic : uint8_t { kOtherClass = 0, kVehicle = 1, kBuilding = 2 };
+// SemanticKITTI class id -> semantics head class.
+uint8_t semantic_of_kitti_class(uint16_t kitti_class);
+
+struct Observation {
+  uint32_t sequence = 0;  // one segment of one run before merges (dense, unique in the dataset)
+  uint32_t view = 0;      // index within the sequence, growing
+  uint32_t object = 0;    // ground-truth object; 0 = none (ground, mixed, unlabelled)
+  uint8_t semantic = kOtherClass;
+  uint16_t run = 0;       // index of the source the sequence came from
+  double time = 0.0;      // seconds, the run's clock
+  Eigen::Vector3f centroid = Eigen::Vector3f::Zero();  // world frame
+  std::vector<Eigen::Vector3f> points;                 // world frame (voxel centroids)
+};
+
+struct Dataset {
+  std::vector<std::string> sources;        // one per run
+  std::vector<Observation> observations;   // sequences contiguous, views in order
+};
+
+struct BuildParams {
+  FrontEndParams front_end;
+  // A view takes its object's id only when at least this fraction of its
+  // voxels carry that object's label (else object 0).
+  double min_purity = 0.8;
+  size_t min_points = 30;  // views smaller than this are not kept
+  bool IsValid(std::string* error) const;
+};
+
+// Runs the front end over one KITTI-layout folder with labels and
+// ground-truth poses (poses.txt); appends the views to `out` as run `run`.
+// Object ids are the labels' instance ids, offset by `object_offset` so that
+// runs of different worlds do not collide (runs of one world share ids).
+Status build_from_sequence(const std::string& dir, uint16_t run, uint32_t object_offset, const BuildParams& params,
+                           Dataset* out, const std::function<void(size_t, size_t)>& progress = {});
+
+// The dataset file: "SEGMAPDS" | u32 version | sources | observations | CRC-32.
+Status save_dataset(const Dataset& d, const std::string& path);
+Result<Dataset> load_dataset(const std::string& path);
+
+// Reads a segmappy database folder: segments_database.csv (required),
+// labels_database.csv, matches_database.csv, merge_events_database.csv and
+// timestamps (optional). Objects are the connected components of merges and
+// match groups; every segment id becomes one sequence.
+Result<Dataset> import_segmappy(const std::string& folder);
+
+// Appends b's runs and observations to a, renumbering sequences and runs.
+void append(Dataset* a, Dataset b);
+
+// Class of every observation (-1: dropped): objects with >= min_class_size
+// observations, numbered 0..count-1 in order of first appearance.
+struct Classes {
+  std::vector<int> of_observation;
+  int count = 0;
+};
+Classes assign_classes(const Dataset& d, size_t min_class_size = 2);
+
+// Reference §12.4 step 9: per class, the sequence with the largest last view
+// trains; every other sequence goes to validation with probability `fraction`.
+struct Split {
+  std::vector<size_t> train, validation;  // observation indices
+};
+Split split_by_sequence(const Dataset& d, const Classes& c, double fraction, uint64_t seed);
+
+// Per sequence: [begin, end) into observations.
+std::vector<std::pair<size_t, size_t>> sequence_ranges(const Dataset& d);
+
+// Two sequences observed the same object on different passes: different runs,
+// or the same run more than `min_gap_s` apart (reference: 60 s of one robot).
+// Pairs (a, b) of sequence indices into sequence_ranges, a < b.
+std::vector<std::pair<size_t, size_t>> correspondences(const Dataset& d, double min_gap_s = 60.0);
+
+}  // namespace segmap::dataset

@@ -1,0 +1,104 @@
+// segmap dataset: training and evaluation sets of segment observation
+// sequences with ground-truth objects (from simulated or SemanticKITTI-
+// labelled folders), or imported from segmappy databases.
+#include <cstdio>
+#include <map>
+
+#include "core/common/files.hpp"
+#include "core/config/config.hpp"
+#include "tools/dataset/dataset.hpp"
+#include "tools/segmap/cli.hpp"
+
+namespace segmap::cli {
+namespace {
+
+void print_info(const std::string& name, const dataset::Dataset& d) {
+  const auto seqs = dataset::sequence_ranges(d);
+  const auto classes = dataset::assign_classes(d);
+  size_t points = 0, labelled = 0;
+  size_t semantic[3] = {0, 0, 0};
+  for (const auto& o : d.observations) {
+    points += o.points.size();
+    labelled += o.object != 0;
+    ++semantic[o.semantic];
+  }
+  std::printf("%s: %zu runs, %zu sequences, %zu observations (%zu with an object; other %zu, vehicle %zu, building %zu), "
+              "%d classes of 2+ views, %zu correspondences between passes, %.1f points per view\n",
+              name.c_str(), d.sources.size(), seqs.size(), d.observations.size(), labelled, semantic[0], semantic[1],
+              semantic[2], classes.count, dataset::correspondences(d).size(),
+              d.observations.empty() ? 0.0 : double(points) / double(d.observations.size()));
+}
+
+int run_dataset(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
+  if (args.empty()) return usage_error("dataset", "expected 'build', 'import' or 'info'");
+  const std::string verb = args[0];
+  const std::vector<std::string> inputs(args.begin() + 1, args.end());
+  if (verb == "info") {
+    if (inputs.size() != 1) return usage_error("dataset", "info takes one dataset file");
+    auto d = dataset::load_dataset(inputs[0]);
+    if (!d) { std::fprintf(stderr, "segmap dataset: %s\n", d.error().c_str()); return 1; }
+    print_info(inputs[0], *d);
+    return 0;
+  }
+  if (verb != "build" && verb != "import") return usage_error("dataset", "unknown verb '" + verb + "' (build, import, info)");
+  if (inputs.empty()) return usage_error("dataset", verb + " needs at least one folder");
+  if (!opt.count("--out")) return usage_error("dataset", verb + " needs --out FILE");
+  dataset::Dataset d;
+  if (verb == "import") {
+    for (const auto& folder : inputs) {
+      auto part = dataset::import_segmappy(folder);
+      if (!part) { std::fprintf(stderr, "segmap dataset: %s\n", part.error().c_str()); return 1; }
+      // Folders are separate recordings: keep their objects apart.
+      uint32_t offset = 0;
+      for (const auto& o : d.observations) offset = std::max(offset, o.object);
+      for (auto& o : part->observations) o.object += o.object != 0 ? offset : 0;
+      dataset::append(&d, std::move(*part));
+    }
+  } else {
+    dataset::BuildParams params;
+    if (opt.count("--config")) {
+      auto c = load_config(opt.at("--config"));
+      if (!c) { std::fprintf(stderr, "segmap dataset: %s\n", c.error().c_str()); return 2; }
+      params.front_end = c->front_end;
+      params.front_end.description.keep_view_points = true;
+    }
+    // Robot folders of one simulated world (same world.json) share object ids;
+    // every other folder is a world of its own.
+    std::map<std::string, uint32_t> world_offset;
+    for (size_t r = 0; r < inputs.size(); ++r) {
+      auto world = read_file(inputs[r] + "/world.json");
+      const std::string key = world ? *world : inputs[r];
+      const uint32_t offset = world_offset.try_emplace(key, static_cast<uint32_t>(world_offset.size()) << 16).first->second;
+      std::fprintf(stderr, "segmap dataset: %s\n", inputs[r].c_str());
+      Status s = dataset::build_from_sequence(inputs[r], static_cast<uint16_t>(r), offset, params, &d,
+                                              [](size_t i, size_t n) {
+                                                if (i % 50 == 0 || i == n) std::fprintf(stderr, "\r  scan %zu/%zu", i, n);
+                                              });
+      std::fprintf(stderr, "\n");
+      if (!s) { std::fprintf(stderr, "segmap dataset: %s\n", s.error().c_str()); return 1; }
+    }
+  }
+  if (Status s = dataset::save_dataset(d, opt.at("--out")); !s) {
+    std::fprintf(stderr, "segmap dataset: %s\n", s.error().c_str());
+    return 1;
+  }
+  print_info(opt.at("--out"), d);
+  return 0;
+}
+
+}  // namespace
+
+const Command& dataset_command() {
+  static const Command cmd{
+      "dataset",
+      "dataset build ROBOT_DIR... --out FILE [--config F] | dataset import SEGMAPPY_DIR... --out FILE | dataset info FILE",
+      "Build a training/evaluation set of segment observation sequences from labelled KITTI-layout folders\n"
+      "(segmap sim output: front end on the ground-truth poses, each view given the object most of its voxels\n"
+      "belong to), import segmappy databases (segments/labels/matches/merge_events_database.csv), or describe one.",
+      {{"--out", true, "dataset file to write"},
+       {"--config", true, "TOML configuration of the front end (default: built-in values)"}},
+      run_dataset};
+  return cmd;
+}
+
+}  // namespace segmap::cli

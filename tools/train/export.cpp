@@ -1,0 +1,63 @@
+#include "tools/train/export.hpp"
+
+namespace segmap::train {
+namespace {
+
+std::vector<float> values(const torch::Tensor& t) {
+  auto c = t.detach().to(torch::kCPU, torch::kFloat32).contiguous();
+  return {c.data_ptr<float>(), c.data_ptr<float>() + c.numel()};
+}
+
+// torch Linear weight [out][in] -> kernels [in][out].
+kernels::DenseLayer dense(const torch::Tensor& w, const torch::Tensor& b) {
+  kernels::DenseLayer l;
+  l.out = static_cast<int>(w.size(0));
+  l.in = static_cast<int>(w.size(1));
+  l.w = values(w.t());
+  l.b = values(b);
+  return l;
+}
+
+// Conv3d weight [cout][cin][kx][ky][kz] -> [kx][ky][kz][cin][cout];
+// ConvTranspose3d weight [cin][cout][kx][ky][kz] -> the same target layout.
+kernels::ConvLayer conv(const torch::Tensor& w, const torch::Tensor& b, bool transposed) {
+  kernels::ConvLayer l;
+  l.cout = static_cast<int>(transposed ? w.size(1) : w.size(0));
+  l.cin = static_cast<int>(transposed ? w.size(0) : w.size(1));
+  l.w = values(transposed ? w.permute({2, 3, 4, 0, 1}) : w.permute({2, 3, 4, 1, 0}));
+  if (b.defined()) l.b = values(b);
+  return l;
+}
+
+}  // namespace
+
+kernels::Model to_model(SegMapNetImpl& net, SemanticsNetImpl* semantics) {
+  torch::NoGradGuard no_grad;
+  kernels::Model m;
+  m.descriptor_size = net.descriptor_size;
+  m.conv1 = conv(net.conv1->weight, net.conv1->bias, false);
+  m.conv2 = conv(net.conv2->weight, net.conv2->bias, false);
+  m.conv3 = conv(net.conv3->weight, net.conv3->bias, false);
+  m.dense1 = dense(net.dense1->weight, net.dense1->bias);
+  // bn(h) = a * h + c with a = gamma / sqrt(var + eps), c = beta - a * mean;
+  // W bn(h) + b = (W diag(a)) h + (W c + b).
+  const auto& bn = net.bn_dense1;
+  const auto a = bn->weight / torch::sqrt(bn->running_var + bn->options.eps());
+  const auto c = bn->bias - a * bn->running_mean;
+  const auto w = net.descriptor->weight;  // [D][512]
+  m.dense2 = dense(w * a.unsqueeze(0), net.descriptor->bias + torch::mv(w, c));
+  if (semantics != nullptr) {
+    m.sem1 = dense(semantics->sem1->weight, semantics->sem1->bias);
+    m.sem2 = dense(semantics->sem2->weight, semantics->sem2->bias);
+  } else {
+    m.sem1 = dense(torch::zeros({64, net.descriptor_size}), torch::zeros({64}));
+    m.sem2 = dense(torch::zeros({3, 64}), torch::zeros({3}));
+  }
+  m.dec_dense = dense(net.dec_dense->weight, net.dec_dense->bias);
+  m.deconv1 = conv(net.deconv1->weight, {}, true);
+  m.deconv2 = conv(net.deconv2->weight, {}, true);
+  m.deconv3 = conv(net.deconv3->weight, {}, true);
+  return m;
+}
+
+}  // namespace segmap::train

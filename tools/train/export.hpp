@@ -1,0 +1,15 @@
+#pragma once
+// From the trained libtorch modules to the kernels' model (docs/model-format.md):
+// each layer transposed into the kernels' layout, bn_dense1 (moving
+// statistics) folded into the descriptor layer, the training-only heads
+// (bn_descriptor, classes) dropped.
+#include "segmap/kernels/model.hpp"
+#include "tools/train/net.hpp"
+
+namespace segmap::train {
+
+// `semantics` may be null: the semantics head is then all zeros (every
+// segment "other"), as for a model exported before that head is trained.
+kernels::Model to_model(SegMapNetImpl& net, SemanticsNetImpl* semantics);
+
+}  // namespace segmap::train

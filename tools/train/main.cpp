@@ -1,0 +1,70 @@
+// segmap-train: the trainer behind 'segmap train' (libtorch; optional build).
+#include <unistd.h>
+
+#include <charconv>
+#include <cstdio>
+
+#include "tools/train/options.hpp"
+#include "tools/train/trainer.hpp"
+
+namespace {
+
+using namespace segmap;
+
+template <typename T>
+bool number(const std::map<std::string, std::string>& opt, const char* key, T* v) {
+  if (!opt.count(key)) return true;
+  const std::string& s = opt.at(key);
+  auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), *v);
+  return ec == std::errc() && p == s.data() + s.size();
+}
+
+int run(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
+  if (args.size() != 1) return cli::usage_error("train", "expected one dataset file");
+  if (!opt.count("--out")) return cli::usage_error("train", "needs --out DIR");
+  train::TrainParams p;
+  if (!number(opt, "--epochs", &p.epochs) || !number(opt, "--descriptor", &p.descriptor_size) ||
+      !number(opt, "--batch", &p.batch) || !number(opt, "--threads", &p.threads) || !number(opt, "--seed", &p.seed) ||
+      !number(opt, "--semantics-epochs", &p.semantics_epochs))
+    return cli::usage_error("train", "a numeric option has a value that is not a number");
+  p.autoencoder = opt.count("--autoencoder") > 0;
+  std::string why;
+  if (!p.IsValid(&why)) return cli::usage_error("train", why);
+  auto data = dataset::load_dataset(args[0]);
+  if (!data) { std::fprintf(stderr, "segmap train: %s\n", data.error().c_str()); return 1; }
+  const bool tty = isatty(STDERR_FILENO);
+  auto progress = [tty](const train::Progress& g) {
+    if (g.phase == "train") {
+      if (!tty && g.step != g.steps) return;
+      const int width = 30;
+      const int done = static_cast<int>(width * g.step / std::max<size_t>(1, g.steps));
+      std::fprintf(stderr, "\repoch %d/%d [%s%s] %zu/%zu loss %.4f accuracy %.3f", g.epoch, g.epochs,
+                   std::string(done, '=').c_str(), std::string(width - done, ' ').c_str(), g.step, g.steps, g.loss,
+                   g.accuracy);
+      if (g.step == g.steps) std::fprintf(stderr, "\n");
+    } else if (g.phase == "semantics" && (g.epoch == g.epochs || tty)) {
+      std::fprintf(stderr, "\rsemantics head: epoch %d/%d%s", g.epoch, g.epochs, g.epoch == g.epochs ? "\n" : "");
+    }
+  };
+  auto report = train::train(*data, p, opt.at("--out"), opt.count("--resume") > 0, progress);
+  if (!report) { std::fprintf(stderr, "segmap train: %s\n", report.error().c_str()); return 1; }
+  for (const auto& e : report->epochs)
+    std::printf("epoch %d: %.1f s, loss %.4f (Lc %.4f, Lr %.5f), accuracy %.3f; validation accuracy %.3f, Lr %.5f\n",
+                e.epoch, e.seconds, e.loss, e.lc, e.lr, e.accuracy, e.val_accuracy, e.val_lr);
+  std::printf("%d classes, %zu training / %zu validation views on %s; semantics head %.3f train / %.3f validation "
+              "(%zu / %zu views)\nwrote %s/model.segmapnn\n",
+              report->classes, report->train_observations, report->validation_observations, report->device.c_str(),
+              report->semantics_train_accuracy, report->semantics_validation_accuracy, report->semantics_train,
+              report->semantics_validation, opt.at("--out").c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const cli::Command cmd{"train", train::kTrainSynopsis, train::kTrainSummary, train::train_options(), run};
+  auto parsed = cli::parse(cmd, argc - 1, argv + 1);
+  if (!parsed) return 2;
+  if (parsed->help) { cli::print_help(cmd); return 0; }
+  return cmd.run(parsed->positional, parsed->options);
+}

@@ -1,0 +1,29 @@
+#pragma once
+// The options of 'segmap train', shared by the CLI (which runs segmap-train
+// from beside itself) and segmap-train (which does the work).
+#include <vector>
+
+#include "tools/segmap/cli.hpp"
+
+namespace segmap::train {
+
+inline const char* kTrainSynopsis =
+    "train DATASET --out DIR [--epochs N] [--descriptor D] [--autoencoder] [--resume] [--threads T] [--seed S]";
+inline const char* kTrainSummary =
+    "Train the SegMap descriptor (L = Lc + 200 Lr, Adam 1e-4, augmentation) on a 'segmap dataset' file, then\n"
+    "its semantics head; writes DIR/checkpoint.pt every epoch (--resume continues), DIR/train.json and\n"
+    "DIR/model.segmapnn (batch norm folded, int8 layers calibrated). Needs the optional libtorch build.";
+
+inline std::vector<cli::OptionSpec> train_options() {
+  return {{"--out", true, "output folder (checkpoint, log, model)"},
+          {"--epochs", true, "epochs (default 30)"},
+          {"--descriptor", true, "descriptor size (default 64)"},
+          {"--batch", true, "batch size (default 64)"},
+          {"--autoencoder", false, "the AE baseline: reconstruction loss only"},
+          {"--resume", false, "continue from DIR/checkpoint.pt"},
+          {"--threads", true, "CPU threads (default 2)"},
+          {"--seed", true, "seed (default 1)"},
+          {"--semantics-epochs", true, "epochs of the semantics head (default 60)"}};
+}
+
+}  // namespace segmap::train

@@ -1,0 +1,330 @@
+#include "tools/train/trainer.hpp"
+
+#include <malloc.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <numeric>
+#include <random>
+
+#include "core/common/files.hpp"
+#include "core/common/json.hpp"
+#include "segmap/kernels/inference.hpp"
+#include "tools/train/export.hpp"
+#include "tools/train/net.hpp"
+
+namespace segmap::train {
+namespace {
+
+using dataset::Classes;
+using dataset::Dataset;
+
+struct Batch {
+  torch::Tensor grids, scales, labels;
+};
+
+// Network inputs of observations idx[begin, end): augmented when rng is given.
+Batch make_batch(const Dataset& d, const std::vector<size_t>& idx, size_t begin, size_t end, const std::vector<int>& labels,
+                 const dataset::AugmentParams& augment, std::mt19937_64* rng, torch::Device device) {
+  const int64_t n = static_cast<int64_t>(end - begin);
+  Batch b;
+  b.grids = torch::zeros({n, 1, kernels::kGridX, kernels::kGridY, kernels::kGridZ});
+  b.scales = torch::zeros({n, 3});
+  b.labels = torch::zeros({n}, torch::kInt64);
+  float* g = b.grids.data_ptr<float>();
+  float* s = b.scales.data_ptr<float>();
+  int64_t* l = b.labels.data_ptr<int64_t>();
+  kernels::SegmentGrid grid;
+  std::vector<Eigen::Vector3f> scratch;
+  for (int64_t k = 0; k < n; ++k) {
+    const size_t i = idx[begin + k];
+    dataset::make_grid(d.observations[i].points, augment, rng, &scratch, &grid);
+    for (int v = 0; v < kernels::kGridVoxels; ++v) g[k * kernels::kGridVoxels + v] = grid.occupancy[v];
+    for (int a = 0; a < 3; ++a) s[k * 3 + a] = grid.scale[a];
+    l[k] = labels.empty() ? 0 : labels[i];
+  }
+  if (device != torch::kCPU) {
+    b.grids = b.grids.to(device);
+    b.scales = b.scales.to(device);
+    b.labels = b.labels.to(device);
+  }
+  return b;
+}
+
+std::string log_json(const TrainReport& r, const TrainParams& p) {
+  JsonWriter j;
+  j.begin_object();
+  j.key("device").value(r.device);
+  j.key("descriptor_size").value(p.descriptor_size);
+  j.key("autoencoder").value(p.autoencoder);
+  j.key("classes").value(r.classes);
+  j.key("train_observations").value(static_cast<uint64_t>(r.train_observations));
+  j.key("validation_observations").value(static_cast<uint64_t>(r.validation_observations));
+  j.key("batch").value(p.batch);
+  j.key("threads").value(p.threads);
+  j.key("epochs").begin_array();
+  for (const auto& e : r.epochs) {
+    j.begin_object();
+    j.key("epoch").value(e.epoch).key("seconds").value(e.seconds).key("loss").value(e.loss);
+    j.key("lc").value(e.lc).key("lr").value(e.lr).key("accuracy").value(e.accuracy);
+    j.key("val_lc").value(e.val_lc).key("val_lr").value(e.val_lr).key("val_accuracy").value(e.val_accuracy);
+    j.end_object();
+  }
+  j.end_array();
+  j.key("semantics").begin_object();
+  j.key("train_accuracy").value(r.semantics_train_accuracy);
+  j.key("validation_accuracy").value(r.semantics_validation_accuracy);
+  j.key("train").value(static_cast<uint64_t>(r.semantics_train));
+  j.key("validation").value(static_cast<uint64_t>(r.semantics_validation));
+  j.end_object();
+  j.end_object();
+  return j.str() + "\n";
+}
+
+// The checkpoint: network, optimiser, and what must match on --resume.
+void save_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Adam& opt, const TrainReport& r,
+                     const TrainParams& p) {
+  torch::serialize::OutputArchive ar, net_ar, opt_ar;
+  net->save(net_ar);
+  opt.save(opt_ar);
+  ar.write("net", net_ar);
+  ar.write("optimizer", opt_ar);
+  ar.write("epoch", torch::tensor(static_cast<int64_t>(r.epochs.size())));
+  ar.write("shape", torch::tensor({static_cast<int64_t>(p.descriptor_size), static_cast<int64_t>(r.classes),
+                                   static_cast<int64_t>(p.autoencoder), static_cast<int64_t>(r.train_observations)}));
+  std::vector<double> logs;
+  for (const auto& e : r.epochs)
+    logs.insert(logs.end(), {double(e.epoch), e.seconds, e.loss, e.lc, e.lr, e.accuracy, e.val_lc, e.val_lr, e.val_accuracy});
+  ar.write("log", torch::tensor(logs, torch::kFloat64));
+  const std::string tmp = path + ".tmp";
+  ar.save_to(tmp);
+  std::filesystem::rename(tmp, path);
+}
+
+Status load_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Adam& opt, TrainReport* r,
+                       const TrainParams& p) {
+  try {
+    torch::serialize::InputArchive ar, net_ar, opt_ar;
+    ar.load_from(path);
+    torch::Tensor shape, log, epoch;
+    ar.read("shape", shape);
+    ar.read("log", log);
+    ar.read("epoch", epoch);
+    const auto s = shape.accessor<int64_t, 1>();
+    if (s[0] != p.descriptor_size || s[1] != r->classes || s[2] != int64_t(p.autoencoder) ||
+        s[3] != int64_t(r->train_observations))
+      return Error{path + ": checkpoint of another run (descriptor " + std::to_string(s[0]) + ", " + std::to_string(s[1]) +
+                   " classes, " + std::to_string(s[3]) + " training observations; this run: " +
+                   std::to_string(p.descriptor_size) + ", " + std::to_string(r->classes) + ", " +
+                   std::to_string(r->train_observations) + ")"};
+    ar.read("net", net_ar);
+    ar.read("optimizer", opt_ar);
+    net->load(net_ar);
+    opt.load(opt_ar);
+    const auto l = log.accessor<double, 1>();
+    for (int64_t i = 0; i + 9 <= l.size(0); i += 9)
+      r->epochs.push_back({int(l[i]), l[i + 1], l[i + 2], l[i + 3], l[i + 4], l[i + 5], l[i + 6], l[i + 7], l[i + 8]});
+    if (static_cast<int64_t>(r->epochs.size()) != epoch.item<int64_t>()) return Error{path + ": epoch log damaged"};
+  } catch (const c10::Error& e) {
+    return Error{path + ": cannot read checkpoint: " + e.what_without_backtrace()};
+  }
+  return Status::Ok();
+}
+
+// Trains the semantics head on frozen descriptors of un-augmented views.
+void train_semantics(const Dataset& d, SegMapNet& net, SemanticsNet& sem, const TrainParams& p, torch::Device device,
+                     TrainReport* report, const std::function<void(const Progress&)>& progress) {
+  // Views whose object is known (pure), split 70/30 by sequence.
+  std::vector<size_t> train, val;
+  std::mt19937_64 rng(p.seed + 7777);
+  std::bernoulli_distribution to_val(0.3);
+  uint32_t last_seq = UINT32_MAX;
+  bool seq_val = false;
+  for (size_t i = 0; i < d.observations.size(); ++i) {
+    const auto& o = d.observations[i];
+    if (o.object == 0) continue;
+    if (o.sequence != last_seq) { last_seq = o.sequence; seq_val = to_val(rng); }
+    (seq_val ? val : train).push_back(i);
+  }
+  report->semantics_train = train.size();
+  report->semantics_validation = val.size();
+  if (train.empty()) return;
+  auto descriptors = [&](const std::vector<size_t>& idx, torch::Tensor* x, torch::Tensor* y) {
+    torch::NoGradGuard no_grad;
+    net->eval();
+    std::vector<torch::Tensor> parts;
+    for (size_t b = 0; b < idx.size(); b += 64) {
+      Batch batch = make_batch(d, idx, b, std::min(idx.size(), b + 64), {}, p.augment, nullptr, device);
+      parts.push_back(net->encode(batch.grids, batch.scales));
+    }
+    *x = torch::cat(parts, 0);
+    std::vector<int64_t> labels;
+    for (size_t i : idx) labels.push_back(d.observations[i].semantic);
+    *y = torch::tensor(labels, torch::kInt64).to(device);
+  };
+  torch::Tensor xt, yt, xv, yv;
+  descriptors(train, &xt, &yt);
+  if (!val.empty()) descriptors(val, &xv, &yv);
+  torch::optim::Adam opt(sem->parameters(), torch::optim::AdamOptions(p.learning_rate * 10));
+  const int64_t n = xt.size(0);
+  for (int e = 0; e < p.semantics_epochs; ++e) {
+    sem->train();
+    auto perm = torch::randperm(n, torch::TensorOptions().dtype(torch::kInt64)).to(device);
+    for (int64_t b = 0; b + 1 < n; b += p.semantics_batch) {
+      auto ix = perm.slice(0, b, std::min(n, b + p.semantics_batch));
+      opt.zero_grad();
+      auto loss = torch::nn::functional::cross_entropy(sem->forward(xt.index_select(0, ix)), yt.index_select(0, ix));
+      loss.backward();
+      opt.step();
+    }
+    if (progress) progress({"semantics", e + 1, p.semantics_epochs, 0, 0, 0, 0});
+  }
+  torch::NoGradGuard no_grad;
+  sem->eval();
+  auto accuracy = [&](const torch::Tensor& x, const torch::Tensor& y) {
+    return sem->forward(x).argmax(1).eq(y).to(torch::kFloat64).mean().item<double>();
+  };
+  report->semantics_train_accuracy = accuracy(xt, yt);
+  if (!val.empty()) report->semantics_validation_accuracy = accuracy(xv, yv);
+}
+
+}  // namespace
+
+bool TrainParams::IsValid(std::string* error) const {
+  if (descriptor_size < 1 || descriptor_size > 1024) { *error = "descriptor_size must be in 1..1024"; return false; }
+  if (epochs < 1) { *error = "epochs must be at least 1"; return false; }
+  if (batch < 2) { *error = "batch must be at least 2 (batch norm)"; return false; }
+  if (!(learning_rate > 0)) { *error = "learning_rate must be positive"; return false; }
+  if (!(alpha >= 0)) { *error = "alpha must be >= 0"; return false; }
+  if (!(gamma > 0 && gamma < 1)) { *error = "gamma must be in (0, 1)"; return false; }
+  if (!(validation_fraction >= 0 && validation_fraction < 1)) { *error = "validation_fraction must be in [0, 1)"; return false; }
+  if (threads < 1) { *error = "threads must be at least 1"; return false; }
+  return augment.IsValid(error);
+}
+
+Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::string& out_dir, bool resume,
+                          const std::function<void(const Progress&)>& progress) {
+  std::string why;
+  if (!p.IsValid(&why)) return Error{"train: " + why};
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec) return Error{out_dir + ": " + ec.message()};
+
+  const Classes classes = dataset::assign_classes(data, p.min_class_size);
+  const dataset::Split split = dataset::split_by_sequence(data, classes, p.validation_fraction, p.seed);
+  TrainReport report;
+  report.classes = p.autoencoder ? 0 : classes.count;
+  report.train_observations = split.train.size();
+  report.validation_observations = split.validation.size();
+  if (split.train.size() < static_cast<size_t>(p.batch))
+    return Error{"train: only " + std::to_string(split.train.size()) + " training observations in classes of " +
+                 std::to_string(p.min_class_size) + "+ views; need at least one batch of " + std::to_string(p.batch)};
+
+  // glibc hands every buffer over 32 MiB back to the system at once, and
+  // touching fresh pages is slow: libtorch's steps ran 5x slower
+  // (../shared/docs/performance-notes.md; the same as MALLOC_MMAP_MAX_=0).
+  mallopt(M_MMAP_MAX, 0);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  torch::manual_seed(p.seed);
+  torch::set_num_threads(p.threads);
+  const torch::Device device = torch::cuda::is_available() ? torch::kCUDA : torch::kCPU;
+  report.device = device == torch::kCPU ? "cpu, " + std::to_string(p.threads) + " threads" : "cuda";
+  SegMapNet net(p.descriptor_size, report.classes);
+  net->to(device);
+  torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(p.learning_rate));
+  const std::string checkpoint = out_dir + "/checkpoint.pt";
+  if (resume) {
+    if (Status s = load_checkpoint(checkpoint, net, opt, &report, p); !s) return Error{s.error()};
+  }
+
+  const size_t steps = split.train.size() / p.batch;  // the last partial batch is dropped
+  for (int epoch = static_cast<int>(report.epochs.size()); epoch < p.epochs; ++epoch) {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::mt19937_64 rng(p.seed * 1000003 + epoch);  // per epoch: a resumed run draws the same samples
+    std::vector<size_t> order = split.train;
+    std::shuffle(order.begin(), order.end(), rng);
+    net->train();
+    EpochLog log;
+    log.epoch = epoch + 1;
+    double correct = 0;
+    for (size_t s = 0; s < steps; ++s) {
+      Batch b = make_batch(data, order, s * p.batch, (s + 1) * p.batch, classes.of_observation, p.augment, &rng, device);
+      opt.zero_grad();
+      auto desc = net->encode(b.grids, b.scales);
+      auto lr = weighted_bce(net->decode_logits(desc), b.grids.reshape({b.grids.size(0), -1}), p.gamma);
+      auto loss = p.alpha * lr;
+      torch::Tensor lc;
+      if (!p.autoencoder) {
+        auto logits = net->classify(desc);
+        lc = torch::nn::functional::cross_entropy(logits, b.labels);
+        loss = loss + lc;
+        correct += logits.argmax(1).eq(b.labels).sum().item<double>();
+      }
+      loss.backward();
+      opt.step();
+      log.loss += loss.item<double>();
+      log.lr += lr.item<double>();
+      if (lc.defined()) log.lc += lc.item<double>();
+      if (progress)
+        progress({"train", epoch + 1, p.epochs, s + 1, steps, log.loss / double(s + 1), correct / double((s + 1) * p.batch)});
+    }
+    log.loss /= double(steps);
+    log.lr /= double(steps);
+    log.lc /= double(steps);
+    log.accuracy = correct / double(steps * p.batch);
+
+    // Validation: no augmentation, moving statistics, no dropout.
+    {
+      torch::NoGradGuard no_grad;
+      net->eval();
+      double val_correct = 0, val_lc = 0, val_lr = 0;
+      size_t n = 0;
+      for (size_t b0 = 0; b0 < split.validation.size(); b0 += p.batch) {
+        const size_t b1 = std::min(split.validation.size(), b0 + p.batch);
+        Batch b = make_batch(data, split.validation, b0, b1, classes.of_observation, p.augment, nullptr, device);
+        auto desc = net->encode(b.grids, b.scales);
+        const double m = double(b1 - b0);
+        val_lr += m * weighted_bce(net->decode_logits(desc), b.grids.reshape({b.grids.size(0), -1}), p.gamma).item<double>();
+        if (!p.autoencoder) {
+          auto logits = net->classify(desc);
+          val_lc += m * torch::nn::functional::cross_entropy(logits, b.labels).item<double>();
+          val_correct += logits.argmax(1).eq(b.labels).sum().item<double>();
+        }
+        n += b1 - b0;
+      }
+      if (n > 0) {
+        log.val_accuracy = val_correct / double(n);
+        log.val_lc = val_lc / double(n);
+        log.val_lr = val_lr / double(n);
+      }
+    }
+    log.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    report.epochs.push_back(log);
+    save_checkpoint(checkpoint, net, opt, report, p);
+    if (Status s = write_file_atomically(out_dir + "/train.json", log_json(report, p)); !s) return Error{s.error()};
+  }
+
+  SemanticsNet sem(p.descriptor_size);
+  sem->to(device);
+  train_semantics(data, net, sem, p, device, &report, progress);
+
+  net->to(torch::kCPU);
+  sem->to(torch::kCPU);
+  kernels::Model model = to_model(*net, p.autoencoder && report.semantics_train == 0 ? nullptr : sem.get());
+  // int8 layers calibrated on plain training views.
+  std::vector<kernels::SegmentGrid> calibration;
+  std::vector<Eigen::Vector3f> scratch;
+  for (size_t k = 0; k < split.train.size() && calibration.size() < static_cast<size_t>(p.calibration_samples); ++k) {
+    const size_t i = split.train[(k * 7919) % split.train.size()];
+    calibration.emplace_back();
+    dataset::make_grid(data.observations[i].points, p.augment, nullptr, &scratch, &calibration.back());
+  }
+  kernels::quantize_model(&model, calibration);
+  if (!kernels::save_model(model, out_dir + "/model.segmapnn", &why)) return Error{why};
+  if (Status s = write_file_atomically(out_dir + "/train.json", log_json(report, p)); !s) return Error{s.error()};
+  return report;
+}
+
+}  // namespace segmap::train

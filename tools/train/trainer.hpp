@@ -1,0 +1,65 @@
+#pragma once
+// Training of the descriptor (reference §7.3, §7.4): L = Lc + alpha * Lr with
+// Adam, augmentation on every sample, validation each epoch, a checkpoint
+// after each epoch (resumable), then the semantics head on the frozen
+// descriptor, then export to the kernels' model file (batch norm folded,
+// int8 layers calibrated on training samples).
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "segmap/kernels/model.hpp"
+#include "tools/dataset/augment.hpp"
+#include "tools/dataset/dataset.hpp"
+
+namespace segmap::train {
+
+struct TrainParams {
+  int descriptor_size = 64;         // 16, 32, 64, 128 in the paper
+  bool autoencoder = false;         // the AE baseline: L = Lr only, no classes
+  int epochs = 30;
+  int batch = 64;                   // reference: 64
+  double learning_rate = 1e-4;      // Adam (reference)
+  double alpha = 200.0;             // weight of Lr (reference)
+  double gamma = 0.9;               // weight of occupied voxels in Lr (reference)
+  double validation_fraction = 0.3; // sequences (not the largest of a class) to validation
+  size_t min_class_size = 2;
+  int semantics_epochs = 60;
+  int semantics_batch = 16;
+  int calibration_samples = 200;    // int8 calibration grids (training observations)
+  int threads = 2;                  // libtorch intra-op threads (CPU)
+  uint64_t seed = 1;
+  dataset::AugmentParams augment;
+  bool IsValid(std::string* error) const;
+};
+
+struct EpochLog {
+  int epoch = 0;
+  double seconds = 0;
+  double loss = 0, lc = 0, lr = 0, accuracy = 0;          // training, with augmentation and dropout
+  double val_lc = 0, val_lr = 0, val_accuracy = 0;        // validation, plain
+};
+
+struct TrainReport {
+  size_t train_observations = 0, validation_observations = 0;
+  int classes = 0;
+  std::vector<EpochLog> epochs;
+  double semantics_train_accuracy = 0, semantics_validation_accuracy = 0;
+  size_t semantics_train = 0, semantics_validation = 0;
+  std::string device;
+};
+
+struct Progress {
+  std::string phase;  // "train", "validate", "semantics"
+  int epoch = 0, epochs = 0;
+  size_t step = 0, steps = 0;
+  double loss = 0, accuracy = 0;
+};
+
+// Trains into `out_dir`: checkpoint.pt (after every epoch), train.json (the
+// log so far), and at the end model.segmapnn. With `resume`, continues from
+// out_dir/checkpoint.pt (same dataset and parameters expected; checked).
+Result<TrainReport> train(const dataset::Dataset& data, const TrainParams& params, const std::string& out_dir,
+                          bool resume, const std::function<void(const Progress&)>& progress);
+
+}  // namespace segmap::train
