@@ -21,6 +21,7 @@ add_library(segmap_core STATIC
   backend/pose_graph.cpp
   pipeline/front_end.cpp
   pipeline/localizer.cpp
+  pipeline/reconstruction.cpp
   pipeline/batch.cpp
   pipeline/replay.cpp
   config/config.cpp

@@ -56,7 +56,13 @@ check 0 "random model" "$segmap" model random --out "$tmp/m.bin" --descriptor 32
 check 0 "model info" "$segmap" model info "$tmp/m.bin"
 echo "$LAST_OUT" | grep -q "descriptor 32.*int8 encoder layers: yes" || { echo "FAIL: model info: $LAST_OUT"; fail=1; }
 printf '[description]\ndescriptor = "cnn"\nmodel = "%s"\nint8 = true\n' "$tmp/m.bin" > "$tmp/cnn.toml"
-check 0 "replay with the CNN descriptor" "$segmap" replay "$tmp/sim/robot_0" --config "$tmp/cnn.toml" --out "$tmp/replay_cnn"
+check 0 "replay with the CNN descriptor" "$segmap" replay "$tmp/sim/robot_0" --config "$tmp/cnn.toml" --out "$tmp/replay_cnn" \
+  --map-out "$tmp/cnn.map"
+check 0 "reconstruct a CNN map" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m.bin" --ply "$tmp/rec.ply" --png "$tmp/rec.png"
+head -c 3 "$tmp/rec.ply" | grep -q ply || { echo "FAIL: no reconstruction PLY"; fail=1; }
+[[ -s $tmp/rec.png ]] || { echo "FAIL: no reconstruction PNG"; fail=1; }
+check 1 "reconstruct an eigen map" "$segmap" reconstruct "$tmp/map.bin" --model "$tmp/m.bin" --ply "$tmp/rec2.ply"
+echo "$LAST_OUT" | grep -q "the map's descriptors have 7 values" || { echo "FAIL: eigen map text: $LAST_OUT"; fail=1; }
 printf '[description]\ndescriptor = "cnn"\nmodel = "%s"\n' "$tmp/absent.bin" > "$tmp/cnn_bad.toml"
 check 1 "replay with a missing model" "$segmap" replay "$tmp/sim/robot_0" --config "$tmp/cnn_bad.toml" --out "$tmp/replay_cnn"
 echo "$LAST_OUT" | grep -q "absent.bin: cannot open" || { echo "FAIL: missing model text: $LAST_OUT"; fail=1; }
@@ -72,6 +78,18 @@ echo "$LAST_OUT" | grep -q "sim.ds: 2 runs" || { echo "FAIL: dataset info: $LAST
 head -c 200 "$tmp/sim.ds" > "$tmp/cut.ds"
 check 1 "truncated dataset" "$segmap" dataset info "$tmp/cut.ds"
 echo "$LAST_OUT" | grep -q "cut.ds: checksum mismatch" || { echo "FAIL: truncated dataset text: $LAST_OUT"; fail=1; }
+check 2 "eval without a model" "$segmap" eval "$tmp/sim.ds"
+check 0 "eval on the two robots' dataset" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --json "$tmp/eval.json" \
+  --plots "$tmp/evalplots"
+python3 -c "
+import json, sys
+d = json.load(open(sys.argv[1]))
+assert 0 <= d['auc']['segmap'] <= 1 and 0 <= d['auc']['eigen'] <= 1, d['auc']
+assert '32' in d['reconstruction'] and 'semantics_accuracy' in d and d['size']['descriptors_int8_bytes'] > 0
+" "$tmp/eval.json" || { echo "FAIL: eval JSON"; fail=1; }
+[[ -s $tmp/evalplots/roc.png && -s $tmp/evalplots/neighbours_vs_completeness.png ]] || { echo "FAIL: eval plots"; fail=1; }
+check 1 "eval without correspondences" "$segmap" eval "$tmp/sim/robot_0" --model "$tmp/m.bin"
+echo "$LAST_OUT" | grep -q "no ground-truth correspondences" || { echo "FAIL: eval text: $LAST_OUT"; fail=1; }
 check 0 "train --help" "$segmap" train --help
 check 2 "train without --out" "$segmap" train "$tmp/sim.ds"
 if [[ -x "$(dirname "$segmap")/segmap-train" ]]; then

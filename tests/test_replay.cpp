@@ -273,6 +273,19 @@ TEST(Replay, SavedMapLocalizesANewSequenceAndCorruptFilesAreRefused) {
   EXPECT_EQ(same_place, second->localizations.size()) << "a localization at the wrong place";
   EXPECT_GE(good * 10, second->localizations.size() * 8);
 
+  // Version 2 keeps every segment's alignment: the grid centre maps back onto
+  // the segment's centroid in the world frame (what reconstruction relies on).
+  {
+    Localizer loc{LocalizerParams{}};
+    ASSERT_TRUE(loc.load(save.map_out).ok());
+    const auto decodable = loc.decodable();
+    EXPECT_EQ(decodable.size(), loc.map().size());
+    for (const auto& d : decodable) {
+      const Eigen::Vector3f centre = d.world_T_odometry * voxel_to_world(d.alignment, 15, 15, 7);
+      EXPECT_LT((centre - loc.world_centroid(d.id)).norm(), 0.05f) << "segment " << d.id;
+    }
+  }
+
   // Damaged maps are refused with the reason; a failed load keeps the localizer as it was.
   auto refuse = [&](const std::string& bytes, const std::string& why) {
     const std::string path = dir + "/bad.bin";

@@ -15,6 +15,10 @@ add_library(segmap_dataset STATIC
 )
 target_link_libraries(segmap_dataset PUBLIC segmap_core)
 
+# The paper's evaluation (retrieval, reconstruction, semantics, ranks).
+add_library(segmap_eval STATIC eval/eval.cpp)
+target_link_libraries(segmap_eval PUBLIC segmap_dataset)
+
 add_executable(segmap
   segmap/main.cpp
   segmap/cli.cpp
@@ -24,8 +28,10 @@ add_executable(segmap
   segmap/cmd_replay.cpp
   segmap/cmd_dataset.cpp
   segmap/cmd_train.cpp
+  segmap/cmd_eval.cpp
+  segmap/cmd_reconstruct.cpp
 )
-target_link_libraries(segmap PRIVATE segmap_core segmap_sim segmap_dataset)
+target_link_libraries(segmap PRIVATE segmap_core segmap_sim segmap_dataset segmap_eval)
 
 # The trainer (libtorch) is optional: its own executable, so that the product's
 # binaries never load libtorch; 'segmap train' runs it from beside itself.

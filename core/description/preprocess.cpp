@@ -96,4 +96,12 @@ Eigen::Vector3f voxel_to_world(const Alignment& a, int x, int y, int z) {
   return rotate_z(rotated, c, s);
 }
 
+void decoded_points(const Alignment& a, const float* probabilities, float threshold, std::vector<Eigen::Vector3f>* out) {
+  out->clear();
+  for (int x = 0; x < kernels::kGridX; ++x)
+    for (int y = 0; y < kernels::kGridY; ++y)
+      for (int z = 0; z < kernels::kGridZ; ++z)
+        if (probabilities[kernels::grid_index(x, y, z)] >= threshold) out->push_back(voxel_to_world(a, x, y, z));
+}
+
 }  // namespace segmap

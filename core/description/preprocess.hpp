@@ -32,4 +32,8 @@ Alignment preprocess_segment(const std::vector<Eigen::Vector3f>& points, kernels
 // Maps a voxel index (x, y, z) of the grid back to the world frame (centre of the voxel).
 Eigen::Vector3f voxel_to_world(const Alignment& a, int x, int y, int z);
 
+// The reconstruction of a segment (reference §11.1): every voxel whose decoded
+// occupancy probability is >= threshold (reference: 0.75), back in the world frame.
+void decoded_points(const Alignment& a, const float* probabilities, float threshold, std::vector<Eigen::Vector3f>* out);
+
 }  // namespace segmap

@@ -21,6 +21,7 @@ void make_batch(const FrameResult& r, const FrontEnd& fe, int robot, const Stamp
     o.id = v.id;
     o.centroid = view.centroid;
     o.points = view.num_points;
+    o.alignment = view.alignment;
     // A spread-out sample of the view's points for refinement (every k-th).
     const size_t step = std::max<size_t>(1, view.points.size() / 256);
     for (size_t k = 0; k < view.points.size(); k += step) o.sample.push_back(view.points[k]);

@@ -46,9 +46,15 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
   for (const auto& obs : batch.described) {
     Source& s = sources[obs.id];
     s.obs = obs;
-    s.where = {here, (odom_inv * obs.centroid.cast<double>()).cast<float>(), batch.time, {}};
+    s.where = Placed{};
+    s.where.link = here;
+    s.where.local = (odom_inv * obs.centroid.cast<double>()).cast<float>();
+    s.where.time = batch.time;
     const Eigen::Isometry3f to_local = odom_inv.cast<float>();
     for (const auto& q : obs.sample) s.where.local_sample.push_back(to_local * q);
+    s.where.has_alignment = true;
+    s.where.alignment = obs.alignment;
+    s.where.local_T_odometry = to_local;
     s.neighbours.clear();
     if (map_.size() >= static_cast<size_t>(params_.matching.min_map_segments) &&
         !(params_.matching.exclude_vehicles && obs.semantic == kSemanticVehicle))
@@ -133,8 +139,39 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
 namespace segmap {
 namespace {
 constexpr char kMapMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'M', 'P'};
-constexpr uint32_t kMapVersion = 1;
+// Version 2 adds each segment's alignment and local_T_odometry (reconstruction).
+constexpr uint32_t kMapVersion = 2;
+
+void put_alignment(ByteWriter* w, const Alignment& a, const Eigen::Isometry3f& T) {
+  w->put(a.angle);
+  for (const Eigen::Vector3f* v : {&a.min_corner, &a.scale, &a.fit, &a.centre_shift}) w->put_bytes(v->data(), 12);
+  const Eigen::Matrix<float, 3, 4> m = T.matrix().topRows<3>();
+  w->put_bytes(m.data(), 48);
+}
+
+bool get_alignment(ByteReader* r, Alignment* a, Eigen::Isometry3f* T) {
+  Eigen::Matrix<float, 3, 4> m;
+  bool ok = r->get(&a->angle, "alignment");
+  for (Eigen::Vector3f* v : {&a->min_corner, &a->scale, &a->fit, &a->centre_shift}) ok = ok && r->get_bytes(v->data(), 12, "alignment");
+  ok = ok && r->get_bytes(m.data(), 48, "local_T_odometry");
+  if (!ok) return false;
+  T->matrix().topRows<3>() = m;
+  T->matrix().row(3) << 0, 0, 0, 1;
+  if (!m.allFinite() || !a->fit.allFinite()) return r->fail("alignment is not finite");
+  return true;
+}
 }  // namespace
+
+std::vector<Localizer::Decodable> Localizer::decodable() const {
+  std::vector<Decodable> out;
+  for (const auto& [id, s] : map_.segments()) {
+    const Placed& p = placed_.at(id);
+    if (!p.has_alignment) continue;
+    out.push_back({id, s.robot, s.semantic, &s.descriptor, p.alignment,
+                   graph_.pose(p.link).cast<float>() * p.local_T_odometry});
+  }
+  return out;
+}
 
 Status Localizer::save(const std::string& path, size_t* bytes) const {
   ByteWriter w;
@@ -157,6 +194,8 @@ Status Localizer::save(const std::string& path, size_t* bytes) const {
     w.put_bytes(p.local.data(), 12);
     w.put(static_cast<uint32_t>(p.local_sample.size()));
     for (const auto& q : p.local_sample) w.put_bytes(q.data(), 12);
+    w.put(static_cast<uint8_t>(p.has_alignment));
+    put_alignment(&w, p.alignment, p.local_T_odometry);
   }
   w.put(kernels::crc32(w.str().data(), w.str().size()));
   if (bytes) *bytes = w.str().size();
@@ -170,8 +209,8 @@ Status Localizer::load(const std::string& path) {
   if (b.size() < 16 || std::memcmp(b.data(), kMapMagic, 8) != 0) return Error{path + ": not a segmap map file (bad magic at offset 0)"};
   uint32_t version, crc;
   std::memcpy(&version, b.data() + 8, 4);
-  if (version != kMapVersion)
-    return Error{path + ": map format version " + std::to_string(version) + " (this build reads version 1)"};
+  if (version != 1 && version != kMapVersion)
+    return Error{path + ": map format version " + std::to_string(version) + " (this build reads versions 1 and 2)"};
   std::memcpy(&crc, b.data() + b.size() - 4, 4);
   if (crc != kernels::crc32(b.data(), b.size() - 4)) return Error{path + ": checksum mismatch (file truncated or corrupt)"};
   ByteReader r(b, b.size() - 4, path);
@@ -203,6 +242,11 @@ Status Localizer::load(const std::string& path) {
     p.local_sample.resize(samples);
     for (auto& q : p.local_sample)
       if (!r.get_bytes(q.data(), 12, "sample point")) return Error{r.error()};
+    if (version >= 2) {
+      uint8_t has = 0;
+      if (!r.get(&has, "alignment flag") || !get_alignment(&r, &p.alignment, &p.local_T_odometry)) return Error{r.error()};
+      p.has_alignment = has != 0;
+    }
     if (link_index >= graph.keyframes(link_robot)) return Error{path + ": segment " + std::to_string(id) + " links to an unknown keyframe"};
     s.id = id;
     s.robot = robot;

@@ -14,6 +14,7 @@
 
 #include "core/backend/pose_graph.hpp"
 #include "core/common/result.hpp"
+#include "core/description/preprocess.hpp"
 #include "core/matching/target_map.hpp"
 #include "core/recognition/recognition.hpp"
 
@@ -40,6 +41,7 @@ struct SegmentObservation {
   int semantic = 0;
   size_t points = 0;
   std::vector<Eigen::Vector3f> sample;  // up to 256 of its points, odometry frame (ICP refinement)
+  Alignment alignment;  // how the network input was made (odometry frame): decodes back to points
 };
 
 // What one scan of one robot hands to localization.
@@ -77,12 +79,27 @@ class Localizer {
   // Replaces the map and graph by a file's; on any error nothing changes.
   Status load(const std::string& path);
 
+  // What the decoder needs to rebuild a map segment in the world frame:
+  // world point = world_T_odometry * (decoded voxel through the alignment).
+  struct Decodable {
+    SegmentId id = 0;
+    int robot = 0, semantic = 0;
+    const std::vector<float>* descriptor = nullptr;
+    Alignment alignment;
+    Eigen::Isometry3f world_T_odometry = Eigen::Isometry3f::Identity();
+  };
+  // Map segments that carry an alignment (maps written before version 2 do not).
+  std::vector<Decodable> decodable() const;
+
  private:
   struct Placed {
     NodeId link;
     Eigen::Vector3f local = Eigen::Vector3f::Zero();
     double time = 0.0;
     std::vector<Eigen::Vector3f> local_sample;  // relative to the link keyframe
+    bool has_alignment = false;
+    Alignment alignment;                        // odometry frame at the observation
+    Eigen::Isometry3f local_T_odometry = Eigen::Isometry3f::Identity();
   };
   std::vector<Eigen::Vector3f> world_sample(const Placed& p) const;
   struct Source {

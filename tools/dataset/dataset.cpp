@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <filesystem>
 #include <map>
 #include <numeric>
 #include <random>
@@ -150,6 +151,35 @@ Status build_from_sequence(const std::string& dir, uint16_t run, uint32_t object
   std::stable_sort(out->observations.begin(), out->observations.end(),
                    [](const Observation& a, const Observation& b) { return a.sequence < b.sequence; });
   return Status::Ok();
+}
+
+Status build_from_folders(const std::vector<std::string>& dirs, const BuildParams& params, Dataset* out,
+                          const std::function<void(size_t, size_t, size_t)>& progress) {
+  // Worlds already in `out` keep their ids: new ones start above them.
+  uint32_t next = 0;
+  for (const auto& o : out->observations)
+    if (o.object != 0) next = std::max(next, (o.object >> 16) + 1);
+  std::map<std::string, uint32_t> world_offset;
+  for (size_t r = 0; r < dirs.size(); ++r) {
+    auto world = read_file(dirs[r] + "/world.json");
+    const std::string key = world ? *world : dirs[r];
+    auto [it, fresh] = world_offset.try_emplace(key, next << 16);
+    if (fresh) ++next;
+    const uint16_t run = static_cast<uint16_t>(out->sources.size());
+    Status s = build_from_sequence(dirs[r], run, it->second, params, out, [&](size_t i, size_t n) {
+      if (progress) progress(r, i, n);
+    });
+    if (!s) return s;
+  }
+  return Status::Ok();
+}
+
+Result<Dataset> load_or_build(const std::string& path, const BuildParams& params) {
+  std::error_code ec;
+  if (!std::filesystem::is_directory(path, ec)) return load_dataset(path);
+  Dataset d;
+  if (Status s = build_from_folders({path}, params, &d); !s) return Error{s.error()};
+  return d;
 }
 
 Status save_dataset(const Dataset& d, const std::string& path) {

@@ -59,6 +59,15 @@ struct BuildParams {
 Status build_from_sequence(const std::string& dir, uint16_t run, uint32_t object_offset, const BuildParams& params,
                            Dataset* out, const std::function<void(size_t, size_t)>& progress = {});
 
+// build_from_sequence over several folders: robot folders of one simulated
+// world (the same world.json) share object ids; every other folder is a world
+// of its own. `progress(folder, scan, scans)`.
+Status build_from_folders(const std::vector<std::string>& dirs, const BuildParams& params, Dataset* out,
+                          const std::function<void(size_t, size_t, size_t)>& progress = {});
+
+// A dataset file (SEGMAPDS) as it is, or a labelled robot folder built with default parameters.
+Result<Dataset> load_or_build(const std::string& path, const BuildParams& params);
+
 // The dataset file: "SEGMAPDS" | u32 version | sources | observations | CRC-32.
 Status save_dataset(const Dataset& d, const std::string& path);
 Result<Dataset> load_dataset(const std::string& path);

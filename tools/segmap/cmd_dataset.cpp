@@ -4,7 +4,6 @@
 #include <cstdio>
 #include <map>
 
-#include "core/common/files.hpp"
 #include "core/config/config.hpp"
 #include "tools/dataset/dataset.hpp"
 #include "tools/segmap/cli.hpp"
@@ -62,21 +61,10 @@ int run_dataset(const std::vector<std::string>& args, const std::map<std::string
       params.front_end = c->front_end;
       params.front_end.description.keep_view_points = true;
     }
-    // Robot folders of one simulated world (same world.json) share object ids;
-    // every other folder is a world of its own.
-    std::map<std::string, uint32_t> world_offset;
-    for (size_t r = 0; r < inputs.size(); ++r) {
-      auto world = read_file(inputs[r] + "/world.json");
-      const std::string key = world ? *world : inputs[r];
-      const uint32_t offset = world_offset.try_emplace(key, static_cast<uint32_t>(world_offset.size()) << 16).first->second;
-      std::fprintf(stderr, "segmap dataset: %s\n", inputs[r].c_str());
-      Status s = dataset::build_from_sequence(inputs[r], static_cast<uint16_t>(r), offset, params, &d,
-                                              [](size_t i, size_t n) {
-                                                if (i % 50 == 0 || i == n) std::fprintf(stderr, "\r  scan %zu/%zu", i, n);
-                                              });
-      std::fprintf(stderr, "\n");
-      if (!s) { std::fprintf(stderr, "segmap dataset: %s\n", s.error().c_str()); return 1; }
-    }
+    Status s = dataset::build_from_folders(inputs, params, &d, [&](size_t r, size_t i, size_t n) {
+      if (i % 50 == 0 || i == n) std::fprintf(stderr, "\r%s: scan %zu/%zu%s", inputs[r].c_str(), i, n, i == n ? "\n" : "");
+    });
+    if (!s) { std::fprintf(stderr, "segmap dataset: %s\n", s.error().c_str()); return 1; }
   }
   if (Status s = dataset::save_dataset(d, opt.at("--out")); !s) {
     std::fprintf(stderr, "segmap dataset: %s\n", s.error().c_str());

@@ -9,6 +9,7 @@
 #include "core/io/trajectory.hpp"
 #include "core/pipeline/replay.hpp"
 #include "tools/segmap/cli.hpp"
+#include "tools/segmap/plot.hpp"
 
 namespace segmap::cli {
 namespace {
@@ -79,16 +80,7 @@ int draw_plots(const ReplayResult& r, const std::string& dir) {
             ", '" + dir + "/localizations.dat' using 1:($3 == 0 ? $2 : 1/0) with points pt 2 ps 2 lc rgb 'red' title 'false localization'";
   }
   plot += "\n";
-  const std::string script = dir + "/trajectories.gp";
-  auto s = write_file_atomically(script, plot);
-  if (!s) { std::fprintf(stderr, "segmap replay: %s\n", s.error().c_str()); return 1; }
-  if (std::system("command -v gnuplot >/dev/null 2>&1") != 0) {
-    std::fprintf(stderr, "segmap replay: --plots needs gnuplot (scripts/install-deps installs gnuplot-nox); the data and %s are written\n",
-                 script.c_str());
-    return 1;
-  }
-  const std::string cmd = "gnuplot '" + script + "'";
-  if (std::system(cmd.c_str()) != 0) { std::fprintf(stderr, "segmap replay: gnuplot failed on %s\n", script.c_str()); return 1; }
+  if (int rc = run_gnuplot("replay", dir + "/trajectories.gp", plot); rc != 0) return rc;
   std::printf("wrote %s/trajectories.png\n", dir.c_str());
   return 0;
 }

@@ -1,0 +1,84 @@
+#pragma once
+// The paper's evaluation (reference §11.2, §12), on a dataset with ground-truth
+// objects: retrieval ROC/AUC over view pairs, neighbours needed vs segment
+// completeness, reconstruction quality, semantics accuracy.
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/common/point_cloud.hpp"
+#include "core/description/preprocess.hpp"
+#include "core/pipeline/front_end.hpp"
+#include "segmap/kernels/inference.hpp"
+#include "tools/dataset/dataset.hpp"
+
+namespace segmap::eval {
+
+// Descriptors of views, row-major n x dim.
+struct Descriptors {
+  int dim = 0;
+  std::vector<float> values;
+  const float* row(size_t i) const { return values.data() + i * static_cast<size_t>(dim); }
+};
+
+// The network inputs of every view (no augmentation), with their alignments.
+struct Inputs {
+  std::vector<kernels::SegmentGrid> grids;
+  std::vector<Alignment> alignments;
+};
+Inputs network_inputs(const dataset::Dataset& d);
+Descriptors describe(const kernels::Network& net, kernels::Precision precision, const Inputs& in);
+Descriptors eigen_descriptors(const dataset::Dataset& d);
+
+// Positives: every pair of views of two corresponding sequences (the same
+// object on different passes). Negatives: `negatives_per_positive` random view
+// pairs whose centroids are more than `min_negative_distance_m` apart, drawn
+// from `seed` (the same pairs for every descriptor).
+struct RocParams {
+  size_t negatives_per_positive = 1000;
+  double min_negative_distance_m = 20.0;
+  uint64_t seed = 54321;
+  int curve_points = 200;
+};
+struct Roc {
+  double auc = 0;
+  size_t positives = 0, negatives = 0;
+  std::vector<double> fpr, tpr;  // on thresholds of the L2 distance
+};
+Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& params = {});
+// AUC from the two distance samples: P(d_pos < d_neg) + P(equal) / 2.
+double auc_of(std::vector<float> positive, const std::vector<float>& negative);
+
+// Reference §12.5: references are the last views of all sequences; for every
+// view of a sequence with correspondences, the rank (1 = nearest) of the first
+// reference that belongs to a corresponding sequence, the view's own
+// sequence not counted; completeness = points / points of its sequence's last view.
+struct RankSample {
+  double completeness = 0;
+  size_t rank = 0;
+};
+std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descriptors& desc);
+
+// Reference §11.2: the mean of (fraction of original points with a decoded
+// point within `radius`) and (fraction of decoded points with an original
+// point within `radius`). Empty decoded clouds score 0.
+double reconstruction_score(const std::vector<Eigen::Vector3f>& original, const std::vector<Eigen::Vector3f>& decoded,
+                            float radius);
+
+// Real scans without poses: each scan is segmented on its own and a segment
+// is followed from scan to scan by its centroid (nearest within
+// `max_step_m`, sizes within a factor 1.6). Observation `object` = track
+// (1-based), `run` = scan index; every observation is its own sequence.
+dataset::Dataset track_segments(const std::vector<PointCloud>& scans, const FrontEndParams& params,
+                                double max_step_m = 1.0);
+
+// For every view of a track seen in 2+ scans: the rank (1 = nearest) of the
+// nearest view of the same track in another scan among the views of other scans.
+struct TrackRanks {
+  size_t tracks = 0, views = 0;
+  double median_rank = 0, top1 = 0, top5 = 0, mean_reciprocal_rank = 0;
+};
+TrackRanks track_ranks(const dataset::Dataset& tracks, const Descriptors& desc);
+
+}  // namespace segmap::eval

@@ -1,0 +1,357 @@
+// segmap eval: the paper's experiments on evaluation worlds (reference §11.2,
+// §12): retrieval ROC/AUC (SegMap vs eigen features vs the autoencoder, int8
+// vs fp32), neighbours needed vs completeness, reconstruction, semantics,
+// map size and bandwidth, and descriptor ranks of segments tracked across
+// real scans.
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+
+#include "core/common/files.hpp"
+#include "core/common/json.hpp"
+#include "core/io/scan_source.hpp"
+#include "tools/eval/eval.hpp"
+#include "tools/segmap/cli.hpp"
+#include "tools/segmap/plot.hpp"
+
+namespace segmap::cli {
+namespace {
+
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream in(s);
+  std::string item;
+  while (std::getline(in, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+struct LoadedModel {
+  std::string path;
+  std::unique_ptr<kernels::Network> net;
+};
+
+bool load_models(const std::string& list, std::vector<LoadedModel>* out) {
+  for (const auto& path : split_list(list)) {
+    kernels::Model m;
+    std::string why;
+    if (!kernels::load_model(path, &m, &why)) { std::fprintf(stderr, "segmap eval: %s\n", why.c_str()); return false; }
+    out->push_back({path, std::make_unique<kernels::Network>(std::move(m))});
+  }
+  return true;
+}
+
+struct Quartiles {
+  double p25 = 0, median = 0, p75 = 0, p05 = 0, p95 = 0;
+  size_t n = 0;
+};
+Quartiles quartiles(std::vector<double> v) {
+  Quartiles q;
+  q.n = v.size();
+  if (v.empty()) return q;
+  std::sort(v.begin(), v.end());
+  auto at = [&](double f) { return v[std::min(v.size() - 1, size_t(f * double(v.size())))]; };
+  q.p05 = at(0.05); q.p25 = at(0.25); q.median = at(0.5); q.p75 = at(0.75); q.p95 = at(0.95);
+  return q;
+}
+
+// Completeness bins of reference §12.5: upper edges 0.1 ... 1.0.
+std::vector<Quartiles> rank_bins(const std::vector<eval::RankSample>& samples) {
+  std::vector<std::vector<double>> bins(10);
+  for (const auto& s : samples) {
+    const int b = std::clamp(static_cast<int>(std::ceil(s.completeness * 10.0 - 1e-9)) - 1, 0, 9);
+    bins[b].push_back(double(s.rank));
+  }
+  std::vector<Quartiles> out;
+  for (auto& b : bins) out.push_back(quartiles(std::move(b)));
+  return out;
+}
+
+uint64_t folder_bytes(const std::string& dir) {
+  uint64_t n = 0;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(dir + "/velodyne", ec))
+    if (e.is_regular_file()) n += e.file_size();
+  return n;
+}
+
+int run_eval(const std::vector<std::string>& inputs, const std::map<std::string, std::string>& opt) {
+  if (inputs.empty()) return usage_error("eval", "expected evaluation datasets or labelled robot folders");
+  if (!opt.count("--model")) return usage_error("eval", "needs --model M (the SegMap model)");
+  std::vector<LoadedModel> models, aes;
+  if (!load_models(opt.at("--model"), &models)) return 1;
+  if (opt.count("--ae") && !load_models(opt.at("--ae"), &aes)) return 1;
+  size_t max_views = 1000;
+  if (opt.count("--reconstruction-views")) max_views = std::stoul(opt.at("--reconstruction-views"));
+
+  dataset::Dataset data;
+  for (const auto& in : inputs) {
+    std::fprintf(stderr, "segmap eval: reading %s\n", in.c_str());
+    auto d = dataset::load_or_build(in, dataset::BuildParams{});
+    if (!d) { std::fprintf(stderr, "segmap eval: %s\n", d.error().c_str()); return 1; }
+    dataset::append(&data, std::move(*d));
+  }
+  const auto seqs = dataset::sequence_ranges(data);
+  const auto corr = dataset::correspondences(data);
+  if (corr.empty()) {
+    std::fprintf(stderr, "segmap eval: no ground-truth correspondences between passes in the evaluation data\n");
+    return 1;
+  }
+  std::fprintf(stderr, "segmap eval: %zu views, %zu sequences, %zu correspondences\n", data.observations.size(),
+               seqs.size(), corr.size());
+  const eval::Inputs inputs_grid = eval::network_inputs(data);
+
+  // 1, 6. Retrieval.
+  struct Named {
+    std::string name;
+    eval::Descriptors desc;
+    eval::Roc roc;
+  };
+  std::vector<Named> named;
+  named.push_back({"segmap", eval::describe(*models[0].net, kernels::Precision::kFp32, inputs_grid), {}});
+  if (models[0].net->has_int8())
+    named.push_back({"segmap_int8", eval::describe(*models[0].net, kernels::Precision::kInt8, inputs_grid), {}});
+  named.push_back({"eigen", eval::eigen_descriptors(data), {}});
+  if (!aes.empty()) named.push_back({"ae", eval::describe(*aes[0].net, kernels::Precision::kFp32, inputs_grid), {}});
+  for (auto& n : named) {
+    n.roc = eval::roc(data, n.desc);
+    std::fprintf(stderr, "segmap eval: AUC %s %.4f (%zu positives, %zu negatives)\n", n.name.c_str(), n.roc.auc,
+                 n.roc.positives, n.roc.negatives);
+  }
+  auto find = [&](const std::string& name) -> const Named* {
+    for (const auto& n : named)
+      if (n.name == name) return &n;
+    return nullptr;
+  };
+
+  // 2. Neighbours needed vs completeness.
+  std::vector<std::pair<std::string, std::vector<Quartiles>>> ranks;
+  for (const auto& n : named)
+    if (n.name != "segmap_int8") ranks.emplace_back(n.name, rank_bins(eval::neighbours_needed(data, n.desc)));
+
+  // 3. Reconstruction on evenly spread views, per model and descriptor size.
+  std::map<int, std::map<std::string, double>> reconstruction;
+  std::vector<size_t> views;
+  const size_t step = std::max<size_t>(1, data.observations.size() / max_views);
+  for (size_t i = 0; i < data.observations.size(); i += step) views.push_back(i);
+  auto reconstruct = [&](const kernels::Network& net) {
+    kernels::Isa isa = kernels::Isa::kScalar;
+    std::string why;
+    if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
+    kernels::Workspace ws(net, 1);
+    std::vector<float> desc(net.descriptor_size()), prob(kernels::kGridVoxels);
+    std::vector<Eigen::Vector3f> decoded;
+    double sum = 0;
+    for (size_t i : views) {
+      net.describe(isa, kernels::Precision::kFp32, &inputs_grid.grids[i], 1, desc.data(), &ws);
+      net.decode(isa, desc.data(), 1, prob.data(), &ws);
+      const Alignment& a = inputs_grid.alignments[i];
+      decoded_points(a, prob.data(), 0.75f, &decoded);
+      const Eigen::Vector3f voxels(kernels::kGridX - 1, kernels::kGridY - 1, kernels::kGridZ - 1);
+      const float radius = a.fit.cwiseQuotient(voxels).maxCoeff();  // one voxel
+      sum += eval::reconstruction_score(data.observations[i].points, decoded, radius);
+    }
+    return sum / double(views.size());
+  };
+  for (const auto& m : models) reconstruction[m.net->descriptor_size()]["segmap"] = reconstruct(*m.net);
+  for (const auto& m : aes) reconstruction[m.net->descriptor_size()]["ae"] = reconstruct(*m.net);
+
+  // 4. Semantics on views with a known object.
+  size_t confusion[3][3] = {};
+  size_t sem_total = 0, sem_right = 0;
+  {
+    const Named& s = named[0];
+    for (size_t i = 0; i < data.observations.size(); ++i) {
+      if (data.observations[i].object == 0) continue;
+      float logits[kernels::kSemanticClasses];
+      models[0].net->classify(s.desc.row(i), 1, logits);
+      const int got = static_cast<int>(std::max_element(logits, logits + 3) - logits);
+      const int want = data.observations[i].semantic;
+      ++confusion[want][got];
+      ++sem_total;
+      sem_right += got == want;
+    }
+  }
+
+  // 5. Map size and bandwidth: what a robot would send for the evaluation map.
+  uint64_t raw = 0;
+  for (const auto& src : data.sources) raw += folder_bytes(src);
+  double duration = 0;
+  uint64_t segment_bytes = 0;
+  for (const auto& [b, e] : seqs) segment_bytes += data.observations[e - 1].points.size() * 3 * sizeof(float);
+  for (const auto& o : data.observations) duration = std::max(duration, o.time);
+  const int dim = models[0].net->descriptor_size();
+  const uint64_t per_segment_fp32 = dim * 4 + 3 * 4, per_segment_int8 = dim + 4 + 3 * 4;  // + centroid; int8: + scale
+  const uint64_t fp32_bytes = seqs.size() * per_segment_fp32, int8_bytes = seqs.size() * per_segment_int8;
+
+  // Real scans: segments tracked across consecutive scans.
+  bool have_real = false;
+  eval::TrackRanks real_segmap, real_eigen;
+  if (opt.count("--real")) {
+    auto src = io::open_scan_source({opt.at("--real")});
+    if (!src) { std::fprintf(stderr, "segmap eval: %s\n", src.error().c_str()); return 1; }
+    std::vector<PointCloud> scans;
+    for (const auto& f : src->files) {
+      auto s = io::load_scan(f);
+      if (!s) { std::fprintf(stderr, "segmap eval: %s\n", s.error().c_str()); return 1; }
+      scans.push_back(std::move(*s));
+    }
+    const dataset::Dataset tracks = eval::track_segments(scans, FrontEndParams{});
+    real_segmap = eval::track_ranks(tracks, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(tracks)));
+    real_eigen = eval::track_ranks(tracks, eval::eigen_descriptors(tracks));
+    have_real = true;
+  }
+
+  // Report.
+  JsonWriter j;
+  j.begin_object();
+  j.key("model").value(models[0].path);
+  j.key("data").begin_object();
+  j.key("views").value(static_cast<uint64_t>(data.observations.size()));
+  j.key("sequences").value(static_cast<uint64_t>(seqs.size()));
+  j.key("correspondences").value(static_cast<uint64_t>(corr.size()));
+  j.key("sources").array(data.sources.begin(), data.sources.end());
+  j.end_object();
+  j.key("auc").begin_object();
+  for (const char* k : {"segmap", "eigen", "ae", "segmap_int8"}) {
+    j.key(k);
+    if (const Named* n = find(k)) j.value(n->roc.auc);
+    else j.value("not evaluated (no model given)");
+  }
+  j.end_object();
+  j.key("roc_pairs").begin_object();
+  j.key("positives").value(static_cast<uint64_t>(named[0].roc.positives));
+  j.key("negatives").value(static_cast<uint64_t>(named[0].roc.negatives));
+  j.end_object();
+  const double eigen_auc = find("eigen")->roc.auc;
+  j.key("auc_gain_over_eigen").value((named[0].roc.auc - eigen_auc) / eigen_auc);
+  if (const Named* q = find("segmap_int8")) j.key("int8_auc_difference").value(q->roc.auc - named[0].roc.auc);
+  j.key("reconstruction").begin_object();
+  for (const auto& [size, by] : reconstruction) {
+    j.key(std::to_string(size)).begin_object();
+    for (const auto& [k, v] : by) j.key(k).value(v);
+    j.end_object();
+  }
+  j.end_object();
+  j.key("reconstruction_views").value(static_cast<uint64_t>(views.size()));
+  j.key("semantics_accuracy").value(sem_total ? double(sem_right) / double(sem_total) : 0.0);
+  j.key("semantics_confusion").begin_array();  // rows: truth other, vehicle, building
+  for (auto& row : confusion) j.array(std::begin(row), std::end(row));
+  j.end_array();
+  j.key("neighbours_needed").begin_object();
+  for (const auto& [name, bins] : ranks) {
+    j.key(name).begin_array();
+    for (size_t b = 0; b < bins.size(); ++b) {
+      j.begin_object();
+      j.key("completeness_upper").value(0.1 * double(b + 1));
+      j.key("views").value(static_cast<uint64_t>(bins[b].n));
+      j.key("p25").value(bins[b].p25).key("median").value(bins[b].median).key("p75").value(bins[b].p75);
+      j.end_object();
+    }
+    j.end_array();
+  }
+  j.end_object();
+  j.key("size").begin_object();
+  j.key("duration_s").value(duration);
+  j.key("segments").value(static_cast<uint64_t>(seqs.size()));
+  j.key("raw_clouds_bytes").value(raw);
+  j.key("segment_points_bytes").value(segment_bytes);
+  j.key("descriptors_fp32_bytes").value(fp32_bytes);
+  j.key("descriptors_int8_bytes").value(int8_bytes);
+  if (duration > 0) {
+    j.key("bandwidth_bytes_per_s").begin_object();
+    j.key("raw_clouds").value(double(raw) / duration);
+    j.key("segment_points").value(double(segment_bytes) / duration);
+    j.key("descriptors_fp32").value(double(fp32_bytes) / duration);
+    j.key("descriptors_int8").value(double(int8_bytes) / duration);
+    j.end_object();
+  }
+  j.end_object();
+  if (have_real) {
+    j.key("real_tracked_segments").begin_object();
+    j.key("source").value(opt.at("--real"));
+    for (auto [name, t] : {std::pair{"segmap", real_segmap}, std::pair{"eigen", real_eigen}}) {
+      j.key(name).begin_object();
+      j.key("tracks").value(static_cast<uint64_t>(t.tracks)).key("views").value(static_cast<uint64_t>(t.views));
+      j.key("median_rank").value(t.median_rank).key("top1").value(t.top1).key("top5").value(t.top5);
+      j.key("mean_reciprocal_rank").value(t.mean_reciprocal_rank);
+      j.end_object();
+    }
+    j.end_object();
+  }
+  j.end_object();
+  const std::string report = j.str() + "\n";
+  if (opt.count("--json")) {
+    if (auto s = write_file_atomically(opt.at("--json"), report, false); !s) {
+      std::fprintf(stderr, "segmap eval: %s\n", s.error().c_str());
+      return 1;
+    }
+  }
+  std::printf("%s", report.c_str());
+
+  if (!opt.count("--plots")) return 0;
+  const std::string dir = opt.at("--plots");
+  std::filesystem::create_directories(dir);
+  std::string roc_plot = "set terminal png size 900,800\nset output '" + dir +
+                         "/roc.png'\nset xlabel 'false positive rate'\nset ylabel 'true positive rate'\n"
+                         "set logscale x\nset xrange [1e-4:1]\nset yrange [0:1]\nset key bottom right\n"
+                         "set title 'Retrieval ROC (L2 distance threshold)'\nplot ";
+  for (size_t k = 0; k < named.size(); ++k) {
+    std::string dat;
+    for (size_t i = 0; i < named[k].roc.fpr.size(); ++i)
+      dat += std::to_string(std::max(named[k].roc.fpr[i], 1e-5)) + " " + std::to_string(named[k].roc.tpr[i]) + "\n";
+    const std::string file = dir + "/roc_" + named[k].name + ".dat";
+    if (auto s = write_file_atomically(file, dat, false); !s) { std::fprintf(stderr, "segmap eval: %s\n", s.error().c_str()); return 1; }
+    char title[128];
+    std::snprintf(title, sizeof title, "%s (AUC %.3f)", named[k].name.c_str(), named[k].roc.auc);
+    roc_plot += std::string(k ? ", " : "") + "'" + file + "' using 1:2 with lines lw 2 title '" + title + "'";
+  }
+  if (int rc = run_gnuplot("eval", dir + "/roc.gp", roc_plot + "\n"); rc != 0) return rc;
+  // Box plot per completeness bin (quartiles as boxes, 5-95 % would need all samples: whiskers = quartiles).
+  std::string rank_plot = "set terminal png size 1100,700\nset output '" + dir +
+                          "/neighbours_vs_completeness.png'\nset logscale y\nset yrange [1:6000]\n"
+                          "set xlabel 'segment completeness'\nset ylabel 'neighbours needed (log)'\n"
+                          "set boxwidth 0.025\nset style fill solid 0.5\nset key top right\n"
+                          "set title 'Neighbours needed to retrieve the corresponding segment'\nplot ";
+  for (size_t k = 0; k < ranks.size(); ++k) {
+    std::string dat;
+    for (size_t b = 0; b < ranks[k].second.size(); ++b) {
+      const auto& q = ranks[k].second[b];
+      if (q.n == 0) continue;
+      const double x = 0.1 * double(b) + 0.05 + 0.027 * (double(k) - 1.0);
+      dat += std::to_string(x) + " " + std::to_string(std::max(1.0, q.p25)) + " " + std::to_string(std::max(1.0, q.p25)) +
+             " " + std::to_string(std::max(1.0, q.p75)) + " " + std::to_string(std::max(1.0, q.p75)) + " " +
+             std::to_string(std::max(1.0, q.median)) + "\n";
+    }
+    const std::string file = dir + "/neighbours_" + ranks[k].first + ".dat";
+    if (auto s = write_file_atomically(file, dat, false); !s) { std::fprintf(stderr, "segmap eval: %s\n", s.error().c_str()); return 1; }
+    rank_plot += std::string(k ? ", " : "") + "'" + file + "' using 1:3:2:5:4 with candlesticks title '" +
+                 ranks[k].first + " (quartiles)', '" + file + "' using 1:6:6:6:6 with candlesticks lc rgb 'black' notitle";
+  }
+  if (int rc = run_gnuplot("eval", dir + "/neighbours.gp", rank_plot + "\n"); rc != 0) return rc;
+  std::fprintf(stderr, "segmap eval: wrote %s/roc.png and %s/neighbours_vs_completeness.png\n", dir.c_str(), dir.c_str());
+  return 0;
+}
+
+}  // namespace
+
+const Command& eval_command() {
+  static const Command cmd{
+      "eval",
+      "eval --model M[,M16,...] [--ae A[,A16,...]] EVAL... [--json out.json] [--plots DIR] [--real SCANS]",
+      "The paper's evaluation on datasets or labelled robot folders of evaluation worlds: retrieval ROC/AUC\n"
+      "(SegMap, int8, eigen features, autoencoder), neighbours needed vs completeness, reconstruction per\n"
+      "descriptor size, semantics accuracy, map size and bandwidth; with --real, descriptor ranks of segments\n"
+      "tracked across consecutive real scans.",
+      {{"--model", true, "SegMap model file(s), the first is evaluated in full; more sizes for the reconstruction table"},
+       {"--ae", true, "autoencoder baseline model file(s)"},
+       {"--json", true, "write the report here"},
+       {"--plots", true, "draw roc.png and neighbours_vs_completeness.png (gnuplot) into this folder"},
+       {"--real", true, "real scans (a .pcd/.bin folder) for the tracked-segment ranks"},
+       {"--reconstruction-views", true, "views decoded for the reconstruction score (default 1000)"}},
+      run_eval};
+  return cmd;
+}
+
+}  // namespace segmap::cli

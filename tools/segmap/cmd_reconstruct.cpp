@@ -1,0 +1,83 @@
+// segmap reconstruct: a saved map decoded back into points (PLY), coloured by
+// semantic class, and a bird's-eye PNG.
+#include <cstdio>
+#include <filesystem>
+
+#include "core/config/config.hpp"
+#include "core/pipeline/reconstruction.hpp"
+#include "tools/segmap/cli.hpp"
+#include "tools/segmap/plot.hpp"
+
+namespace segmap::cli {
+namespace {
+
+int run_reconstruct(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
+  if (args.size() != 1) return usage_error("reconstruct", "expected one map file");
+  if (!opt.count("--ply") && !opt.count("--png")) return usage_error("reconstruct", "needs --ply FILE and/or --png FILE");
+  Config config;
+  if (opt.count("--config")) {
+    auto c = load_config(opt.at("--config"));
+    if (!c) { std::fprintf(stderr, "segmap reconstruct: %s\n", c.error().c_str()); return 2; }
+    config = *c;
+  }
+  std::string model_path = opt.count("--model") ? opt.at("--model") : config.front_end.description.model;
+  if (model_path.empty()) return usage_error("reconstruct", "needs --model M (or a config whose description.model is set)");
+  kernels::Model model;
+  std::string why;
+  if (!kernels::load_model(model_path, &model, &why)) { std::fprintf(stderr, "segmap reconstruct: %s\n", why.c_str()); return 1; }
+  const kernels::Network net(std::move(model));
+  Localizer localizer(config.localization);
+  if (Status s = localizer.load(args[0]); !s) { std::fprintf(stderr, "segmap reconstruct: %s\n", s.error().c_str()); return 1; }
+  float threshold = 0.75f;
+  if (opt.count("--threshold")) threshold = std::stof(opt.at("--threshold"));
+  ReconstructionStats stats;
+  auto cloud = reconstruct_map(localizer, net, threshold, &stats);
+  if (!cloud) { std::fprintf(stderr, "segmap reconstruct: %s: %s\n", args[0].c_str(), cloud.error().c_str()); return 1; }
+  std::printf("%zu segments decoded into %zu points (%zu without an alignment skipped)\n", stats.segments, stats.points,
+              stats.skipped);
+  if (opt.count("--ply")) {
+    if (Status s = io::write_ply(opt.at("--ply"), *cloud); !s) { std::fprintf(stderr, "segmap reconstruct: %s\n", s.error().c_str()); return 1; }
+    std::printf("wrote %s\n", opt.at("--ply").c_str());
+  }
+  if (opt.count("--png")) {
+    const std::string png = opt.at("--png");
+    const std::string dat = png + ".dat";
+    std::string text;
+    const size_t step = std::max<size_t>(1, cloud->positions.size() / 400000);
+    for (size_t i = 0; i < cloud->positions.size(); i += step) {
+      const auto& p = cloud->positions[i];
+      const auto& c = cloud->colours[i];
+      char line[96];
+      std::snprintf(line, sizeof line, "%.2f %.2f %d\n", p.x(), p.y(), (c[0] << 16) | (c[1] << 8) | c[2]);
+      text += line;
+    }
+    if (auto s = write_file_atomically(dat, text, false); !s) { std::fprintf(stderr, "segmap reconstruct: %s\n", s.error().c_str()); return 1; }
+    const std::string script = "set terminal png size 1400,1200\nset output '" + png +
+                               "'\nset size ratio -1\nset title 'segmap map reconstruction from above (red vehicle, "
+                               "blue building, green other)'\nunset key\nplot '" + dat +
+                               "' using 1:2:3 with dots lc rgb variable\n";
+    if (int rc = run_gnuplot("reconstruct", png + ".gp", script); rc != 0) return rc;
+    std::printf("wrote %s\n", png.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+const Command& reconstruct_command() {
+  static const Command cmd{
+      "reconstruct",
+      "reconstruct MAP_FILE --model M [--ply out.ply] [--png view.png] [--threshold P] [--config F]",
+      "Decode every segment of a saved map (descriptor -> decoder -> voxels with probability >= 0.75 -> back\n"
+      "through the segment's alignment into the world frame) into a PLY coloured by semantic class (labels =\n"
+      "segment ids), and draw it from above.",
+      {{"--model", true, "model file whose descriptor built the map (default: the config's description.model)"},
+       {"--ply", true, "write the points here"},
+       {"--png", true, "draw the bird's-eye view here (gnuplot)"},
+       {"--threshold", true, "decoder probability threshold (default 0.75)"},
+       {"--config", true, "TOML configuration (the map's back-end parameters)"}},
+      run_reconstruct};
+  return cmd;
+}
+
+}  // namespace segmap::cli
