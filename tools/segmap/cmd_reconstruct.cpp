@@ -52,10 +52,13 @@ int run_reconstruct(const std::vector<std::string>& args, const std::map<std::st
       text += line;
     }
     if (auto s = write_file_atomically(dat, text, false); !s) { std::fprintf(stderr, "segmap reconstruct: %s\n", s.error().c_str()); return 1; }
-    const std::string script = "set terminal png size 1400,1200\nset output '" + png +
-                               "'\nset size ratio -1\nset title 'segmap map reconstruction from above (red vehicle, "
-                               "blue building, green other)'\nunset key\nplot '" + dat +
-                               "' using 1:2:3 with dots lc rgb variable\n";
+    std::string script = "set terminal png size 1400,1200\nset output '" + png +
+                         "'\nset size ratio -1\nset title 'segmap map reconstruction from above (red vehicle, "
+                         "blue building, green other)'\nunset key\n";
+    if (text.empty())  // gnuplot refuses an empty file: say so on the picture
+      script += "set xrange [-1:1]\nset yrange [-1:1]\nset label 'no voxel reached the threshold' at 0,0 center\nplot 1/0\n";
+    else
+      script += "plot '" + dat + "' using 1:2:3 with dots lc rgb variable\n";
     if (int rc = run_gnuplot("reconstruct", png + ".gp", script); rc != 0) return rc;
     std::printf("wrote %s\n", png.c_str());
   }
