@@ -19,6 +19,8 @@ add_library(segmap_core STATIC
   recognition/recognition.cpp
   recognition/refine.cpp
   backend/pose_graph.cpp
+  odometry/drift.cpp
+  odometry/icp_odometry.cpp
   pipeline/front_end.cpp
   pipeline/localizer.cpp
   pipeline/reconstruction.cpp
