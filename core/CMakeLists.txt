@@ -2,6 +2,7 @@
 add_library(segmap_core STATIC
   common/files.cpp
   common/json.cpp
+  common/latency_histogram.cpp
   common/point_cloud.cpp
   io/kitti.cpp
   io/pcd.cpp
