@@ -46,6 +46,7 @@ endif()
 add_subdirectory(kernels)
 add_subdirectory(core)
 add_subdirectory(tools)
+add_subdirectory(daemon)
 
 if(SEGMAP_BUILD_TESTS)
   enable_testing()
