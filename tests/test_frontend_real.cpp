@@ -242,3 +242,29 @@ TEST(RealScans, EachWellObservedCarIsOneSegment) {
 
 }  // namespace
 }  // namespace segmap
+
+namespace segmap {
+namespace {
+
+TEST(RealScans, NonFiniteReturnsNeverReachTheLocalMap) {
+  SEGMAP_REQUIRE_SHARED("data/mulls_demo_16scans/demo_data/pcd/000000.pcd");
+  auto scan = io::read_pcd(test::shared_path("data/mulls_demo_16scans/demo_data/pcd/000000.pcd"));
+  ASSERT_TRUE(scan.ok()) << scan.error();
+  FrontEndParams params;
+  params.filter.decimate = false;  // the same returns on both sides, not the same indices
+  FrontEnd clean(params), dirty(params);
+  PointCloud damaged = *scan;
+  for (size_t i = 0; i < damaged.size(); i += 7) (i % 2 ? damaged.x : damaged.z)[i] = i % 3 ? NAN : INFINITY;
+  PointCloud kept = *scan;
+  kept.clear();
+  for (size_t i = 0; i < scan->size(); ++i)
+    if (i % 7 != 0) kept.push_back(scan->x[i], scan->y[i], scan->z[i], scan->intensity[i]);
+  const FrameResult& a = clean.process(kept, StampedPose{});
+  const FrameResult& b = dirty.process(damaged, StampedPose{});
+  EXPECT_EQ(b.filtered_points, a.filtered_points);
+  EXPECT_EQ(dirty.local_map().num_active(), clean.local_map().num_active());
+  EXPECT_EQ(dirty.local_map().points_out_of_range(), 0u);
+}
+
+}  // namespace
+}  // namespace segmap

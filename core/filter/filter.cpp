@@ -1,5 +1,7 @@
 #include "core/filter/filter.hpp"
 
+#include <cmath>
+
 namespace segmap {
 
 bool FilterParams::IsValid(std::string* error) const {
@@ -17,6 +19,8 @@ void filter_scan(const PointCloud& scan, const FilterParams& p, PointCloud* out)
   const bool labels = scan.has_labels();
   for (size_t i = 0; i < scan.size(); i += step) {
     const float x = scan.x[i], y = scan.y[i], z = scan.z[i];
+    // NaN/inf returns (dropouts of some drivers, damaged input) never reach the voxel grid.
+    if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) continue;
     if (p.remove_ground && z < zmin) continue;
     if (p.limit_range && x * x + y * y + z * z > r2) continue;
     out->push_back(x, y, z, scan.intensity[i]);
