@@ -22,3 +22,7 @@ endif()
 
 add_executable(perf_knn knn.cpp)
 target_link_libraries(perf_knn PRIVATE segmap_core lz4)
+
+add_executable(perf_icp icp.cpp)
+target_link_libraries(perf_icp PRIVATE segmap_core)
+target_compile_definitions(perf_icp PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}")

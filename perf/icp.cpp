@@ -1,0 +1,64 @@
+// ICP odometry latency on the real scans, one thread: ms per scan (median,
+// p99) over the 16 scans, each run from a fresh odometry `--repeats` times.
+//   perf_icp [--data DIR] [--repeats N] [--json out.json]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "core/common/files.hpp"
+#include "core/common/json.hpp"
+#include "core/io/scan_source.hpp"
+#include "core/odometry/icp_odometry.hpp"
+#include "segmap/kernels/cpu_features.hpp"
+
+using namespace segmap;
+
+int main(int argc, char** argv) {
+  std::string data = std::string(SEGMAP_SHARED_DIR) + "/data/mulls_demo_16scans/demo_data/pcd";
+  std::string json_out;
+  int repeats = 5;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--data" && i + 1 < argc) data = argv[++i];
+    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
+    else if (a == "--repeats" && i + 1 < argc) repeats = std::max(1, std::atoi(argv[++i]));
+    else { std::fprintf(stderr, "usage: perf_icp [--data DIR] [--repeats N] [--json out.json]\n"); return 2; }
+  }
+  auto src = io::open_scan_source({data});
+  if (!src) { std::fprintf(stderr, "perf_icp: %s\n", src.error().c_str()); return 1; }
+  std::vector<PointCloud> scans;
+  for (const auto& f : src->files) {
+    auto s = io::load_scan(f);
+    if (!s) { std::fprintf(stderr, "perf_icp: %s\n", s.error().c_str()); return 1; }
+    scans.push_back(std::move(*s));
+  }
+  std::vector<double> ms;  // the first scan of a run only seeds the map: not timed
+  size_t points = 0;
+  for (int r = 0; r < repeats; ++r) {
+    IcpOdometry icp{IcpOdometryParams{}};
+    for (size_t i = 0; i < scans.size(); ++i) {
+      const auto t0 = std::chrono::steady_clock::now();
+      icp.register_frame(scans[i]);
+      const double t = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      if (i > 0) ms.push_back(t);
+      points += scans[i].size();
+    }
+  }
+  std::sort(ms.begin(), ms.end());
+  const double median = ms[ms.size() / 2], p99 = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
+  const std::string cpu = kernels::detect_cpu_features().brand;
+  std::printf("perf_icp on %s: %zu scans x %d, %.0f points per scan: median %.2f ms, p99 %.2f ms per scan\n",
+              cpu.c_str(), scans.size(), repeats, double(points) / double(scans.size() * repeats), median, p99);
+  if (!json_out.empty()) {
+    JsonWriter j;
+    j.begin_object().key("cpu").value(cpu).key("scans").value(static_cast<uint64_t>(ms.size()));
+    j.key("median_ms").value(median).key("p99_ms").value(p99).end_object();
+    if (auto s = write_file_atomically(json_out, j.str() + "\n", false); !s) {
+      std::fprintf(stderr, "perf_icp: %s\n", s.error().c_str());
+      return 1;
+    }
+  }
+  return 0;
+}
