@@ -48,6 +48,8 @@ check 0 "replay two robots with plots and a map" "$segmap" replay "$tmp/sim/robo
   || { echo "FAIL: replay outputs missing"; fail=1; }
 python3 -c "import json,sys; d=json.load(open(sys.argv[1])); assert len(d['robots']) == 2 and 'localizations' in d" \
   "$tmp/replay.json" || { echo "FAIL: replay JSON"; fail=1; }
+printf '[odometry]\nsource = "icp"\n' > "$tmp/icp.toml"
+check 0 "replay with ICP odometry" "$segmap" replay "$tmp/sim/robot_0" --config "$tmp/icp.toml" --out "$tmp/replay_icp"
 head -c 100 "$tmp/map.bin" > "$tmp/cut.map"
 check 1 "replay against a truncated map" "$segmap" replay "$tmp/sim/robot_0" --map-in "$tmp/cut.map" --out "$tmp/replay2"
 echo "$LAST_OUT" | grep -q "cut.map: checksum mismatch" || { echo "FAIL: truncated map text: $LAST_OUT"; fail=1; }

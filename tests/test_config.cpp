@@ -22,6 +22,21 @@ TEST(Config, ShippedKittiFileEqualsTheDefaults) {
   EXPECT_EQ(p.segmentation.min_cluster_size, d.segmentation.min_cluster_size);
   EXPECT_EQ(p.segmentation.max_cluster_size, d.segmentation.max_cluster_size);
   EXPECT_EQ(p.description.min_growth_for_redescription, d.description.min_growth_for_redescription);
+  const IcpOdometryParams icp;
+  EXPECT_EQ(c->odometry.source, OdometryParams::Source::kFile);
+  EXPECT_EQ(c->odometry.icp.max_range_m, icp.max_range_m);
+  EXPECT_EQ(c->odometry.icp.voxel_size_m, icp.voxel_size_m);
+  EXPECT_EQ(c->odometry.icp.max_points_per_voxel, icp.max_points_per_voxel);
+}
+
+TEST(Config, OdometrySourceAndIcpKeys) {
+  auto c = parse_config("[odometry]\nsource = \"icp\"\nicp_voxel_size_m = 0.5\n", "t.toml");
+  ASSERT_TRUE(c.ok()) << c.error();
+  EXPECT_EQ(c->odometry.source, OdometryParams::Source::kIcp);
+  EXPECT_EQ(c->odometry.icp.voxel_size_m, 0.5);
+  EXPECT_THAT(parse_config("[odometry]\nsource = \"gps\"\n", "t.toml").error(), HasSubstr("t.toml:2: odometry.source"));
+  EXPECT_THAT(parse_config("[odometry]\nicp_min_range_m = 50\nicp_max_range_m = 20\n", "t.toml").error(),
+              HasSubstr("odometry.icp_max_range_m must exceed min_range_m"));
 }
 
 TEST(Config, OverridesAndChoices) {

@@ -121,6 +121,18 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
   std::vector<std::string> errors;
   std::map<std::string, std::function<void(Section&)>> sections;
   auto& fe = cfg.front_end;
+  sections["odometry"] = [&](Section& s) {
+    auto& p = cfg.odometry;
+    const int src = s.choice("source", {"file", "icp"});
+    if (src >= 0) p.source = static_cast<OdometryParams::Source>(src);
+    s.number("icp_max_range_m", &p.icp.max_range_m, 1, 1000);
+    s.number("icp_min_range_m", &p.icp.min_range_m, 0, 100);
+    s.number("icp_voxel_size_m", &p.icp.voxel_size_m, 0.05, 10);
+    s.integer("icp_max_points_per_voxel", &p.icp.max_points_per_voxel, 1, 32);
+    s.number("icp_initial_threshold_m", &p.icp.initial_threshold_m, 0.01, 100);
+    std::string e;
+    if (!p.icp.IsValid(&e)) s.invalid("odometry.icp_" + e);
+  };
   sections["filter"] = [&](Section& s) {
     auto& p = fe.filter;
     s.boolean("decimate", &p.decimate);

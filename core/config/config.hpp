@@ -6,12 +6,22 @@
 #include <string>
 
 #include "core/common/result.hpp"
+#include "core/odometry/icp_odometry.hpp"
 #include "core/pipeline/front_end.hpp"
 #include "core/pipeline/localizer.hpp"
 
 namespace segmap {
 
+// Where a robot's poses come from: its recorded odometry (odometry.txt, else
+// poses.txt), or ICP scan-to-map registration of its scans (docs/odometry.md).
+struct OdometryParams {
+  enum class Source { kFile, kIcp };
+  Source source = Source::kFile;
+  IcpOdometryParams icp;
+};
+
 struct Config {
+  OdometryParams odometry;
   FrontEndParams front_end;
   LocalizerParams localization;
 };

@@ -25,7 +25,8 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
                             const std::function<void(const ReplayLocalization&)>& on_localization) {
   struct Robot {
     io::KittiSequence seq;
-    std::vector<Eigen::Isometry3d> odometry;
+    std::vector<Eigen::Isometry3d> odometry;  // recorded, or filled scan by scan by ICP
+    std::unique_ptr<IcpOdometry> icp;
     std::unique_ptr<FrontEnd> front_end;
     size_t next = 0;
     std::vector<NodeId> nodes;
@@ -44,8 +45,13 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     auto seq = io::open_kitti_sequence(dirs[r]);
     if (!seq) return Error{seq.error()};
     robots[r].seq = std::move(*seq);
-    robots[r].odometry = !robots[r].seq.odometry.empty() ? robots[r].seq.odometry : robots[r].seq.poses;
-    if (robots[r].odometry.empty()) return Error{dirs[r] + ": neither odometry.txt nor poses.txt"};
+    if (config.odometry.source == OdometryParams::Source::kIcp) {
+      robots[r].icp = std::make_unique<IcpOdometry>(config.odometry.icp);
+    } else {
+      robots[r].odometry = !robots[r].seq.odometry.empty() ? robots[r].seq.odometry : robots[r].seq.poses;
+      if (robots[r].odometry.empty())
+        return Error{dirs[r] + ": neither odometry.txt nor poses.txt (or set [odometry] source = \"icp\")"};
+    }
     // Disjoint segment id ranges per robot.
     const int id = first + static_cast<int>(r);
     robots[r].front_end = std::make_unique<FrontEnd>(config.front_end, id, (static_cast<SegmentId>(id) << 40) + 1);
@@ -84,6 +90,7 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     const size_t i = rb.next++;
     auto scan = io::read_kitti_bin(rb.seq.scan_files[i]);
     if (!scan) return Error{scan.error()};
+    if (rb.icp) rb.odometry.push_back(rb.icp->register_frame(*scan).pose);
     const StampedPose odom{time_of(rb, i), rb.odometry[i]};
     const FrameResult& fr = rb.front_end->process(*scan, odom);
     make_batch(fr, *rb.front_end, first + pick, odom, describer, &batch);
@@ -112,6 +119,7 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     ReplayRobot out;
     out.dir = dirs[r];
     out.scans = rb.nodes.size();
+    if (rb.icp) out.odometry_skipped = rb.icp->skipped();
     for (const auto& [id, seg] : rb.front_end->history().segments()) out.segments += seg.merged_into == kNoId;
     std::vector<Eigen::Vector3d> odo, est, gt;
     for (size_t i = 0; i < rb.nodes.size(); ++i) {

@@ -21,6 +21,7 @@ struct ReplayLocalization {
 struct ReplayRobot {
   std::string dir;
   size_t scans = 0, segments = 0;
+  size_t odometry_skipped = 0;  // ICP odometry: scans it could not register
   bool has_truth = false;
   double ate_odometry_m = 0, ate_optimised_m = 0;
   std::vector<StampedPose> optimised;  // one per scan, world frame of its component

@@ -138,6 +138,7 @@ int run_replay(const std::vector<std::string>& dirs, const std::map<std::string,
     if (rb.has_truth) j.key("ate_odometry_m").value(rb.ate_odometry_m).key("ate_optimised_m").value(rb.ate_optimised_m);
     j.end_object();
     std::printf("robot %zu: %zu scans, %zu segments", r, rb.scans, rb.segments);
+    if (rb.odometry_skipped > 0) std::printf(", %zu scans ICP odometry could not register", rb.odometry_skipped);
     if (rb.has_truth) std::printf(", ATE odometry %.2f m, optimised %.2f m", rb.ate_odometry_m, rb.ate_optimised_m);
     std::printf("\n");
   }
