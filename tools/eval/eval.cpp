@@ -102,7 +102,7 @@ double auc_of(std::vector<float> pos, const std::vector<float>& neg) {
 Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& params) {
   const auto seqs = dataset::sequence_ranges(d);
   std::vector<float> pos;
-  for (auto [a, b] : dataset::correspondences(d))
+  for (auto [a, b] : dataset::correspondences(d, params.min_pass_gap_s))
     for (size_t i = seqs[a].first; i < seqs[a].second; ++i)
       for (size_t j = seqs[b].first; j < seqs[b].second; ++j) pos.push_back(l2(desc.row(i), desc.row(j), desc.dim));
   Roc r;

@@ -40,6 +40,7 @@ struct RocParams {
   double min_negative_distance_m = 20.0;
   uint64_t seed = 54321;
   int curve_points = 200;
+  double min_pass_gap_s = 60.0;  // what makes two sequences of one run different passes
 };
 struct Roc {
   double auc = 0;

@@ -1,0 +1,82 @@
+// The shipped model (models/segmap64.segmapnn, made by scripts/train-model):
+// it loads, and on a simulated world it has never seen (another seed, the
+// built-in loop instead of the KITTI route) its descriptor retrieves the same
+// objects on the second pass better than eigen features, int8 agrees with
+// fp32, and its semantics head and decoder do their jobs.
+#include "core/description/preprocess.hpp"
+#include "test_support.hpp"
+#include "tools/eval/eval.hpp"
+#include "tools/sim/simulate.hpp"
+
+namespace segmap {
+namespace {
+
+TEST(ShippedModel, RetrievesObjectsOfAnUnseenWorldBetterThanEigenFeatures) {
+  kernels::Model model;
+  std::string why;
+  ASSERT_TRUE(kernels::load_model(std::string(SEGMAP_SOURCE_DIR) + "/models/segmap64.segmapnn", &model, &why)) << why;
+  ASSERT_EQ(model.descriptor_size, 64);
+  ASSERT_TRUE(model.has_int8);
+  const kernels::Network net(std::move(model));
+
+  // loop:500 drives 1.25 laps: the last 100 scans pass the first ones again ~40 s later.
+  const sim::Route route = sim::loop_route(500);
+  sim::WorldParams wp;
+  wp.seed = 77;
+  auto world = sim::generate_world(route, wp);
+  ASSERT_TRUE(world.ok());
+  sim::SimParams p;
+  p.first_frame = 0;
+  p.last_frame = 500;
+  p.threads = 2;
+  p.world = wp;
+  const std::string dir = test::temp_dir("shipped_model");
+  ASSERT_TRUE(sim::simulate(*world, p, dir, nullptr).ok());
+  dataset::Dataset data;
+  ASSERT_TRUE(dataset::build_from_sequence(dir + "/robot_0", 0, 0, dataset::BuildParams{}, &data).ok());
+
+  const eval::Inputs in = eval::network_inputs(data);
+  eval::RocParams rp;
+  rp.min_pass_gap_s = 20.0;
+  rp.negatives_per_positive = 200;
+  const eval::Roc segmap = eval::roc(data, eval::describe(net, kernels::Precision::kFp32, in), rp);
+  const eval::Roc int8 = eval::roc(data, eval::describe(net, kernels::Precision::kInt8, in), rp);
+  const eval::Roc eigen = eval::roc(data, eval::eigen_descriptors(data), rp);
+  std::printf("[measured] unseen world: %zu views, %zu positive pairs; AUC segmap %.4f, int8 %.4f, eigen %.4f\n",
+              data.observations.size(), segmap.positives, segmap.auc, int8.auc, eigen.auc);
+  ASSERT_GT(segmap.positives, 100u);
+  EXPECT_GT(segmap.auc, eigen.auc + 0.05);
+  EXPECT_NEAR(int8.auc, segmap.auc, 0.005);
+
+  // Semantics and reconstruction on views with a known object.
+  const eval::Descriptors desc = eval::describe(net, kernels::Precision::kFp32, in);
+  kernels::Workspace ws(net, 1);
+  kernels::Isa isa;
+  ASSERT_TRUE(kernels::select_isa(&isa, &why)) << why;
+  size_t known = 0, right = 0, decoded_views = 0;
+  double recon = 0;
+  std::vector<float> prob(kernels::kGridVoxels);
+  std::vector<Eigen::Vector3f> pts;
+  for (size_t i = 0; i < data.observations.size(); ++i) {
+    if (data.observations[i].object == 0) continue;
+    float logits[3];
+    net.classify(desc.row(i), 1, logits);
+    ++known;
+    right += static_cast<int>(std::max_element(logits, logits + 3) - logits) == data.observations[i].semantic;
+    if (i % 10 != 0) continue;
+    net.decode(isa, desc.row(i), 1, prob.data(), &ws);
+    decoded_points(in.alignments[i], prob.data(), 0.75f, &pts);
+    const float voxel = in.alignments[i].fit.cwiseQuotient(Eigen::Vector3f(31, 31, 15)).maxCoeff();
+    recon += eval::reconstruction_score(data.observations[i].points, pts, voxel);
+    ++decoded_views;
+  }
+  const double semantics = double(right) / double(known);
+  recon /= double(decoded_views);
+  std::printf("[measured] unseen world: semantics %.3f on %zu views, reconstruction %.3f on %zu views\n", semantics,
+              known, recon, decoded_views);
+  EXPECT_GT(semantics, 0.8);
+  EXPECT_GT(recon, 0.65);
+}
+
+}  // namespace
+}  // namespace segmap
