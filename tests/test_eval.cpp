@@ -143,5 +143,24 @@ TEST(Eval, SegmentsAreTrackedAcrossTheRealScans) {
   EXPECT_GT(r.mean_reciprocal_rank, 0.2);  // far better than chance among ~100 other views
 }
 
+TEST(Eval, SegmentsOfTheAccumulatedRealMapKeepTheirIds) {
+  SEGMAP_REQUIRE_SHARED("data/mulls_demo_16scans/demo_data/pcd");
+  auto src = io::open_scan_source({test::shared_path("data/mulls_demo_16scans/demo_data/pcd")});
+  ASSERT_TRUE(src.ok()) << src.error();
+  std::vector<PointCloud> scans;
+  for (const auto& f : src->files) scans.push_back(*io::load_scan(f));
+  const auto tracks = track_segments_with_odometry(scans, FrontEndParams{}, IcpOdometryParams{});
+  std::map<uint32_t, std::set<uint16_t>> scans_of;
+  for (const auto& o : tracks.observations) scans_of[o.object].insert(o.run);
+  size_t multi = 0;
+  for (const auto& [t, s] : scans_of) multi += s.size() >= 2;
+  const TrackRanks r = track_ranks(tracks, eigen_descriptors(tracks));
+  std::cout << "[measured] accumulated real map: " << tracks.observations.size() << " views of " << scans_of.size()
+            << " segments, " << multi << " described in 2+ scans; eigen top-1 " << r.top1 << "\n";
+  EXPECT_GE(multi, 10u);
+  EXPECT_GT(r.views, 30u);
+  EXPECT_GT(r.mean_reciprocal_rank, 0.3);
+}
+
 }  // namespace
 }  // namespace segmap::eval

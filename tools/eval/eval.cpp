@@ -223,6 +223,32 @@ dataset::Dataset track_segments(const std::vector<PointCloud>& scans, const Fron
   return d;
 }
 
+dataset::Dataset track_segments_with_odometry(const std::vector<PointCloud>& scans, const FrontEndParams& params,
+                                              const IcpOdometryParams& icp_params) {
+  dataset::Dataset d;
+  IcpOdometry icp(icp_params);
+  FrontEnd fe(params);
+  std::map<SegmentId, uint32_t> track;
+  for (size_t k = 0; k < scans.size(); ++k) {
+    d.sources.push_back("scan " + std::to_string(k));
+    const StampedPose pose{0.1 * double(k), icp.register_frame(scans[k]).pose};
+    const FrameResult& r = fe.process(scans[k], pose);
+    for (const DescribedView& v : r.described) {
+      const Segment* seg = fe.history().find(v.id);
+      if (seg == nullptr || v.view_index >= seg->views.size()) continue;
+      dataset::Observation o;
+      o.sequence = static_cast<uint32_t>(d.observations.size());
+      o.object = track.try_emplace(v.id, static_cast<uint32_t>(track.size() + 1)).first->second;
+      o.run = static_cast<uint16_t>(k);
+      o.time = pose.time;
+      o.centroid = seg->views[v.view_index].centroid;
+      o.points = seg->views[v.view_index].points;
+      d.observations.push_back(std::move(o));
+    }
+  }
+  return d;
+}
+
 TrackRanks track_ranks(const dataset::Dataset& d, const Descriptors& desc) {
   std::map<uint32_t, size_t> size;
   for (const auto& o : d.observations) ++size[o.object];

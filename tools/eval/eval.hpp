@@ -9,6 +9,7 @@
 
 #include "core/common/point_cloud.hpp"
 #include "core/description/preprocess.hpp"
+#include "core/odometry/icp_odometry.hpp"
 #include "core/pipeline/front_end.hpp"
 #include "segmap/kernels/inference.hpp"
 #include "tools/dataset/dataset.hpp"
@@ -73,6 +74,12 @@ double reconstruction_score(const std::vector<Eigen::Vector3f>& original, const 
 // (1-based), `run` = scan index; every observation is its own sequence.
 dataset::Dataset track_segments(const std::vector<PointCloud>& scans, const FrontEndParams& params,
                                 double max_step_m = 1.0);
+
+// The same real scans accumulated by the front end on poses from ICP
+// odometry: a track is one persistent segment id, its views the
+// observations (run = scan index, points in the odometry frame).
+dataset::Dataset track_segments_with_odometry(const std::vector<PointCloud>& scans, const FrontEndParams& params,
+                                              const IcpOdometryParams& icp);
 
 // For every view of a track seen in 2+ scans: the rank (1 = nearest) of the
 // nearest view of the same track in another scan among the views of other scans.

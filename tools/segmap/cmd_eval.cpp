@@ -187,7 +187,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
 
   // Real scans: segments tracked across consecutive scans.
   bool have_real = false;
-  eval::TrackRanks real_segmap, real_eigen;
+  eval::TrackRanks real_segmap, real_eigen, single_segmap, single_eigen;
   if (opt.count("--real")) {
     auto src = io::open_scan_source({opt.at("--real")});
     if (!src) { std::fprintf(stderr, "segmap eval: %s\n", src.error().c_str()); return 1; }
@@ -197,9 +197,13 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
       if (!s) { std::fprintf(stderr, "segmap eval: %s\n", s.error().c_str()); return 1; }
       scans.push_back(std::move(*s));
     }
-    const dataset::Dataset tracks = eval::track_segments(scans, FrontEndParams{});
+    // Segments of the front end's map on ICP poses (persistent ids), and of single scans followed by centroid.
+    const dataset::Dataset tracks = eval::track_segments_with_odometry(scans, FrontEndParams{}, IcpOdometryParams{});
     real_segmap = eval::track_ranks(tracks, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(tracks)));
     real_eigen = eval::track_ranks(tracks, eval::eigen_descriptors(tracks));
+    const dataset::Dataset single = eval::track_segments(scans, FrontEndParams{});
+    single_segmap = eval::track_ranks(single, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(single)));
+    single_eigen = eval::track_ranks(single, eval::eigen_descriptors(single));
     have_real = true;
   }
 
@@ -269,16 +273,23 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   }
   j.end_object();
   if (have_real) {
-    j.key("real_tracked_segments").begin_object();
-    j.key("source").value(opt.at("--real"));
-    for (auto [name, t] : {std::pair{"segmap", real_segmap}, std::pair{"eigen", real_eigen}}) {
-      j.key(name).begin_object();
-      j.key("tracks").value(static_cast<uint64_t>(t.tracks)).key("views").value(static_cast<uint64_t>(t.views));
-      j.key("median_rank").value(t.median_rank).key("top1").value(t.top1).key("top5").value(t.top5);
-      j.key("mean_reciprocal_rank").value(t.mean_reciprocal_rank);
+    auto ranks = [&](const char* key, const char* how, const eval::TrackRanks& a, const eval::TrackRanks& b) {
+      j.key(key).begin_object();
+      j.key("source").value(opt.at("--real"));
+      j.key("tracking").value(how);
+      for (auto [name, t] : {std::pair{"segmap", a}, std::pair{"eigen", b}}) {
+        j.key(name).begin_object();
+        j.key("tracks").value(static_cast<uint64_t>(t.tracks)).key("views").value(static_cast<uint64_t>(t.views));
+        j.key("median_rank").value(t.median_rank).key("top1").value(t.top1).key("top5").value(t.top5);
+        j.key("mean_reciprocal_rank").value(t.mean_reciprocal_rank);
+        j.end_object();
+      }
       j.end_object();
-    }
-    j.end_object();
+    };
+    ranks("real_tracked_segments", "front end on ICP odometry poses: one track per persistent segment id", real_segmap,
+          real_eigen);
+    ranks("real_single_scan_segments", "each scan segmented alone, segments followed by centroid", single_segmap,
+          single_eigen);
   }
   j.end_object();
   const std::string report = j.str() + "\n";
