@@ -29,6 +29,15 @@ TEST(Config, ShippedKittiFileEqualsTheDefaults) {
   EXPECT_EQ(c->odometry.icp.max_points_per_voxel, icp.max_points_per_voxel);
 }
 
+TEST(Config, ShippedModelConfigNamesTheShippedModel) {
+  auto c = load_config(std::string(SEGMAP_SOURCE_DIR) + "/config/segmap64.toml");
+  ASSERT_TRUE(c.ok()) << c.error();
+  EXPECT_EQ(c->front_end.description.descriptor, DescriptionParams::Descriptor::kCnn);
+  EXPECT_TRUE(c->front_end.description.int8);
+  EXPECT_TRUE(std::filesystem::exists(std::string(SEGMAP_SOURCE_DIR) + "/" + c->front_end.description.model))
+      << c->front_end.description.model;
+}
+
 TEST(Config, OdometrySourceAndIcpKeys) {
   auto c = parse_config("[odometry]\nsource = \"icp\"\nicp_voxel_size_m = 0.5\n", "t.toml");
   ASSERT_TRUE(c.ok()) << c.error();
