@@ -304,7 +304,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   if (!opt.count("--plots")) return 0;
   const std::string dir = opt.at("--plots");
   std::filesystem::create_directories(dir);
-  std::string roc_plot = "set terminal png size 900,800\nset output '" + dir +
+  std::string roc_plot = "set terminal png size 900,800 noenhanced\nset output '" + dir +
                          "/roc.png'\nset xlabel 'false positive rate'\nset ylabel 'true positive rate'\n"
                          "set logscale x\nset xrange [1e-4:1]\nset yrange [0:1]\nset key bottom right\n"
                          "set title 'Retrieval ROC (L2 distance threshold)'\nplot ";
@@ -320,7 +320,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   }
   if (int rc = run_gnuplot("eval", dir + "/roc.gp", roc_plot + "\n"); rc != 0) return rc;
   // Box plot per completeness bin (quartiles as boxes, 5-95 % would need all samples: whiskers = quartiles).
-  std::string rank_plot = "set terminal png size 1100,700\nset output '" + dir +
+  std::string rank_plot = "set terminal png size 1100,700 noenhanced\nset output '" + dir +
                           "/neighbours_vs_completeness.png'\nset logscale y\nset yrange [1:6000]\n"
                           "set xlabel 'segment completeness'\nset ylabel 'neighbours needed (log)'\n"
                           "set boxwidth 0.025\nset style fill solid 0.5\nset key top right\n"
