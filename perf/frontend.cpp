@@ -46,14 +46,9 @@ int main(int argc, char** argv) {
     else if (a == "--repeats" && i + 1 < argc) repeats = std::max(1, std::atoi(argv[++i]));
     else { std::fprintf(stderr, "usage: perf_frontend [--data DIR] [--repeats N] [--json out.json]\n"); return 2; }
   }
-  auto src = io::open_scan_source({data});
-  if (!src) { std::fprintf(stderr, "perf_frontend: %s\n", src.error().c_str()); return 1; }
-  std::vector<PointCloud> scans;
-  for (const auto& f : src->files) {
-    auto s = io::load_scan(f);
-    if (!s) { std::fprintf(stderr, "perf_frontend: %s\n", s.error().c_str()); return 1; }
-    scans.push_back(std::move(*s));
-  }
+  auto loaded = io::load_scans({data});
+  if (!loaded) { std::fprintf(stderr, "perf_frontend: %s\n", loaded.error().c_str()); return 1; }
+  const std::vector<PointCloud> scans = std::move(*loaded);
   const FrontEndParams params;  // reference KITTI values
   // The car moves ~0.25 m per scan along x; a constant-velocity guess keeps the map sharp.
   auto pose_of = [](size_t i) {

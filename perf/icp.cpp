@@ -26,14 +26,9 @@ int main(int argc, char** argv) {
     else if (a == "--repeats" && i + 1 < argc) repeats = std::max(1, std::atoi(argv[++i]));
     else { std::fprintf(stderr, "usage: perf_icp [--data DIR] [--repeats N] [--json out.json]\n"); return 2; }
   }
-  auto src = io::open_scan_source({data});
-  if (!src) { std::fprintf(stderr, "perf_icp: %s\n", src.error().c_str()); return 1; }
-  std::vector<PointCloud> scans;
-  for (const auto& f : src->files) {
-    auto s = io::load_scan(f);
-    if (!s) { std::fprintf(stderr, "perf_icp: %s\n", s.error().c_str()); return 1; }
-    scans.push_back(std::move(*s));
-  }
+  auto loaded = io::load_scans({data});
+  if (!loaded) { std::fprintf(stderr, "perf_icp: %s\n", loaded.error().c_str()); return 1; }
+  const std::vector<PointCloud> scans = std::move(*loaded);
   std::vector<double> ms;  // the first scan of a run only seeds the map: not timed
   size_t points = 0;
   for (int r = 0; r < repeats; ++r) {

@@ -11,36 +11,14 @@
 #include "test_support.hpp"
 #include "tools/dataset/augment.hpp"
 #include "tools/dataset/dataset.hpp"
-#include "tools/sim/simulate.hpp"
+#include "sim_dataset.hpp"
 
 namespace segmap::dataset {
 namespace {
 
-struct SimulatedSet {
-  sim::World world;
-  Dataset data;
-};
-
 // loop:160 drives 128 m: a few hundred views of ~80 objects.
-const SimulatedSet& simulated() {
-  static SimulatedSet* s = [] {
-    const sim::Route route = sim::loop_route(160);
-    sim::WorldParams wp;
-    wp.seed = 5;
-    auto w = sim::generate_world(route, wp);
-    EXPECT_TRUE(w.ok()) << w.error();
-    sim::SimParams p;
-    p.first_frame = 0;
-    p.last_frame = 160;
-    p.threads = 2;
-    p.world = wp;
-    const std::string dir = test::temp_dir("dataset_sim");
-    EXPECT_TRUE(sim::simulate(*w, p, dir, nullptr).ok());
-    auto* out = new SimulatedSet{std::move(*w), {}};
-    Status st = build_from_sequence(dir + "/robot_0", 0, 0, BuildParams{}, &out->data);
-    EXPECT_TRUE(st.ok()) << st.error();
-    return out;
-  }();
+const test::SimulatedDataset& simulated() {
+  static const auto* s = new test::SimulatedDataset(test::simulate_dataset(160, 5, "dataset_sim"));
   return *s;
 }
 

@@ -123,10 +123,9 @@ TEST(Eval, ReconstructionScoreAndDecodingGeometry) {
 
 TEST(Eval, SegmentsAreTrackedAcrossTheRealScans) {
   SEGMAP_REQUIRE_SHARED("data/mulls_demo_16scans/demo_data/pcd");
-  auto src = io::open_scan_source({test::shared_path("data/mulls_demo_16scans/demo_data/pcd")});
-  ASSERT_TRUE(src.ok()) << src.error();
-  std::vector<PointCloud> scans;
-  for (size_t i = 0; i < src->files.size(); ++i) scans.push_back(*io::load_scan(src->files[i]));
+  auto loaded = io::load_scans({test::shared_path("data/mulls_demo_16scans/demo_data/pcd")});
+  ASSERT_TRUE(loaded.ok()) << loaded.error();
+  const std::vector<PointCloud>& scans = *loaded;
   const auto tracks = track_segments(scans, FrontEndParams{});
   std::map<uint32_t, std::set<uint16_t>> scans_of;
   for (const auto& o : tracks.observations) scans_of[o.object].insert(o.run);
@@ -145,10 +144,9 @@ TEST(Eval, SegmentsAreTrackedAcrossTheRealScans) {
 
 TEST(Eval, SegmentsOfTheAccumulatedRealMapKeepTheirIds) {
   SEGMAP_REQUIRE_SHARED("data/mulls_demo_16scans/demo_data/pcd");
-  auto src = io::open_scan_source({test::shared_path("data/mulls_demo_16scans/demo_data/pcd")});
-  ASSERT_TRUE(src.ok()) << src.error();
-  std::vector<PointCloud> scans;
-  for (const auto& f : src->files) scans.push_back(*io::load_scan(f));
+  auto loaded = io::load_scans({test::shared_path("data/mulls_demo_16scans/demo_data/pcd")});
+  ASSERT_TRUE(loaded.ok()) << loaded.error();
+  const std::vector<PointCloud>& scans = *loaded;
   const auto tracks = track_segments_with_odometry(scans, FrontEndParams{}, IcpOdometryParams{});
   std::map<uint32_t, std::set<uint16_t>> scans_of;
   for (const auto& o : tracks.observations) scans_of[o.object].insert(o.run);

@@ -6,7 +6,7 @@
 #include "core/description/preprocess.hpp"
 #include "test_support.hpp"
 #include "tools/eval/eval.hpp"
-#include "tools/sim/simulate.hpp"
+#include "sim_dataset.hpp"
 
 namespace segmap {
 namespace {
@@ -20,20 +20,7 @@ TEST(ShippedModel, RetrievesObjectsOfAnUnseenWorldBetterThanEigenFeatures) {
   const kernels::Network net(std::move(model));
 
   // loop:500 drives 1.25 laps: the last 100 scans pass the first ones again ~40 s later.
-  const sim::Route route = sim::loop_route(500);
-  sim::WorldParams wp;
-  wp.seed = 77;
-  auto world = sim::generate_world(route, wp);
-  ASSERT_TRUE(world.ok());
-  sim::SimParams p;
-  p.first_frame = 0;
-  p.last_frame = 500;
-  p.threads = 2;
-  p.world = wp;
-  const std::string dir = test::temp_dir("shipped_model");
-  ASSERT_TRUE(sim::simulate(*world, p, dir, nullptr).ok());
-  dataset::Dataset data;
-  ASSERT_TRUE(dataset::build_from_sequence(dir + "/robot_0", 0, 0, dataset::BuildParams{}, &data).ok());
+  const dataset::Dataset data = test::simulate_dataset(500, 77, "shipped_model").data;
 
   const eval::Inputs in = eval::network_inputs(data);
   eval::RocParams rp;

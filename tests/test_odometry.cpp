@@ -14,11 +14,9 @@ namespace segmap {
 namespace {
 
 std::vector<PointCloud> real_scans() {
-  auto src = io::open_scan_source({test::shared_path("data/mulls_demo_16scans/demo_data/pcd")});
-  EXPECT_TRUE(src.ok()) << src.error();
-  std::vector<PointCloud> scans;
-  for (const auto& f : src->files) scans.push_back(*io::load_scan(f));
-  return scans;
+  auto scans = io::load_scans({test::shared_path("data/mulls_demo_16scans/demo_data/pcd")});
+  EXPECT_TRUE(scans.ok()) << scans.error();
+  return scans.ok() ? std::move(*scans) : std::vector<PointCloud>{};
 }
 
 TEST(IcpOdometry, BadScansAreSkippedAndDoNotCorruptThePose) {

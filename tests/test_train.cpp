@@ -7,7 +7,7 @@
 #include "segmap/kernels/inference.hpp"
 #include "test_support.hpp"
 #include "tools/dataset/dataset.hpp"
-#include "tools/sim/simulate.hpp"
+#include "sim_dataset.hpp"
 #include "tools/train/export.hpp"
 #include "tools/train/trainer.hpp"
 
@@ -92,21 +92,8 @@ TEST(Train, ExportedModelComputesWhatTheTorchNetworkComputes) {
 
 // A small simulated dataset: loop:120 (96 m), a few hundred views.
 const dataset::Dataset& small_dataset() {
-  static dataset::Dataset* d = [] {
-    const sim::Route route = sim::loop_route(120);
-    auto w = sim::generate_world(route, sim::WorldParams{});
-    EXPECT_TRUE(w.ok());
-    sim::SimParams p;
-    p.first_frame = 0;
-    p.last_frame = 120;
-    p.threads = 2;
-    const std::string dir = test::temp_dir("train_sim");
-    EXPECT_TRUE(sim::simulate(*w, p, dir, nullptr).ok());
-    auto* out = new dataset::Dataset;
-    EXPECT_TRUE(dataset::build_from_sequence(dir + "/robot_0", 0, 0, dataset::BuildParams{}, out).ok());
-    return out;
-  }();
-  return *d;
+  static const auto* d = new test::SimulatedDataset(test::simulate_dataset(120, sim::WorldParams{}.seed, "train_sim"));
+  return d->data;
 }
 
 TEST(Train, LearnsAndResumes) {

@@ -46,4 +46,16 @@ Result<ScanSource> open_scan_source(const std::vector<std::string>& inputs) {
   return src;
 }
 
+Result<std::vector<PointCloud>> load_scans(const std::vector<std::string>& inputs) {
+  auto src = open_scan_source(inputs);
+  if (!src) return Error{src.error()};
+  std::vector<PointCloud> scans;
+  for (const auto& f : src->files) {
+    auto s = load_scan(f);
+    if (!s) return Error{s.error()};
+    scans.push_back(std::move(*s));
+  }
+  return scans;
+}
+
 }  // namespace segmap::io

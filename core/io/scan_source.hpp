@@ -19,5 +19,7 @@ struct ScanSource {
 Result<ScanSource> open_scan_source(const std::vector<std::string>& inputs);
 // Reads a .pcd or KITTI .bin scan by extension.
 Result<PointCloud> load_scan(const std::string& path);
+// Every scan of the inputs (as open_scan_source finds them), in order.
+Result<std::vector<PointCloud>> load_scans(const std::vector<std::string>& inputs);
 
 }  // namespace segmap::io

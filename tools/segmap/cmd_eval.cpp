@@ -135,7 +135,8 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   std::vector<size_t> views;
   const size_t step = std::max<size_t>(1, data.observations.size() / max_views);
   for (size_t i = 0; i < data.observations.size(); i += step) views.push_back(i);
-  auto reconstruct = [&](const kernels::Network& net) {
+  // `known`: the descriptors of every view when already computed (the retrieval's), else described here.
+  auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors* known) {
     kernels::Isa isa = kernels::Isa::kScalar;
     std::string why;
     if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
@@ -144,8 +145,10 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     std::vector<Eigen::Vector3f> decoded;
     double sum = 0;
     for (size_t i : views) {
-      net.describe(isa, kernels::Precision::kFp32, &inputs_grid.grids[i], 1, desc.data(), &ws);
-      net.decode(isa, desc.data(), 1, prob.data(), &ws);
+      const float* d = desc.data();
+      if (known) d = known->row(i);
+      else net.describe(isa, kernels::Precision::kFp32, &inputs_grid.grids[i], 1, desc.data(), &ws);
+      net.decode(isa, d, 1, prob.data(), &ws);
       const Alignment& a = inputs_grid.alignments[i];
       decoded_points(a, prob.data(), 0.75f, &decoded);
       const Eigen::Vector3f voxels(kernels::kGridX - 1, kernels::kGridY - 1, kernels::kGridZ - 1);
@@ -154,8 +157,10 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     }
     return sum / double(views.size());
   };
-  for (const auto& m : models) reconstruction[m.net->descriptor_size()]["segmap"] = reconstruct(*m.net);
-  for (const auto& m : aes) reconstruction[m.net->descriptor_size()]["ae"] = reconstruct(*m.net);
+  for (size_t k = 0; k < models.size(); ++k)
+    reconstruction[models[k].net->descriptor_size()]["segmap"] = reconstruct(*models[k].net, k == 0 ? &named[0].desc : nullptr);
+  for (size_t k = 0; k < aes.size(); ++k)
+    reconstruction[aes[k].net->descriptor_size()]["ae"] = reconstruct(*aes[k].net, k == 0 ? &find("ae")->desc : nullptr);
 
   // 4. Semantics on views with a known object.
   size_t confusion[3][3] = {};
@@ -189,14 +194,9 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   bool have_real = false;
   eval::TrackRanks real_segmap, real_eigen, single_segmap, single_eigen;
   if (opt.count("--real")) {
-    auto src = io::open_scan_source({opt.at("--real")});
-    if (!src) { std::fprintf(stderr, "segmap eval: %s\n", src.error().c_str()); return 1; }
-    std::vector<PointCloud> scans;
-    for (const auto& f : src->files) {
-      auto s = io::load_scan(f);
-      if (!s) { std::fprintf(stderr, "segmap eval: %s\n", s.error().c_str()); return 1; }
-      scans.push_back(std::move(*s));
-    }
+    auto loaded = io::load_scans({opt.at("--real")});
+    if (!loaded) { std::fprintf(stderr, "segmap eval: %s\n", loaded.error().c_str()); return 1; }
+    const std::vector<PointCloud>& scans = *loaded;
     // Segments of the front end's map on ICP poses (persistent ids), and of single scans followed by centroid.
     const dataset::Dataset tracks = eval::track_segments_with_odometry(scans, FrontEndParams{}, IcpOdometryParams{});
     real_segmap = eval::track_ranks(tracks, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(tracks)));
