@@ -27,6 +27,7 @@ add_library(segmap_core STATIC
   pipeline/reconstruction.cpp
   pipeline/batch.cpp
   pipeline/replay.cpp
+  pipeline/robot.cpp
   config/config.cpp
 )
 target_include_directories(segmap_core PUBLIC ${PROJECT_SOURCE_DIR})

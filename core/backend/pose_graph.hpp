@@ -49,6 +49,8 @@ class PoseGraph {
   bool linked(int robot_a, int robot_b) const { return component(robot_a) == component(robot_b); }
   size_t keyframes(int robot) const;
   double time(const NodeId& n) const;
+  // The odometry pose a keyframe was added with.
+  const Eigen::Isometry3d& odometry(const NodeId& n) const { return nodes_.at(n.robot).at(n.index).odometry; }
   // The keyframe of `robot` nearest in time to t.
   NodeId nearest(int robot, double t) const;
   const std::vector<Closure>& closures() const { return closures_; }

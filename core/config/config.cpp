@@ -64,6 +64,20 @@ class Section {
     fail(n, key, "\"" + v + "\" is not one of " + all);
     return -1;
   }
+  void integers(const char* key, std::vector<int>* out, long long lo, long long hi) {
+    const toml::node* n = take(key);
+    if (!n) return;
+    const toml::array* a = n->as_array();
+    if (!a) return fail(n, key, "expected an array of integers, got " + type_name(*n));
+    std::vector<int> v;
+    for (const toml::node& e : *a) {
+      if (!e.is_integer()) return fail(&e, key, "expected an array of integers, found " + type_name(e));
+      const long long x = e.as_integer()->get();
+      if (x < lo || x > hi) return fail(&e, key, range(static_cast<double>(lo), static_cast<double>(hi), static_cast<double>(x)));
+      v.push_back(static_cast<int>(x));
+    }
+    *out = std::move(v);
+  }
   // Reports keys of the table that no binder asked for.
   void finish() {
     if (!table_) return;
@@ -71,6 +85,16 @@ class Section {
       if (!bound_.count(std::string(k.str())))
         errors_->push_back(file_ + ":" + line_of(k.source()) + ": " + name_ + "." + std::string(k.str()) +
                            ": unknown key");
+  }
+  // Every key this section's table set, as "section.key" -> its value's text.
+  void record(std::map<std::string, std::string>* out, std::map<std::string, std::string>* lines) const {
+    if (!table_) return;
+    for (auto&& [k, v] : *table_) {
+      std::ostringstream text;
+      v.visit([&](auto&& x) { text << x; });
+      (*out)[name_ + "." + std::string(k.str())] = text.str();
+      (*lines)[name_ + "." + std::string(k.str())] = line_of(k.source());
+    }
   }
   // A Params::IsValid message ("section.key: reason") placed on that key's line.
   void invalid(const std::string& message) {
@@ -216,8 +240,57 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     if (!p.IsValid(&e)) s.invalid(e);
   };
 
+  sections["daemon"] = [&](Section& s) {
+    auto& p = cfg.daemon;
+    s.string("state_dir", &p.state_dir);
+    s.string("socket", &p.socket);
+    s.integer("max_points_per_frame", &p.max_points_per_frame, 1, 100000000);
+    const int rate = s.choice("rate", {"recorded", "fast"});
+    if (rate >= 0) p.rate = static_cast<DaemonParams::Rate>(rate);
+    s.integers("cpus", &p.cpus, 0, 4095);
+    s.integer("localization_cpu", &p.localization_cpu, -1, 4095);
+    s.integer("queue_capacity", &p.queue_capacity, 1, 100000);
+    const int drop = s.choice("drop_policy", {"drop_oldest", "drop_newest"});
+    if (drop >= 0) p.drop_policy = static_cast<DaemonParams::DropPolicy>(drop);
+    s.number("merge_wait_s", &p.merge_wait_s, 0, 3600);
+    s.number("snapshot_interval_s", &p.snapshot_interval_s, 0, 1e6);
+    s.integer("snapshots_kept", &p.snapshots_kept, 1, 1000);
+    s.number("report_interval_s", &p.report_interval_s, 0.1, 1e6);
+    s.choice("log_level", {"trace", "debug", "info", "warn", "error"});  // bound below as a string
+    s.string("events", &p.events);
+    s.string("latency_json", &p.latency_json);
+    s.string("prometheus_textfile", &p.prometheus_textfile);
+    s.string("export_ply", &p.export_ply);
+    std::string e;
+    if (!p.IsValid(&e)) s.invalid(e);
+  };
+
+  // [[robot]]: an array of tables, bound one by one.
+  if (const toml::node* rn = root.get("robot")) {
+    const toml::array* arr = rn->as_array();
+    if (!arr || !arr->is_array_of_tables()) {
+      errors.push_back(name + ":" + line_of(rn->source()) + ": robot: expected [[robot]] tables");
+    } else {
+      for (size_t i = 0; i < arr->size(); ++i) {
+        const toml::table* t = arr->get(i)->as_table();
+        RobotInput in;
+        in.name = "robot_" + std::to_string(i);
+        Section s(name, "robot[" + std::to_string(i) + "]", t, &errors);
+        s.string("name", &in.name);
+        s.string("dir", &in.dir);
+        s.number("start_offset_s", &in.start_offset_s, 0, 1e6);
+        const int src = s.choice("odometry", {"file", "icp"});
+        if (src >= 0) { in.odometry_set = true; in.odometry = static_cast<OdometryParams::Source>(src); }
+        s.finish();
+        s.record(&cfg.set_keys, &cfg.key_lines);
+        cfg.robots.push_back(std::move(in));
+      }
+    }
+  }
+
   for (auto&& [k, v] : root) {
     const std::string key(k.str());
+    if (key == "robot") continue;
     if (!sections.count(key)) {
       errors.push_back(name + ":" + line_of(k.source()) + ": " + key + ": unknown section");
     } else if (!v.is_table()) {
@@ -229,6 +302,18 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     Section s(name, key, t, &errors);
     bind(s);
     s.finish();
+    s.record(&cfg.set_keys, &cfg.key_lines);
+  }
+  if (const toml::node* n = root.at_path("daemon.log_level").node(); n && n->is_string())
+    cfg.daemon.log_level = n->as_string()->get();
+  for (size_t i = 0; i < cfg.robots.size(); ++i) {
+    if (!cfg.robots[i].odometry_set) cfg.robots[i].odometry = cfg.odometry.source;
+    for (size_t j = 0; j < i; ++j)
+      if (cfg.robots[j].name == cfg.robots[i].name)
+        errors.push_back(name + ": robot[" + std::to_string(i) + "].name: \"" + cfg.robots[i].name +
+                         "\" is also robot[" + std::to_string(j) + "]'s");
+    if (cfg.robots[i].dir.empty() && cfg.daemon.socket.empty())
+      errors.push_back(name + ": robot[" + std::to_string(i) + "]: no dir and no daemon.socket: it has no input");
   }
   // The recognizer's partitions follow the local map's size.
   cfg.localization.recognition.local_map_radius_m = cfg.front_end.local_map.radius_m;
@@ -238,6 +323,21 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     return Error{all};
   }
   return cfg;
+}
+
+bool DaemonParams::IsValid(std::string* error) const {
+  if (state_dir.empty()) return *error = "daemon.state_dir: must not be empty", false;
+  if (socket.size() >= 108) return *error = "daemon.socket: a UNIX socket path must be shorter than 108 bytes", false;
+  return true;
+}
+
+bool reloadable_key(const std::string& k) {
+  static const std::set<std::string> live = {
+      "daemon.log_level", "daemon.events", "daemon.latency_json", "daemon.prometheus_textfile",
+      "daemon.export_ply", "daemon.report_interval_s", "daemon.snapshot_interval_s",
+      "matching.knn", "matching.min_map_segments", "matching.min_time_between_segments_s",
+      "matching.exclude_vehicles", "recognition.min_time_between_localizations_s"};
+  return live.count(k) > 0;
 }
 
 Result<Config> load_config(const std::string& path) {

@@ -3,7 +3,9 @@
 // Params struct keeps its documented defaults; a TOML file overrides them.
 // Unknown sections or keys, wrong types and out-of-range values are rejected
 // with "file:line: section.key: reason".
+#include <map>
 #include <string>
+#include <vector>
 
 #include "core/common/result.hpp"
 #include "core/odometry/icp_odometry.hpp"
@@ -20,11 +22,58 @@ struct OdometryParams {
   IcpOdometryParams icp;
 };
 
+// One robot of the daemon ([[robot]] tables, in order; the index is its id).
+struct RobotInput {
+  std::string name;               // logs and metric labels; default "robot_<index>"
+  std::string dir;                // replay from this KITTI-layout folder; empty: live, over the socket
+  double start_offset_s = 0.0;    // replay: start this long after the daemon
+  // Where its poses come from; unset: [odometry] source.
+  bool odometry_set = false;
+  OdometryParams::Source odometry = OdometryParams::Source::kFile;
+};
+
+// segmapd ([daemon]); paths are relative to the working directory, empty
+// output paths fall back to files in state_dir.
+struct DaemonParams {
+  std::string state_dir = "/var/lib/segmap";  // snapshots, localizations.jsonl, latency.json
+  std::string socket;                         // live input (UNIX stream socket); empty: none
+  int max_points_per_frame = 400000;          // larger frames are refused from their header
+  enum class Rate { kRecorded, kFast };
+  Rate rate = Rate::kRecorded;                // replay at the recorded time stamps, or as fast as possible
+  std::vector<int> cpus;                      // robot i runs on cpus[i % size]; empty: unpinned
+  int localization_cpu = -1;                  // -1: unpinned
+  int queue_capacity = 32;                    // segment batches per robot queue
+  enum class DropPolicy { kDropOldest, kDropNewest };
+  DropPolicy drop_policy = DropPolicy::kDropOldest;  // when a robot's queue is full
+  // Localization takes the robots' batches in time order; it waits at most
+  // this long for a robot that is still running before going on without it.
+  double merge_wait_s = 0.5;
+  double snapshot_interval_s = 60.0;          // 0: only at shutdown
+  int snapshots_kept = 3;
+  double report_interval_s = 10.0;            // latency report to the log, JSON and Prometheus textfile
+  std::string log_level = "info";             // trace, debug, info, warn, error
+  std::string events;                         // localizations as JSON lines; default state_dir/localizations.jsonl
+  std::string latency_json;                   // default state_dir/latency.json
+  std::string prometheus_textfile;            // empty: none (e.g. /var/lib/node_exporter/segmap.prom)
+  std::string export_ply;                     // SIGUSR1's map reconstruction; default state_dir/map.ply
+  bool IsValid(std::string* error) const;
+};
+
 struct Config {
   OdometryParams odometry;
   FrontEndParams front_end;
   LocalizerParams localization;
+  DaemonParams daemon;
+  std::vector<RobotInput> robots;
+  // "section.key" -> line, of every key the file set (the daemon's SIGHUP
+  // compares two files key by key).
+  std::map<std::string, std::string> set_keys;
+  std::map<std::string, std::string> key_lines;  // "section.key" -> line number, for messages after parsing
 };
+
+// The keys SIGHUP applies while running; a change of any other key is
+// reported as needing a restart.
+bool reloadable_key(const std::string& section_key);
 
 Result<Config> load_config(const std::string& path);
 Result<Config> parse_config(const std::string& text, const std::string& name);

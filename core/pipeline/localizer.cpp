@@ -1,6 +1,7 @@
 #include "core/pipeline/localizer.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cstring>
 
 #include "core/common/binary.hpp"
@@ -30,7 +31,23 @@ std::vector<Eigen::Vector3f> Localizer::world_sample(const Placed& p) const {
   return out;
 }
 
+void Localizer::set_live_params(const LocalizerParams& p) {
+  // What TargetMap, PoseGraph and the recognizers were built with stays.
+  params_.matching.knn = p.matching.knn;
+  params_.matching.min_map_segments = p.matching.min_map_segments;
+  params_.matching.min_time_between_segments_s = p.matching.min_time_between_segments_s;
+  params_.matching.exclude_vehicles = p.matching.exclude_vehicles;
+  params_.min_time_between_localizations_s = p.min_time_between_localizations_s;
+  params_.icp_min_inlier_fraction = p.icp_min_inlier_fraction;
+}
+
 const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
+  using clock = std::chrono::steady_clock;
+  const auto ms_since = [](clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(clock::now() - t0).count();
+  };
+  times_ = {};
+  auto t = clock::now();
   step_.clear();
   const NodeId here = graph_.add_keyframe(batch.robot, batch.time, batch.odometry);
   auto& sources = sources_[batch.robot];
@@ -80,15 +97,19 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
       by_target[t->robot].push_back({id, n.id, a, world_centroid(n.id)});
     }
   }
+  times_.match_ms = ms_since(t);
   bool localized = false;
   for (auto& [target_robot, matches] : by_target) {
+    t = clock::now();
     auto& rec = recognizers_[{batch.robot, target_robot}];
     if (!rec) rec = std::make_unique<Recognizer>(params_.recognition);
     const auto found = rec->recognize(matches);
-    if (found.empty()) continue;
+    if (found.empty()) { times_.verify_ms += ms_since(t); continue; }
     auto last = last_localization_.find({batch.robot, target_robot});
-    if (last != last_localization_.end() && batch.time - last->second < params_.min_time_between_localizations_s)
+    if (last != last_localization_.end() && batch.time - last->second < params_.min_time_between_localizations_s) {
+      times_.verify_ms += ms_since(t);
       continue;
+    }
     const Recognition& r = found.front();
     // The target keyframe: where the target robot was when it saw the matched segments (median time).
     std::vector<double> times;
@@ -112,9 +133,12 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
     const IcpResult icp = refine_icp(src_pts, tgt_pts, r.transform, 0.3, 30);
     if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) loc.transform = icp.transform;
     loc.a_T_b = graph_.pose(loc.a).inverse() * loc.transform * graph_.pose(loc.b);
+    times_.verify_ms += ms_since(t);
     if (!params_.localization_only) {
       if (!graph_.add_closure({loc.a, loc.b, loc.a_T_b})) continue;
+      t = clock::now();
       graph_.optimise();
+      times_.optimise_ms += ms_since(t);
     }
     last_localization_[{batch.robot, target_robot}] = batch.time;
     step_.push_back(loc);
@@ -174,6 +198,18 @@ std::vector<Localizer::Decodable> Localizer::decodable() const {
 }
 
 Status Localizer::save(const std::string& path, size_t* bytes) const {
+  const std::string b = serialize();
+  if (bytes) *bytes = b.size();
+  return write_file_atomically(path, b);
+}
+
+Status Localizer::load(const std::string& path) {
+  auto bytes = read_file(path);
+  if (!bytes) return Error{bytes.error()};
+  return deserialize(*bytes, path);
+}
+
+std::string Localizer::serialize() const {
   ByteWriter w;
   w.put_bytes(kMapMagic, 8);
   w.put(kMapVersion);
@@ -198,14 +234,10 @@ Status Localizer::save(const std::string& path, size_t* bytes) const {
     put_alignment(&w, p.alignment, p.local_T_odometry);
   }
   w.put(kernels::crc32(w.str().data(), w.str().size()));
-  if (bytes) *bytes = w.str().size();
-  return write_file_atomically(path, w.str());
+  return w.str();
 }
 
-Status Localizer::load(const std::string& path) {
-  auto bytes = read_file(path);
-  if (!bytes) return Error{bytes.error()};
-  const std::string& b = *bytes;
+Status Localizer::deserialize(const std::string& b, const std::string& path) {
   if (b.size() < 16 || std::memcmp(b.data(), kMapMagic, 8) != 0) return Error{path + ": not a segmap map file (bad magic at offset 0)"};
   uint32_t version, crc;
   std::memcpy(&version, b.data() + 8, 4);

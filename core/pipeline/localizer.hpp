@@ -63,10 +63,21 @@ struct Localization {
   Eigen::Isometry3d transform = Eigen::Isometry3d::Identity();  // target world <- source world (before optimising)
 };
 
+// Where process() spent its time (the daemon's match/verify/optimise stages).
+struct LocalizerTimes {
+  double match_ms = 0, verify_ms = 0, optimise_ms = 0;
+};
+
 class Localizer {
  public:
   explicit Localizer(const LocalizerParams& params);
   const std::vector<Localization>& process(const SegmentBatch& batch);
+  const LocalizerTimes& last_times() const { return times_; }
+  // The thresholds that can change while running (the daemon's SIGHUP):
+  // matching.knn, min_map_segments, min_time_between_segments_s,
+  // exclude_vehicles, min_time_between_localizations_s, icp_min_inlier_fraction.
+  // The rest of `p` is ignored (the map, graph and recognizers keep theirs).
+  void set_live_params(const LocalizerParams& p);
 
   const PoseGraph& graph() const { return graph_; }
   const TargetMap& map() const { return map_; }
@@ -78,6 +89,10 @@ class Localizer {
   Status save(const std::string& path, size_t* bytes = nullptr) const;
   // Replaces the map and graph by a file's; on any error nothing changes.
   Status load(const std::string& path);
+  // The bytes save() writes, and their inverse (`name` is used in errors):
+  // the daemon serialises on the localization thread and writes elsewhere.
+  std::string serialize() const;
+  Status deserialize(const std::string& bytes, const std::string& name);
 
   // What the decoder needs to rebuild a map segment in the world frame:
   // world point = world_T_odometry * (decoded voxel through the alignment).
@@ -116,6 +131,7 @@ class Localizer {
   std::map<std::pair<int, int>, std::unique_ptr<Recognizer>> recognizers_;
   std::map<std::pair<int, int>, double> last_localization_;
   std::vector<Localization> step_, all_;
+  LocalizerTimes times_;
 };
 
 }  // namespace segmap

@@ -3,7 +3,7 @@
 #include <cmath>
 #include <memory>
 
-#include "core/pipeline/batch.hpp"
+#include "core/pipeline/robot.hpp"
 
 namespace segmap {
 
@@ -26,11 +26,13 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
   struct Robot {
     io::KittiSequence seq;
     std::vector<Eigen::Isometry3d> odometry;  // recorded, or filled scan by scan by ICP
-    std::unique_ptr<IcpOdometry> icp;
-    std::unique_ptr<FrontEnd> front_end;
+    std::unique_ptr<RobotPipeline> pipeline;
     size_t next = 0;
     std::vector<NodeId> nodes;
   };
+  if (!options.odometry.empty() && options.odometry.size() != dirs.size())
+    return Error{"replay: " + std::to_string(options.odometry.size()) + " odometry sources for " +
+                 std::to_string(dirs.size()) + " robots"};
   LocalizerParams lp = config.localization;
   lp.localization_only = !options.map_in.empty();
   Localizer localizer(lp);
@@ -40,43 +42,25 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     if (!s) return Error{s.error()};
     for (int r : localizer.graph().robots()) first = std::max(first, r + 1);
   }
+  auto model = load_descriptor(config.front_end.description);
+  if (!model) return Error{model.error()};
   std::vector<Robot> robots(dirs.size());
   for (size_t r = 0; r < dirs.size(); ++r) {
     auto seq = io::open_kitti_sequence(dirs[r]);
     if (!seq) return Error{seq.error()};
     robots[r].seq = std::move(*seq);
-    if (config.odometry.source == OdometryParams::Source::kIcp) {
-      robots[r].icp = std::make_unique<IcpOdometry>(config.odometry.icp);
-    } else {
+    const auto source = options.odometry.empty() ? config.odometry.source : options.odometry[r];
+    if (source == OdometryParams::Source::kFile) {
       robots[r].odometry = !robots[r].seq.odometry.empty() ? robots[r].seq.odometry : robots[r].seq.poses;
       if (robots[r].odometry.empty())
         return Error{dirs[r] + ": neither odometry.txt nor poses.txt (or set [odometry] source = \"icp\")"};
     }
-    // Disjoint segment id ranges per robot.
-    const int id = first + static_cast<int>(r);
-    robots[r].front_end = std::make_unique<FrontEnd>(config.front_end, id, (static_cast<SegmentId>(id) << 40) + 1);
+    robots[r].pipeline = std::make_unique<RobotPipeline>(config, source, first + static_cast<int>(r), *model);
   }
   auto time_of = [&](const Robot& rb, size_t i) {
     return rb.seq.times.empty() ? 0.1 * static_cast<double>(i) : rb.seq.times[i];
   };
-  // The descriptor: eigen features, or the CNN of a model file on the best ISA path.
-  Describer describer;
-  std::unique_ptr<kernels::Network> network;
-  std::unique_ptr<kernels::Workspace> workspace;
-  const auto& dp = config.front_end.description;
-  if (dp.descriptor == DescriptionParams::Descriptor::kCnn) {
-    kernels::Model model;
-    std::string error;
-    if (!kernels::load_model(dp.model, &model, &error)) return Error{error};
-    network = std::make_unique<kernels::Network>(std::move(model));
-    workspace = std::make_unique<kernels::Workspace>(*network, 64);
-    if (!kernels::select_isa(&describer.isa, &error)) return Error{error};
-    describer.network = network.get();
-    describer.workspace = workspace.get();
-    describer.precision = dp.int8 && network->has_int8() ? kernels::Precision::kInt8 : kernels::Precision::kFp32;
-  }
   ReplayResult result;
-  SegmentBatch batch;
   while (true) {
     int pick = -1;  // the robot whose next scan is earliest (ties: lower index)
     for (size_t r = 0; r < robots.size(); ++r) {
@@ -90,10 +74,9 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     const size_t i = rb.next++;
     auto scan = io::read_kitti_bin(rb.seq.scan_files[i]);
     if (!scan) return Error{scan.error()};
-    if (rb.icp) rb.odometry.push_back(rb.icp->register_frame(*scan).pose);
-    const StampedPose odom{time_of(rb, i), rb.odometry[i]};
-    const FrameResult& fr = rb.front_end->process(*scan, odom);
-    make_batch(fr, *rb.front_end, first + pick, odom, describer, &batch);
+    const Eigen::Isometry3d recorded = rb.pipeline->uses_icp() ? Eigen::Isometry3d::Identity() : rb.odometry[i];
+    const SegmentBatch& batch = rb.pipeline->step(*scan, time_of(rb, i), recorded);
+    if (rb.pipeline->uses_icp()) rb.odometry.push_back(batch.odometry);
     for (const Localization& loc : localizer.process(batch)) {
       ReplayLocalization rl{loc};
       // Ground truth is known for the replayed robots (not for a loaded map's).
@@ -119,8 +102,8 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     ReplayRobot out;
     out.dir = dirs[r];
     out.scans = rb.nodes.size();
-    if (rb.icp) out.odometry_skipped = rb.icp->skipped();
-    for (const auto& [id, seg] : rb.front_end->history().segments()) out.segments += seg.merged_into == kNoId;
+    out.odometry_skipped = rb.pipeline->odometry_skipped();
+    for (const auto& [id, seg] : rb.pipeline->front_end().history().segments()) out.segments += seg.merged_into == kNoId;
     std::vector<Eigen::Vector3d> odo, est, gt;
     for (size_t i = 0; i < rb.nodes.size(); ++i) {
       const Eigen::Isometry3d p = localizer.graph().pose(rb.nodes[i]);

@@ -39,6 +39,8 @@ struct ReplayResult {
 struct ReplayOptions {
   std::string map_in;   // localization only, against this saved map
   std::string map_out;  // save the map and pose graph at the end
+  // Per robot, where its poses come from; empty: [odometry] source for all.
+  std::vector<OdometryParams::Source> odometry;
 };
 
 // A localization is true when its relative pose is within 1 m and 2 degrees of

@@ -1,0 +1,88 @@
+#pragma once
+// A bounded single-producer single-consumer queue that never blocks its
+// producer (a robot's sensor thread): moodycamel's ReaderWriterQueue,
+// preallocated, with the configured policy for a full queue.
+//
+// drop_newest: the producer refuses a new item while `capacity` are queued.
+// drop_oldest: the producer always gets its item in (the ring has room for a
+// second `capacity`), and the consumer, before it takes the head, discards the
+// oldest items beyond the newest `capacity`: a slow consumer sees the newest
+// data, the sensor never waits. Only if the consumer stalls for another
+// `capacity` items does the producer drop the new one (counted the same way).
+// Dropped items go to the consumer's `on_drop` (the localization thread keeps
+// a dropped batch's merges and retirements) or vanish on the producer side.
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <thread>
+
+#include <readerwriterqueue/readerwriterqueue.h>
+
+#include "core/config/config.hpp"
+
+namespace segmap::daemon {
+
+template <typename T>
+class DropQueue {
+ public:
+  using Policy = DaemonParams::DropPolicy;
+  DropQueue(size_t capacity, Policy policy) : capacity_(capacity), policy_(policy), q_(2 * capacity) {}
+
+  // Producer. False when the item (or, drop_oldest, a later consumer-side
+  // discard) was dropped; never blocks, never allocates.
+  bool push(T&& item) {
+    if (policy_ == Policy::kDropNewest && q_.size_approx() >= capacity_) {
+      dropped_.fetch_add(1, std::memory_order_relaxed);
+      return false;
+    }
+    if (!q_.try_enqueue(std::move(item))) {
+      dropped_.fetch_add(1, std::memory_order_relaxed);
+      return false;
+    }
+    return true;
+  }
+  // Producer of recorded data replayed as fast as possible: waits for room
+  // instead of dropping (there is no sensor to fall behind). False if `stop`.
+  bool push_waiting(T&& item, const std::atomic<bool>& stop) {
+    while (q_.size_approx() >= capacity_) {
+      if (stop.load(std::memory_order_relaxed)) return false;
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+    return q_.try_enqueue(std::move(item));
+  }
+
+  // Consumer: the head after the policy's discards (null when empty); valid
+  // until pop().
+  template <typename OnDrop>
+  T* peek(OnDrop&& on_drop) {
+    if (policy_ == Policy::kDropOldest) {
+      while (q_.size_approx() > capacity_) {
+        T old;
+        if (!q_.try_dequeue(old)) break;
+        dropped_.fetch_add(1, std::memory_order_relaxed);
+        on_drop(old);
+      }
+    }
+    return q_.peek();
+  }
+  T* peek() {
+    return peek([](const T&) {});
+  }
+  bool pop() { return q_.pop(); }
+  bool try_pop(T* out) {
+    if (!peek()) return false;
+    return q_.try_dequeue(*out);
+  }
+
+  size_t size() const { return q_.size_approx(); }
+  size_t capacity() const { return capacity_; }
+  uint64_t dropped() const { return dropped_.load(std::memory_order_relaxed); }
+
+ private:
+  size_t capacity_;
+  Policy policy_;
+  moodycamel::ReaderWriterQueue<T> q_;
+  std::atomic<uint64_t> dropped_{0};
+};
+
+}  // namespace segmap::daemon

@@ -1,0 +1,163 @@
+// segmapd: the multi-robot SegMap daemon. See docs/daemon.md.
+//
+//   segmapd --config FILE [--state-dir DIR] [--rate recorded|fast] [--check-config]
+//
+// Runs until SIGTERM/SIGINT (or, with only replayed robots and no socket,
+// until the replay is done). SIGHUP reloads what can change live, SIGUSR1
+// exports the decoded map to PLY. Under systemd (Type=notify) it reports
+// READY=1 once the map is loaded, STATUS= with every report, WATCHDOG=1 only
+// while every pipeline thread makes progress, and STOPPING=1.
+#include <signal.h>
+#include <systemd/sd-daemon.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include <spdlog/sinks/stdout_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include "core/common/files.hpp"
+#include "daemon/daemon.hpp"
+
+namespace {
+
+int usage(const std::string& why) {
+  std::fprintf(stderr,
+               "segmapd: %s\n"
+               "usage: segmapd --config FILE [--state-dir DIR] [--rate recorded|fast] [--check-config]\n",
+               why.c_str());
+  return 2;
+}
+
+void write_reports(const segmap::daemon::Daemon& d, spdlog::logger& log, bool to_log) {
+  using segmap::daemon::Daemon;
+  const auto r = d.report();
+  const auto& dp = d.config().daemon;
+  if (to_log) {
+    std::string text = Daemon::report_text(r);
+    if (!text.empty() && text.back() == '\n') text.pop_back();
+    log.info("latency (all robots):\n{}", text);
+  }
+  const std::string json_path = dp.latency_json.empty() ? dp.state_dir + "/latency.json" : dp.latency_json;
+  if (auto s = segmap::write_file_atomically(json_path, Daemon::report_json(r) + "\n", false); !s) log.error("{}", s.error());
+  if (!dp.prometheus_textfile.empty())
+    if (auto s = segmap::write_file_atomically(dp.prometheus_textfile, Daemon::report_prometheus(r), false); !s)
+      log.error("{}", s.error());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string config_path, state_dir, rate;
+  bool check_only = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](std::string* out) {
+      if (i + 1 >= argc) return false;
+      *out = argv[++i];
+      return true;
+    };
+    if (a == "--config") { if (!value(&config_path)) return usage("--config needs a file"); }
+    else if (a == "--state-dir") { if (!value(&state_dir)) return usage("--state-dir needs a folder"); }
+    else if (a == "--rate") { if (!value(&rate) || (rate != "recorded" && rate != "fast")) return usage("--rate is recorded or fast"); }
+    else if (a == "--check-config") check_only = true;
+    else if (a == "--help" || a == "-h") { usage("the SegMap daemon"); return 0; }
+    else return usage("unknown argument '" + a + "'");
+  }
+  if (config_path.empty()) return usage("--config is required");
+
+  auto log = spdlog::stderr_logger_mt("segmapd");
+  // journald stamps lines itself; keep ours short and uncoloured.
+  log->set_pattern("[%H:%M:%S.%e] [%l] %v");
+  log->flush_on(spdlog::level::info);
+
+  auto config = segmap::load_config(config_path);
+  if (!config) {
+    std::fprintf(stderr, "%s\n", config.error().c_str());
+    return 2;
+  }
+  if (!state_dir.empty()) config->daemon.state_dir = state_dir;
+  if (!rate.empty()) config->daemon.rate = rate == "fast" ? segmap::DaemonParams::Rate::kFast : segmap::DaemonParams::Rate::kRecorded;
+  log->set_level(spdlog::level::from_str(config->daemon.log_level));
+
+  // Signals are taken synchronously by this thread; block them before any
+  // other thread exists so that every thread inherits the mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  for (int s : {SIGTERM, SIGINT, SIGHUP, SIGUSR1}) sigaddset(&signals, s);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  auto daemon = segmap::daemon::Daemon::create(*config, config_path, log);
+  if (!daemon) {
+    std::fprintf(stderr, "%s\n", daemon.error().c_str());
+    return 2;
+  }
+  if (check_only) {
+    std::printf("%s: ok (%zu robots)\n", config_path.c_str(), config->robots.size());
+    return 0;
+  }
+  segmap::daemon::Daemon& d = **daemon;
+  if (auto s = d.start(); !s) {
+    log->critical("{}", s.error());
+    sd_notifyf(0, "STATUS=failed: %s", s.error().c_str());
+    return 1;
+  }
+  sd_notifyf(0, "READY=1\nSTATUS=%s", d.status_line().c_str());
+  log->info("ready: {}", d.status_line());
+
+  uint64_t watchdog_usec = 0;
+  const bool watchdog = sd_watchdog_enabled(0, &watchdog_usec) > 0;
+  // A thread that has not moved for half the watchdog period (or 10 s) is stuck.
+  const double max_stall_s = watchdog ? static_cast<double>(watchdog_usec) * 1e-6 / 2 : 10.0;
+  using clock = std::chrono::steady_clock;
+  auto last_report = clock::now(), last_ping = clock::now();
+  bool unhealthy_logged = false;
+  int exit_code = 0;
+  while (true) {
+    timespec wait{0, 100'000'000};
+    const int sig = sigtimedwait(&signals, nullptr, &wait);
+    if (sig == SIGTERM || sig == SIGINT) {
+      log->info("{}: shutting down", strsignal(sig));
+      break;
+    }
+    if (sig == SIGHUP) {
+      auto next = segmap::load_config(config_path);
+      if (!next) {
+        log->error("reload refused, the running configuration stays:\n{}", next.error());
+      } else {
+        if (!state_dir.empty()) next->daemon.state_dir = state_dir;
+        sd_notify(0, "RELOADING=1");
+        d.reload(*next);
+        sd_notify(0, "READY=1");
+      }
+    }
+    if (sig == SIGUSR1) d.request_export();
+    if (d.finished()) {
+      log->info("replay finished");
+      break;
+    }
+    const auto now = clock::now();
+    const bool healthy = d.healthy(max_stall_s);
+    if (watchdog && std::chrono::duration<double>(now - last_ping).count() * 1e6 >= static_cast<double>(watchdog_usec) / 4) {
+      if (healthy) sd_notify(0, "WATCHDOG=1");
+      last_ping = now;
+    }
+    if (!healthy && !unhealthy_logged) log->error("a pipeline thread has made no progress for {:.1f} s", max_stall_s);
+    unhealthy_logged = !healthy;
+    if (std::chrono::duration<double>(now - last_report).count() >= d.config().daemon.report_interval_s) {
+      write_reports(d, *log, true);
+      sd_notifyf(0, "STATUS=%s", d.status_line().c_str());
+      last_report = now;
+    }
+  }
+  sd_notify(0, "STOPPING=1");
+  if (auto s = d.stop(); !s) {
+    log->error("{}", s.error());
+    exit_code = 1;
+  }
+  write_reports(d, *log, true);
+  log->info("exit: {}", d.status_line());
+  return exit_code;
+}

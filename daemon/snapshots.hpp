@@ -1,0 +1,46 @@
+#pragma once
+// The daemon's map snapshots in its state directory: snapshot-<seq>.segmap,
+// each the back end's map file (versioned, CRC-32), written atomically (temp
+// file, fsync, rename, fsync of the folder). The newest `keep` stay. On start
+// the newest one that loads wins; a corrupt newer one is reported and skipped,
+// so a crash while writing (or a damaged disk block) costs at most one period.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/common/result.hpp"
+#include "core/pipeline/localizer.hpp"
+
+namespace segmap::daemon {
+
+struct SnapshotFile {
+  uint64_t seq = 0;
+  std::string path;
+};
+
+struct LoadedSnapshot {
+  bool found = false;                 // false: no valid snapshot (a first start)
+  SnapshotFile file;
+  std::vector<std::string> rejected;  // newer ones that did not load, with the reason
+};
+
+class SnapshotStore {
+ public:
+  SnapshotStore(std::string dir, int keep);
+  // Creates the folder and removes temp files a killed writer left behind.
+  Status open();
+  // Newest first.
+  std::vector<SnapshotFile> list() const;
+  // Writes `map_bytes` (Localizer::serialize()) as the next snapshot, then
+  // removes all but the newest `keep`.
+  Result<SnapshotFile> write(const std::string& map_bytes);
+  // Loads the newest valid snapshot into `localizer` (unchanged if none).
+  LoadedSnapshot load_newest(Localizer* localizer);
+
+ private:
+  std::string dir_;
+  int keep_;
+  uint64_t next_seq_ = 1;
+};
+
+}  // namespace segmap::daemon
