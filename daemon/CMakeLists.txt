@@ -3,8 +3,12 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 find_package(spdlog REQUIRED)
 
-add_library(segmap_daemon STATIC frame.cpp snapshots.cpp socket_input.cpp daemon.cpp)
-target_link_libraries(segmap_daemon PUBLIC segmap_core spdlog::spdlog Threads::Threads)
+# The live input's wire format, shared with `segmap send`.
+add_library(segmap_frame STATIC frame.cpp)
+target_link_libraries(segmap_frame PUBLIC segmap_core)
+
+add_library(segmap_daemon STATIC snapshots.cpp socket_input.cpp daemon.cpp)
+target_link_libraries(segmap_daemon PUBLIC segmap_frame segmap_core spdlog::spdlog Threads::Threads)
 
 add_executable(segmapd segmapd.cpp)
 target_link_libraries(segmapd PRIVATE segmap_daemon PkgConfig::SYSTEMD)

@@ -88,9 +88,16 @@ struct Robot {
   std::atomic<uint64_t> batches{0};
   std::vector<SegmentMerge> carried_merges;   // from dropped batches
   std::vector<SegmentId> carried_retired;
+  double last_time = -1e300;                  // of the last batch localized
+  BatchMsg* head = nullptr;                   // this round's queue head
+  bool was_running = false;                   // this round's running()
   // Written by the socket thread.
   std::atomic<int> connections{0};
   bool is_live() const { return input.dir.empty(); }
+  // Still able to send a batch: replaying, or a sender is connected.
+  bool running() const {
+    return is_live() ? connections.load(std::memory_order_relaxed) > 0 : !finished.load(std::memory_order_acquire);
+  }
 };
 
 void pin(std::thread& t, int cpu, const std::string& what, spdlog::logger& log) {
@@ -144,7 +151,18 @@ struct Daemon::Impl {
   std::atomic<uint64_t> localizations{0}, map_segments{0}, snapshots_written{0}, snapshot_failures{0};
   DropQueue<Control> control{4, DaemonParams::DropPolicy::kDropOldest};
   DropQueue<WriteJob> jobs{2, DaemonParams::DropPolicy::kDropNewest};
-  std::thread localization_thread, writer_thread, socket_thread;
+  // The pose graph's optimisation, off the localization thread: one job in flight.
+  struct OptimisedGraph {
+    PoseGraph graph{BackendParams{}};
+    double seconds = 0;
+  };
+  DropQueue<PoseGraph> optimise_jobs{1, DaemonParams::DropPolicy::kDropNewest};
+  DropQueue<OptimisedGraph> optimised{1, DaemonParams::DropPolicy::kDropNewest};
+  std::atomic<bool> stop_optimiser{false};
+  std::atomic<int64_t> optimiser_heartbeat{0};
+  Histograms optimiser_stages;  // written by the optimiser thread
+  std::thread localization_thread, writer_thread, socket_thread, optimiser_thread;
+  Daemon::OnLocalization on_localization;
   bool started = false, stopped = false;
 
   Impl(const Config& c, std::string path, std::shared_ptr<spdlog::logger> l)
@@ -181,6 +199,7 @@ struct Daemon::Impl {
     };
     while (!stop_inputs.load(std::memory_order_relaxed)) {
       r.heartbeat_ns.store(now_ns(), std::memory_order_relaxed);
+      r.out.flush();
       Correction c;
       while (r.corrections.try_pop(&c)) {
         log->debug("{}: corrected, odometry frame now at ({:.2f}, {:.2f}, {:.2f}) in the world", r.input.name,
@@ -221,6 +240,9 @@ struct Daemon::Impl {
                                                                      : r.seq.poses[i];
       handle(*scan, time, recorded, fast ? read_start : arrived);
     }
+    // A batch the full queue made us hold goes in before we say we are done.
+    while (!r.out.flush() && !stop_inputs.load(std::memory_order_relaxed))
+      sleep_until_or_stop(now_ns() + 1'000'000, stop_inputs, r.heartbeat_ns);
     r.heartbeat_ns.store(now_ns(), std::memory_order_relaxed);
     r.finished.store(true, std::memory_order_release);
     if (!r.is_live()) log->info("{}: replay done ({} scans)", r.input.name, r.scans.load());
@@ -233,14 +255,28 @@ struct Daemon::Impl {
     if (!events) log->error("{}: cannot open for appending; localizations only go to the log", ctl.events_path);
     int64_t last_snapshot = now_ns();
     const int64_t merge_wait_ns = static_cast<int64_t>(config.daemon.merge_wait_s * 1e9);
+    const bool background_optimisation = config.daemon.optimise_in_background;
+    const bool strict_order = config.daemon.rate == DaemonParams::Rate::kFast && !socket;
     BatchMsg msg;
     auto enqueue_job = [&](WriteJob::Kind kind, const std::string& path) {
       WriteJob job{kind, localizer->serialize(), path};
       if (!jobs.push(std::move(job))) log->warn("writer busy: {} skipped", kind == WriteJob::Kind::kSnapshot ? "snapshot" : "export");
     };
+    bool optimising = false;
+    double last_batch_time = 0;
+    auto manage_optimisation = [&] {
+      if (!background_optimisation) return;
+      OptimisedGraph done;
+      if (optimising && optimised.try_pop(&done)) {
+        optimising = false;
+        if (localizer->adopt_optimisation(done.graph)) send_corrections(last_batch_time);
+      }
+      if (!optimising && localizer->optimisation_pending()) optimising = optimise_jobs.push(localizer->optimisation_job());
+    };
     while (true) {
       const int64_t now = now_ns();
       localization_heartbeat.store(now, std::memory_order_relaxed);
+      manage_optimisation();
       Control next_ctl;
       while (control.try_pop(&next_ctl)) {
         localizer->set_live_params(next_ctl.localization);
@@ -263,24 +299,21 @@ struct Daemon::Impl {
       // The next batch in time order (ties: lower robot); wait for a robot
       // that is still running, but not beyond merge_wait.
       int pick = -1;
-      bool all_present = true, any_running = false;
+      bool any_running = false;
       int64_t oldest_enqueued = now;
       for (size_t k = 0; k < robots.size(); ++k) {
         Robot& r = *robots[k];
-        const bool done = r.finished.load(std::memory_order_acquire);
-        const bool running = r.is_live() ? r.connections.load(std::memory_order_relaxed) > 0 : !done;
-        BatchMsg* head = r.out.peek([&](const BatchMsg& dropped) {
+        // Read before the queue: a robot that finishes in between has queued its last batch already.
+        r.was_running = r.running();
+        r.head = r.out.peek([&](const BatchMsg& dropped) {
           // Its descriptions are lost; its merges and retirements must not be.
           r.carried_merges.insert(r.carried_merges.end(), dropped.batch.merges.begin(), dropped.batch.merges.end());
           r.carried_retired.insert(r.carried_retired.end(), dropped.batch.retired.begin(), dropped.batch.retired.end());
         });
-        any_running |= running || head != nullptr;
-        if (!head) {
-          all_present &= !running;
-          continue;
-        }
-        oldest_enqueued = std::min(oldest_enqueued, head->enqueued_ns);
-        if (pick < 0 || head->batch.time < robots[static_cast<size_t>(pick)]->out.peek()->batch.time) pick = static_cast<int>(k);
+        any_running |= r.was_running || r.head != nullptr;
+        if (!r.head) continue;
+        oldest_enqueued = std::min(oldest_enqueued, r.head->enqueued_ns);
+        if (pick < 0 || r.head->batch.time < robots[static_cast<size_t>(pick)]->head->batch.time) pick = static_cast<int>(k);
       }
       if (pick < 0) {
         if (!any_running && !socket) localization_idle_done.store(true, std::memory_order_release);
@@ -288,13 +321,22 @@ struct Daemon::Impl {
         std::this_thread::sleep_for(std::chrono::microseconds(500));
         continue;
       }
-      if (!all_present && now - oldest_enqueued < merge_wait_ns && !stop_localization.load(std::memory_order_relaxed)) {
+      // A running robot without a queued batch may still send one older than
+      // the pick (its last one was older): wait for it, in a fast replay as
+      // long as it takes (the order then equals segmap replay's), otherwise
+      // at most merge_wait_s (latency).
+      const double pick_time = robots[static_cast<size_t>(pick)]->head->batch.time;
+      bool wait = false;
+      for (const auto& r : robots) wait |= !r->head && r->was_running && r->last_time < pick_time;
+      if (wait && !stop_localization.load(std::memory_order_relaxed) &&
+          (strict_order || now - oldest_enqueued < merge_wait_ns)) {
         std::this_thread::sleep_for(std::chrono::microseconds(200));
         continue;
       }
       Robot& r = *robots[static_cast<size_t>(pick)];
       r.out.try_pop(&msg);
       SegmentBatch& b = msg.batch;
+      r.last_time = b.time;
       if (!r.carried_merges.empty() || !r.carried_retired.empty()) {
         b.merges.insert(b.merges.begin(), r.carried_merges.begin(), r.carried_merges.end());
         b.retired.insert(b.retired.begin(), r.carried_retired.begin(), r.carried_retired.end());
@@ -320,21 +362,53 @@ struct Daemon::Impl {
           std::fputc('\n', events);
           std::fflush(events);
         }
+        if (on_localization) on_localization(loc);
       }
-      if (!found.empty()) {
-        // Every robot of the linked component may have moved.
-        for (auto& rr : robots) {
-          const size_t n = localizer->graph().keyframes(rr->id);
-          if (n == 0) continue;
-          const NodeId last{rr->id, n - 1};
-          Correction c;
-          c.world_T_odometry = localizer->graph().pose(last) * localizer->graph().odometry(last).inverse();
-          c.time = b.time;
-          rr->corrections.push(std::move(c));
-        }
-      }
+      last_batch_time = b.time;
+      // Every robot of the linked component may have moved.
+      if (!found.empty() && !background_optimisation) send_corrections(b.time);
+    }
+    // The final map is optimised: wait for the job in flight, then once more
+    // here if closures came after it.
+    while (optimising) {
+      localization_heartbeat.store(now_ns(), std::memory_order_relaxed);
+      manage_optimisation();
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    if (localizer->optimisation_pending()) {
+      PoseGraph g = localizer->optimisation_job();
+      g.optimise();
+      localizer->adopt_optimisation(g);
     }
     if (events) std::fclose(events);
+  }
+
+  void send_corrections(double time) {
+    for (auto& rr : robots) {
+      const size_t n = localizer->graph().keyframes(rr->id);
+      if (n == 0) continue;
+      const NodeId last{rr->id, n - 1};
+      Correction c;
+      c.world_T_odometry = localizer->graph().pose(last) * localizer->graph().odometry(last).inverse();
+      c.time = time;
+      rr->corrections.push(std::move(c));
+    }
+  }
+
+  void optimiser_loop() {
+    PoseGraph job{BackendParams{}};
+    while (!stop_optimiser.load(std::memory_order_acquire)) {
+      optimiser_heartbeat.store(now_ns(), std::memory_order_relaxed);
+      if (!optimise_jobs.try_pop(&job)) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        continue;
+      }
+      const int64_t t0 = now_ns();
+      job.optimise();
+      const double seconds = seconds_between(t0, now_ns());
+      optimiser_stages.record(Stage::kOptimise, seconds);
+      optimised.push(OptimisedGraph{std::move(job), seconds});
+    }
   }
 
   std::string localization_json(const Localization& loc) const {
@@ -412,8 +486,9 @@ Daemon::~Daemon() {
 const Config& Daemon::config() const { return impl_->config; }
 
 Result<std::unique_ptr<Daemon>> Daemon::create(const Config& config, const std::string& config_path,
-                                               std::shared_ptr<spdlog::logger> log) {
+                                               std::shared_ptr<spdlog::logger> log, OnLocalization on_localization) {
   auto impl = std::make_unique<Impl>(config, config_path, std::move(log));
+  impl->on_localization = std::move(on_localization);
   const auto line_of = [&](const std::string& key) {
     auto it = config.key_lines.find(key);
     return config_path + ":" + (it == config.key_lines.end() ? std::string("1") : it->second) + ": ";
@@ -423,7 +498,9 @@ Result<std::unique_ptr<Daemon>> Daemon::create(const Config& config, const std::
   auto model = load_descriptor(config.front_end.description);
   if (!model) return Error{line_of("description.model") + "description.model: " + model.error()};
   impl->model = std::move(*model);
-  impl->localizer = std::make_unique<Localizer>(config.localization);
+  LocalizerParams lp = config.localization;
+  lp.defer_optimisation = config.daemon.optimise_in_background;
+  impl->localizer = std::make_unique<Localizer>(lp);
   for (size_t i = 0; i < config.robots.size(); ++i) {
     const RobotInput& in = config.robots[i];
     auto r = std::make_unique<Robot>(in, static_cast<int>(i), config.daemon);
@@ -469,7 +546,9 @@ Status Daemon::start() {
   const int64_t t = now_ns();
   d.localization_heartbeat = t;
   d.writer_heartbeat = t;
+  d.optimiser_heartbeat = t;
   d.writer_thread = std::thread([&d] { d.writer_loop(); });
+  if (d.config.daemon.optimise_in_background) d.optimiser_thread = std::thread([&d] { d.optimiser_loop(); });
   d.localization_thread = std::thread([&d] { d.localization_loop(); });
   pin(d.localization_thread, d.config.daemon.localization_cpu, "localization", *d.log);
   const auto& cpus = d.config.daemon.cpus;
@@ -504,6 +583,9 @@ Status Daemon::start() {
                 d.robots[id]->connections.fetch_sub(1, std::memory_order_relaxed);
                 d.log->info("{}: sender disconnected", d.robots[id]->input.name);
               }
+          },
+          [&d] {
+            for (auto& r : d.robots) r->live.flush();
           });
     });
   }
@@ -518,6 +600,10 @@ bool Daemon::healthy(double max_stall_s) const {
   const int64_t now = now_ns();
   auto fresh = [&](const std::atomic<int64_t>& hb) { return seconds_between(hb.load(std::memory_order_relaxed), now) <= max_stall_s; };
   if (!fresh(d.localization_heartbeat) || !fresh(d.writer_heartbeat)) return false;
+  // A long optimisation is progress too, up to the solver's own time limit.
+  if (d.optimiser_thread.joinable() &&
+      seconds_between(d.optimiser_heartbeat.load(std::memory_order_relaxed), now) > max_stall_s + d.config.localization.backend.max_solver_time_s)
+    return false;
   for (const auto& r : d.robots)
     if (!r->finished.load(std::memory_order_relaxed) && !fresh(r->heartbeat_ns)) return false;
   return true;
@@ -584,6 +670,8 @@ Status Daemon::stop() {
   }
   d.stop_localization.store(true);
   d.localization_thread.join();
+  d.stop_optimiser.store(true, std::memory_order_release);
+  if (d.optimiser_thread.joinable()) d.optimiser_thread.join();
   d.stop_writer.store(true, std::memory_order_release);
   d.writer_thread.join();
   // Every thread has stopped: the map is ours to serialise here.
@@ -613,6 +701,7 @@ DaemonReport Daemon::report() const {
       r.histograms.push_back({stage_name(static_cast<Stage>(s)), rb->id, h});
     }
   }
+  r.histograms.push_back({stage_name(Stage::kOptimise), -1, d.optimiser_stages.stage[static_cast<size_t>(Stage::kOptimise)].snapshot()});
   r.localizations = d.localizations.load(std::memory_order_relaxed);
   r.map_segments = d.map_segments.load(std::memory_order_relaxed);
   r.snapshots = d.snapshots_written.load(std::memory_order_relaxed);

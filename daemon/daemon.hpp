@@ -10,6 +10,7 @@
 // The per-scan path takes no locks: queues are moodycamel SPSC, counters and
 // histograms are single-writer atomics that the reporter reads.
 #include <atomic>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -47,8 +48,12 @@ class Daemon {
  public:
   // Validates what the config file cannot (model file, replay folders,
   // snapshots); `config_path` names the file in messages.
+  // `on_localization` (optional) is called on the localization thread for
+  // each localization, after it is logged and written to the events file.
+  using OnLocalization = std::function<void(const Localization&)>;
   static Result<std::unique_ptr<Daemon>> create(const Config& config, const std::string& config_path,
-                                                std::shared_ptr<spdlog::logger> log);
+                                                std::shared_ptr<spdlog::logger> log,
+                                                OnLocalization on_localization = nullptr);
   ~Daemon();
 
   // Loads the newest valid snapshot (saying which, and which newer ones did

@@ -7,13 +7,15 @@
 // drop_oldest: the producer always gets its item in (the ring has room for a
 // second `capacity`), and the consumer, before it takes the head, discards the
 // oldest items beyond the newest `capacity`: a slow consumer sees the newest
-// data, the sensor never waits. Only if the consumer stalls for another
-// `capacity` items does the producer drop the new one (counted the same way).
+// data, the sensor never waits. If the consumer stalls for another `capacity`
+// items, the producer holds the newest item itself (replacing, and dropping,
+// the one it held) and hands it over on its next push() or flush().
 // Dropped items go to the consumer's `on_drop` (the localization thread keeps
 // a dropped batch's merges and retirements) or vanish on the producer side.
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <optional>
 #include <thread>
 
 #include <readerwriterqueue/readerwriterqueue.h>
@@ -31,15 +33,23 @@ class DropQueue {
   // Producer. False when the item (or, drop_oldest, a later consumer-side
   // discard) was dropped; never blocks, never allocates.
   bool push(T&& item) {
-    if (policy_ == Policy::kDropNewest && q_.size_approx() >= capacity_) {
-      dropped_.fetch_add(1, std::memory_order_relaxed);
-      return false;
+    if (policy_ == Policy::kDropNewest) {
+      if (q_.size_approx() >= capacity_ || !q_.try_enqueue(std::move(item))) {
+        dropped_.fetch_add(1, std::memory_order_relaxed);
+        return false;
+      }
+      return true;
     }
-    if (!q_.try_enqueue(std::move(item))) {
-      dropped_.fetch_add(1, std::memory_order_relaxed);
-      return false;
-    }
-    return true;
+    if (flush() && q_.try_enqueue(std::move(item))) return true;  // try_enqueue leaves `item` alone when full
+    const bool replaced = pending_.has_value();
+    if (replaced) dropped_.fetch_add(1, std::memory_order_relaxed);
+    pending_.emplace(std::move(item));
+    return !replaced;
+  }
+  // Producer: hands over the item push() had to hold; true when none is held.
+  bool flush() {
+    if (pending_ && q_.try_enqueue(std::move(*pending_))) pending_.reset();
+    return !pending_;
   }
   // Producer of recorded data replayed as fast as possible: waits for room
   // instead of dropping (there is no sensor to fall behind). False if `stop`.
@@ -82,6 +92,7 @@ class DropQueue {
   size_t capacity_;
   Policy policy_;
   moodycamel::ReaderWriterQueue<T> q_;
+  std::optional<T> pending_;  // producer only
   std::atomic<uint64_t> dropped_{0};
 };
 

@@ -20,13 +20,16 @@
 
 #include "core/common/files.hpp"
 #include "daemon/daemon.hpp"
+#include "daemon/snapshots.hpp"
 
 namespace {
 
 int usage(const std::string& why) {
   std::fprintf(stderr,
                "segmapd: %s\n"
-               "usage: segmapd --config FILE [--state-dir DIR] [--rate recorded|fast] [--check-config]\n",
+               "usage: segmapd --config FILE [--state-dir DIR] [--rate recorded|fast] [--check-config] [--check-state]\n"
+               "  --check-config  validate the config (and model, replay folders) and exit\n"
+               "  --check-state   load the newest valid snapshot of the state directory, say which, and exit\n",
                why.c_str());
   return 2;
 }
@@ -51,7 +54,7 @@ void write_reports(const segmap::daemon::Daemon& d, spdlog::logger& log, bool to
 
 int main(int argc, char** argv) {
   std::string config_path, state_dir, rate;
-  bool check_only = false;
+  bool check_only = false, check_state = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&](std::string* out) {
@@ -63,6 +66,7 @@ int main(int argc, char** argv) {
     else if (a == "--state-dir") { if (!value(&state_dir)) return usage("--state-dir needs a folder"); }
     else if (a == "--rate") { if (!value(&rate) || (rate != "recorded" && rate != "fast")) return usage("--rate is recorded or fast"); }
     else if (a == "--check-config") check_only = true;
+    else if (a == "--check-state") check_state = true;
     else if (a == "--help" || a == "-h") { usage("the SegMap daemon"); return 0; }
     else return usage("unknown argument '" + a + "'");
   }
@@ -89,6 +93,20 @@ int main(int argc, char** argv) {
   for (int s : {SIGTERM, SIGINT, SIGHUP, SIGUSR1}) sigaddset(&signals, s);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
+  if (check_state) {
+    // What a restart would load; changes nothing on disk.
+    segmap::daemon::SnapshotStore store(config->daemon.state_dir, config->daemon.snapshots_kept);
+    segmap::Localizer localizer(config->localization);
+    const auto loaded = store.load_newest(&localizer);
+    for (const auto& why : loaded.rejected) std::printf("rejected: %s\n", why.c_str());
+    if (loaded.found) {
+      std::printf("loaded: %s (%zu segments, %zu robots)\n", loaded.file.path.c_str(), localizer.map().size(),
+                  localizer.graph().robots().size());
+      return 0;
+    }
+    std::printf("no valid snapshot in %s\n", config->daemon.state_dir.c_str());
+    return loaded.rejected.empty() ? 0 : 1;
+  }
   auto daemon = segmap::daemon::Daemon::create(*config, config_path, log);
   if (!daemon) {
     std::fprintf(stderr, "%s\n", daemon.error().c_str());

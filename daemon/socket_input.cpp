@@ -39,11 +39,13 @@ Status SocketInput::open() {
     listen_fd_ = -1;
     return Error{path_ + ": cannot listen: " + why};
   }
+  // Senders run as other users (the service's umask keeps files private).
+  ::chmod(path_.c_str(), 0666);
   return Status::Ok();
 }
 
 void SocketInput::run(const std::atomic<bool>& stop, const OnOpen& on_open, const OnFrame& on_frame,
-                      const OnClose& on_close) {
+                      const OnClose& on_close, const OnTick& on_tick) {
   struct Connection {
     int fd;
     FrameParser parser;
@@ -72,6 +74,7 @@ void SocketInput::run(const std::atomic<bool>& stop, const OnOpen& on_open, cons
     fds.assign(1, pollfd{listen_fd_, POLLIN, 0});
     for (const auto& c : conns) fds.push_back({c->fd, POLLIN, 0});
     const int n = ::poll(fds.data(), fds.size(), 50);
+    if (on_tick) on_tick();
     if (n <= 0) continue;
     if (fds[0].revents & POLLIN) {
       const int fd = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);

@@ -27,6 +27,7 @@ class SocketInput {
   // A connection closed; `robots` are the ids it sent frames for.
   using OnClose = std::function<void(const std::vector<uint16_t>& robots)>;
   using OnOpen = std::function<void(uint16_t robot)>;  // first frame of a robot on a connection
+  using OnTick = std::function<void()>;                // every poll round (at least every 50 ms)
 
   SocketInput(std::string path, uint32_t max_points) : path_(std::move(path)), max_points_(max_points) {}
   ~SocketInput();
@@ -34,7 +35,8 @@ class SocketInput {
   // other file at the path is an error).
   Status open();
   // Serves until `stop`; polls every 50 ms for it.
-  void run(const std::atomic<bool>& stop, const OnOpen& on_open, const OnFrame& on_frame, const OnClose& on_close);
+  void run(const std::atomic<bool>& stop, const OnOpen& on_open, const OnFrame& on_frame, const OnClose& on_close,
+           const OnTick& on_tick = nullptr);
 
   // Any thread: counts so far (relaxed; a reporter's view).
   SocketStats stats() const;

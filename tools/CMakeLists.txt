@@ -30,8 +30,9 @@ add_executable(segmap
   segmap/cmd_train.cpp
   segmap/cmd_eval.cpp
   segmap/cmd_reconstruct.cpp
+  segmap/cmd_send.cpp
 )
-target_link_libraries(segmap PRIVATE segmap_core segmap_sim segmap_dataset segmap_eval)
+target_link_libraries(segmap PRIVATE segmap_core segmap_sim segmap_dataset segmap_eval segmap_frame)
 
 # The trainer (libtorch) is optional: its own executable, so that the product's
 # binaries never load libtorch; 'segmap train' runs it from beside itself.

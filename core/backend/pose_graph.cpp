@@ -158,6 +158,24 @@ void PoseGraph::optimise() {
 
 namespace segmap {
 
+bool PoseGraph::adopt(const PoseGraph& o) {
+  for (const auto& [robot, parent] : o.parent_)
+    if (component(robot) != o.component(robot)) return false;
+  for (auto& [robot, list] : nodes_) {
+    auto it = o.nodes_.find(robot);
+    if (it == o.nodes_.end()) continue;
+    const auto& done = it->second;
+    const size_t n = std::min(done.size(), list.size());
+    for (size_t i = 0; i < n; ++i) {
+      std::copy(done[i].t, done[i].t + 3, list[i].t);
+      std::copy(done[i].q, done[i].q + 4, list[i].q);
+    }
+    for (size_t i = std::max<size_t>(n, 1); i < list.size(); ++i)
+      set(list[i], pose({robot, i - 1}) * (list[i - 1].odometry.inverse() * list[i].odometry));
+  }
+  return true;
+}
+
 std::vector<int> PoseGraph::robots() const {
   std::vector<int> out;
   for (const auto& [r, list] : nodes_) out.push_back(r);

@@ -35,7 +35,7 @@ struct Closure {
 
 class PoseGraph {
  public:
-  explicit PoseGraph(const BackendParams& params) : params_(params) {}
+  explicit PoseGraph(const BackendParams& params = {}) : params_(params) {}
 
   // Appends a keyframe of `robot` at its odometry pose (robot's own frame).
   NodeId add_keyframe(int robot, double time, const Eigen::Isometry3d& odometry);
@@ -43,6 +43,12 @@ class PoseGraph {
   bool add_closure(const Closure& c);
   // Optimises the component linked to robot 0 (and each other component on its own).
   void optimise();
+  // Takes the poses of `optimised`, a copy of this graph optimised elsewhere
+  // (another thread) while this one went on: its keyframes get their
+  // optimised poses, keyframes added since are chained on by odometry.
+  // Refused (false, nothing changes) if components were linked since the
+  // copy: its frames would undo the link; optimise a new copy instead.
+  bool adopt(const PoseGraph& optimised);
 
   // Current estimate of a keyframe in the world frame of its component.
   Eigen::Isometry3d pose(const NodeId& n) const;

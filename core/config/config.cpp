@@ -253,6 +253,7 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     const int drop = s.choice("drop_policy", {"drop_oldest", "drop_newest"});
     if (drop >= 0) p.drop_policy = static_cast<DaemonParams::DropPolicy>(drop);
     s.number("merge_wait_s", &p.merge_wait_s, 0, 3600);
+    s.boolean("optimise_in_background", &p.optimise_in_background);
     s.number("snapshot_interval_s", &p.snapshot_interval_s, 0, 1e6);
     s.integer("snapshots_kept", &p.snapshots_kept, 1, 1000);
     s.number("report_interval_s", &p.report_interval_s, 0.1, 1e6);

@@ -45,9 +45,14 @@ struct DaemonParams {
   int queue_capacity = 32;                    // segment batches per robot queue
   enum class DropPolicy { kDropOldest, kDropNewest };
   DropPolicy drop_policy = DropPolicy::kDropOldest;  // when a robot's queue is full
-  // Localization takes the robots' batches in time order; it waits at most
-  // this long for a robot that is still running before going on without it.
-  double merge_wait_s = 0.5;
+  // Localization takes the robots' batches in time order. A fast replay
+  // waits for every running robot (the order, and so the result, equals
+  // `segmap replay`'s); otherwise it waits at most this long for a robot
+  // that may still send an older batch (latency against order).
+  double merge_wait_s = 0.02;
+  // The pose graph optimises on its own thread, so a long optimisation never
+  // holds up localization; false: inside each localization (as segmap replay).
+  bool optimise_in_background = true;
   double snapshot_interval_s = 60.0;          // 0: only at shutdown
   int snapshots_kept = 3;
   double report_interval_s = 10.0;            // latency report to the log, JSON and Prometheus textfile

@@ -31,6 +31,17 @@ std::vector<Eigen::Vector3f> Localizer::world_sample(const Placed& p) const {
   return out;
 }
 
+PoseGraph Localizer::optimisation_job() {
+  optimise_pending_ = false;
+  return graph_;
+}
+
+bool Localizer::adopt_optimisation(const PoseGraph& optimised) {
+  if (graph_.adopt(optimised)) return true;
+  optimise_pending_ = true;  // linked meanwhile: optimise the new graph
+  return false;
+}
+
 void Localizer::set_live_params(const LocalizerParams& p) {
   // What TargetMap, PoseGraph and the recognizers were built with stays.
   params_.matching.knn = p.matching.knn;
@@ -136,9 +147,13 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
     times_.verify_ms += ms_since(t);
     if (!params_.localization_only) {
       if (!graph_.add_closure({loc.a, loc.b, loc.a_T_b})) continue;
-      t = clock::now();
-      graph_.optimise();
-      times_.optimise_ms += ms_since(t);
+      if (params_.defer_optimisation) {
+        optimise_pending_ = true;
+      } else {
+        t = clock::now();
+        graph_.optimise();
+        times_.optimise_ms += ms_since(t);
+      }
     }
     last_localization_[{batch.robot, target_robot}] = batch.time;
     step_.push_back(loc);

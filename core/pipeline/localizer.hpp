@@ -31,6 +31,10 @@ struct LocalizerParams {
   // Localize new sequences against a loaded map without extending it: no
   // closures, no new map segments.
   bool localization_only = false;
+  // Leave the pose graph's optimisation to the caller (the daemon runs it on
+  // its own thread: optimisation_job / adopt_optimisation) instead of
+  // optimising inside process() after each closure.
+  bool defer_optimisation = false;
   bool IsValid(std::string* error) const;
 };
 
@@ -73,6 +77,11 @@ class Localizer {
   explicit Localizer(const LocalizerParams& params);
   const std::vector<Localization>& process(const SegmentBatch& batch);
   const LocalizerTimes& last_times() const { return times_; }
+  // defer_optimisation: closures added since the last job; a copy of the
+  // graph to optimise elsewhere (clears the flag); its result back.
+  bool optimisation_pending() const { return optimise_pending_; }
+  PoseGraph optimisation_job();
+  bool adopt_optimisation(const PoseGraph& optimised);
   // The thresholds that can change while running (the daemon's SIGHUP):
   // matching.knn, min_map_segments, min_time_between_segments_s,
   // exclude_vehicles, min_time_between_localizations_s, icp_min_inlier_fraction.
@@ -132,6 +141,7 @@ class Localizer {
   std::map<std::pair<int, int>, double> last_localization_;
   std::vector<Localization> step_, all_;
   LocalizerTimes times_;
+  bool optimise_pending_ = false;
 };
 
 }  // namespace segmap

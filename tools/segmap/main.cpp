@@ -14,13 +14,14 @@ const Command& dataset_command();
 const Command& train_command();
 const Command& eval_command();
 const Command& reconstruct_command();
+const Command& send_command();
 }
 
 int main(int argc, char** argv) {
   using namespace segmap::cli;
   const Command* commands[] = {&segment_command(), &sim_command(), &model_command(), &replay_command(),
                               &dataset_command(), &train_command(), &eval_command(),
-                              &reconstruct_command()};
+                              &reconstruct_command(), &send_command()};
   auto overview = [&](FILE* out) {
     std::fprintf(out, "usage: segmap <command> [options]\n\ncommands:\n");
     for (const Command* c : commands) std::fprintf(out, "  %-10s %s\n", c->name.c_str(), c->summary.c_str());

@@ -12,11 +12,12 @@
 
 namespace segmap::sim {
 
-Route loop_route(int frames) {
+Route loop_route(int frames, double laps) {
   Route r;
   r.name = "loop:" + std::to_string(frames);
+  if (laps != 1.25) r.name += ":" + std::to_string(laps);
   constexpr double kStep = 0.8;  // m per frame: 8 m/s at 10 Hz
-  const double perimeter = std::max(150.0, frames * kStep / 1.25);
+  const double perimeter = std::max(150.0, frames * kStep / laps);
   // Rounded rectangle with 2:1 sides and 15 m corner radius.
   const double rc = 15.0;
   const double straight = perimeter - 2 * M_PI * rc;
@@ -56,11 +57,19 @@ Route loop_route(int frames) {
 Result<Route> load_route(const std::string& spec) {
   if (spec.rfind("loop:", 0) == 0) {
     int n = 0;
-    const std::string num = spec.substr(5);
+    double laps = 1.25;
+    const std::string rest = spec.substr(5);
+    const size_t colon = rest.find(':');
+    const std::string num = rest.substr(0, colon);
     auto [p, ec] = std::from_chars(num.data(), num.data() + num.size(), n);
-    if (ec != std::errc() || p != num.data() + num.size() || n < 2 || n > 1000000)
-      return Error{"route '" + spec + "': expected loop:N with N frames >= 2"};
-    return loop_route(n);
+    bool ok = ec == std::errc() && p == num.data() + num.size() && n >= 2 && n <= 1000000;
+    if (ok && colon != std::string::npos) {
+      const std::string l = rest.substr(colon + 1);
+      auto [q, ec2] = std::from_chars(l.data(), l.data() + l.size(), laps);
+      ok = ec2 == std::errc() && q == l.data() + l.size() && laps >= 0.1 && laps <= 1000;
+    }
+    if (!ok) return Error{"route '" + spec + "': expected loop:N or loop:N:LAPS (N frames >= 2, laps in [0.1, 1000])"};
+    return loop_route(n, laps);
   }
   auto lines = io::read_number_lines(spec);
   if (!lines) return Error{lines.error()};

@@ -28,13 +28,14 @@ struct Route {
   std::vector<RouteSample> samples;  // one per frame
 };
 
-// "loop:N" for the built-in route, else a KITTI poses file (12 numbers a line)
+// "loop:N" (or "loop:N:LAPS") for the built-in route, else a KITTI poses file (12 numbers a line)
 // or a TUM file (8). A KITTI file's times come from <stem>_times.txt beside it
 // when present (KITTI_00_gt.txt -> KITTI_00_gt_times.txt), else 10 Hz.
 Result<Route> load_route(const std::string& spec);
 
-// N frames at 10 Hz driving 1.25 laps of a rounded rectangle, so the last
-// quarter revisits the start.
-Route loop_route(int frames);
+// N frames at 10 Hz (0.8 m apart) driving `laps` laps of a rounded rectangle
+// (perimeter at least 150 m); the default 1.25 makes the last quarter revisit
+// the start, more laps make several robots of one run share streets.
+Route loop_route(int frames, double laps = 1.25);
 
 }  // namespace segmap::sim

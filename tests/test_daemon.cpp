@@ -1,0 +1,572 @@
+// segmapd: its queues, snapshots and config checks, and the whole daemon on
+// simulated robots (exact ground truth) through files and through its socket.
+#include <signal.h>
+#include <spawn.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <fstream>
+#include <map>
+#include <random>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/spdlog.h>
+
+#include "core/common/files.hpp"
+#include "core/io/kitti.hpp"
+#include "core/io/ply.hpp"
+#include "core/pipeline/replay.hpp"
+#include "daemon/daemon.hpp"
+#include "daemon/drop_queue.hpp"
+#include "daemon/frame.hpp"
+#include "daemon/snapshots.hpp"
+#include "test_support.hpp"
+#include "tools/sim/simulate.hpp"
+
+extern char** environ;
+
+namespace segmap {
+namespace {
+
+using daemon::Daemon;
+using daemon::DropQueue;
+using Policy = DaemonParams::DropPolicy;
+
+// ---------------------------------------------------------------- queues
+
+TEST(DropQueue, DropOldestHandsTheConsumerTheNewestAndCountsEveryDrop) {
+  DropQueue<int> q(4, Policy::kDropOldest);
+  for (int i = 0; i < 10; ++i) EXPECT_TRUE(q.push(int(i)));  // the producer never fails below 2x capacity
+  std::vector<int> dropped, got;
+  int v;
+  while (q.peek([&](const int& d) { dropped.push_back(d); })) {
+    q.try_pop(&v);
+    got.push_back(v);
+  }
+  EXPECT_EQ(got, (std::vector<int>{6, 7, 8, 9}));
+  EXPECT_EQ(dropped, (std::vector<int>{0, 1, 2, 3, 4, 5}));
+  EXPECT_EQ(q.dropped(), 6u);
+}
+
+TEST(DropQueue, DropNewestRefusesOnceFull) {
+  DropQueue<int> q(4, Policy::kDropNewest);
+  for (int i = 0; i < 10; ++i) EXPECT_EQ(q.push(int(i)), i < 4);
+  std::vector<int> got;
+  int v;
+  while (q.try_pop(&v)) got.push_back(v);
+  EXPECT_EQ(got, (std::vector<int>{0, 1, 2, 3}));
+  EXPECT_EQ(q.dropped(), 6u);
+}
+
+TEST(DropQueue, ConcurrentProducerAndConsumerLoseNothingUncounted) {
+  for (Policy policy : {Policy::kDropOldest, Policy::kDropNewest}) {
+    for (uint32_t seed = 1; seed <= 4; ++seed) {
+      DropQueue<int> q(8, policy);
+      constexpr int kItems = 20000;
+      std::atomic<bool> done{false};
+      std::vector<int> got;
+      std::thread consumer([&] {
+        std::mt19937 rng(seed);
+        int v;
+        while (true) {
+          const bool finished = done.load();
+          if (q.try_pop(&v)) {
+            got.push_back(v);
+            if (rng() % 64 == 0) std::this_thread::sleep_for(std::chrono::microseconds(rng() % 200));
+          } else if (finished) {
+            break;
+          }
+        }
+      });
+      std::mt19937 rng(seed * 7);
+      for (int i = 0; i < kItems; ++i) {
+        q.push(int(i));
+        if (rng() % 128 == 0) std::this_thread::sleep_for(std::chrono::microseconds(rng() % 100));
+      }
+      while (!q.flush()) std::this_thread::yield();
+      done = true;
+      consumer.join();
+      ASSERT_TRUE(std::is_sorted(got.begin(), got.end()));
+      EXPECT_EQ(std::adjacent_find(got.begin(), got.end()), got.end()) << "an item arrived twice";
+      EXPECT_EQ(got.size() + q.dropped(), static_cast<size_t>(kItems));
+      if (policy == Policy::kDropOldest) {
+        EXPECT_EQ(got.back(), kItems - 1) << "the newest item must arrive";
+      }
+    }
+  }
+}
+
+// ---------------------------------------------------------------- snapshots
+
+std::string small_map(int scans) {
+  Localizer loc{LocalizerParams{}};
+  for (int i = 0; i < scans; ++i) {
+    SegmentBatch b;
+    b.time = 0.1 * i;
+    b.odometry.translation() = Eigen::Vector3d(i, 0, 0);
+    loc.process(b);
+  }
+  return loc.serialize();
+}
+
+TEST(Snapshots, KeepTheNewestAndFallBackPastCorruptOnes) {
+  const std::string dir = test::temp_dir("snapshots");
+  daemon::SnapshotStore store(dir, 3);
+  ASSERT_TRUE(store.open().ok());
+  for (int i = 1; i <= 5; ++i) ASSERT_TRUE(store.write(small_map(i)).ok());
+  auto files = store.list();
+  ASSERT_EQ(files.size(), 3u);
+  EXPECT_EQ(files[0].seq, 5u);
+  EXPECT_EQ(files[2].seq, 3u);
+
+  Localizer loc{LocalizerParams{}};
+  auto loaded = store.load_newest(&loc);
+  ASSERT_TRUE(loaded.found);
+  EXPECT_EQ(loaded.file.seq, 5u);
+  EXPECT_EQ(loc.graph().keyframes(0), 5u);
+
+  // Newest: one flipped byte; next: truncated. The third still loads.
+  auto bytes = read_file(files[0].path);
+  (*bytes)[bytes->size() / 2] ^= 0x40;
+  ASSERT_TRUE(write_file_atomically(files[0].path, *bytes).ok());
+  auto second = read_file(files[1].path);
+  ASSERT_TRUE(write_file_atomically(files[1].path, second->substr(0, second->size() - 9)).ok());
+  // A temp file a killed writer left behind.
+  ASSERT_TRUE(write_file_atomically(dir + "/.snapshot-00000006.segmap.tmp-1-2", "partial", false).ok());
+  std::ofstream(dir + "/.snapshot-00000006.segmap.tmp-99-1") << "partial";
+
+  daemon::SnapshotStore again(dir, 3);
+  ASSERT_TRUE(again.open().ok());
+  EXPECT_FALSE(std::filesystem::exists(dir + "/.snapshot-00000006.segmap.tmp-99-1"));
+  Localizer loc2{LocalizerParams{}};
+  loaded = again.load_newest(&loc2);
+  ASSERT_TRUE(loaded.found);
+  EXPECT_EQ(loaded.file.seq, 3u);
+  EXPECT_EQ(loc2.graph().keyframes(0), 3u);
+  ASSERT_EQ(loaded.rejected.size(), 2u);
+  EXPECT_THAT(loaded.rejected[0], testing::HasSubstr("snapshot-00000005.segmap: checksum mismatch"));
+  EXPECT_THAT(loaded.rejected[1], testing::HasSubstr("snapshot-00000004.segmap"));
+  // Numbering goes on after the newest file, valid or not.
+  auto next = again.write(small_map(2));
+  ASSERT_TRUE(next.ok());
+  EXPECT_EQ(next->seq, 6u);
+}
+
+// ---------------------------------------------------------------- config
+
+std::shared_ptr<spdlog::logger> capture_log(std::ostringstream* out, const std::string& name) {
+  auto sink = std::make_shared<spdlog::sinks::ostream_sink_mt>(*out);
+  auto log = std::make_shared<spdlog::logger>(name, sink);
+  log->set_level(spdlog::level::info);
+  log->flush_on(spdlog::level::info);
+  return log;
+}
+
+TEST(DaemonConfig, BadKeysTypesCpusAndFilesAreRefusedWithFileAndLine) {
+  struct Case {
+    std::string text, expected;
+  };
+  const std::vector<Case> cases = {
+      {"[daemon]\nstate_dir = \"/tmp/x\"\nbogus = 1\n", "segmapd.toml:3: daemon.bogus: unknown key"},
+      {"[daemon]\n\nqueue_capacity = \"many\"\n", "segmapd.toml:3: daemon.queue_capacity: expected an integer"},
+      {"[daemon]\ncpus = [0, -1]\n", "segmapd.toml:2: daemon.cpus: -1 is outside [0, 4095]"},
+      {"[daemon]\ncpus = [0, \"one\"]\n", "segmapd.toml:2: daemon.cpus: expected an array of integers"},
+      {"[daemon]\ndrop_policy = \"drop_some\"\n", "segmapd.toml:2: daemon.drop_policy: \"drop_some\" is not one of"},
+      {"[[robot]]\ndir = \"a\"\nodometry = \"gps\"\n", "segmapd.toml:3: robot[0].odometry: \"gps\" is not one of"},
+      {"[[robot]]\ndir = \"a\"\nspeed = 3\n", "segmapd.toml:3: robot[0].speed: unknown key"},
+      {"[[robot]]\nname = \"x\"\n", "robot[0]: no dir and no daemon.socket"},
+      {"[[robot]]\ndir = \"a\"\nname = \"x\"\n[[robot]]\ndir = \"b\"\nname = \"x\"\n", "robot[1].name: \"x\" is also robot[0]'s"},
+      {"robot = 3\n", "segmapd.toml:1: robot: expected [[robot]] tables"},
+  };
+  for (const auto& c : cases) {
+    auto cfg = parse_config(c.text, "segmapd.toml");
+    ASSERT_FALSE(cfg.ok()) << c.text;
+    EXPECT_THAT(cfg.error(), testing::HasSubstr(c.expected)) << c.text;
+  }
+  // What only opening the files can tell: a missing model or replay folder.
+  std::ostringstream log_text;
+  auto log = capture_log(&log_text, "config");
+  auto cfg = parse_config("[description]\ndescriptor = \"cnn\"\nmodel = \"/nonexistent/m.segmapnn\"\n[[robot]]\ndir = \"/tmp\"\n",
+                          "segmapd.toml");
+  ASSERT_TRUE(cfg.ok()) << cfg.error();
+  auto d = Daemon::create(*cfg, "segmapd.toml", log);
+  ASSERT_FALSE(d.ok());
+  EXPECT_THAT(d.error(), testing::HasSubstr("segmapd.toml:3: description.model: /nonexistent/m.segmapnn"));
+  cfg = parse_config("[daemon]\nstate_dir = \"/tmp/x\"\n\n[[robot]]\ndir = \"/nonexistent/robot\"\n", "segmapd.toml");
+  ASSERT_TRUE(cfg.ok()) << cfg.error();
+  d = Daemon::create(*cfg, "segmapd.toml", log);
+  ASSERT_FALSE(d.ok());
+  EXPECT_THAT(d.error(), testing::HasSubstr("segmapd.toml:5: robot[0].dir: "));
+}
+
+// ---------------------------------------------------------------- whole daemon
+
+struct World {
+  std::vector<std::string> dirs;
+  std::vector<std::vector<Eigen::Isometry3d>> poses;
+};
+
+World simulate(const std::string& route_spec, uint64_t seed, int robots, const std::string& name) {
+  World w;
+  auto route = sim::load_route(route_spec);
+  EXPECT_TRUE(route.ok());
+  sim::WorldParams wp;
+  wp.seed = seed;
+  auto world = sim::generate_world(*route, wp);
+  EXPECT_TRUE(world.ok()) << world.error();
+  sim::SimParams sp;
+  sp.first_frame = 0;
+  sp.last_frame = route->samples.size();
+  sp.robots = robots;
+  sp.threads = 2;
+  const auto dir = test::temp_dir(name);
+  EXPECT_TRUE(sim::simulate(*world, sp, dir, nullptr).ok());
+  for (int r = 0; r < robots; ++r) {
+    w.dirs.push_back(dir + "/robot_" + std::to_string(r));
+    auto seq = io::open_kitti_sequence(w.dirs.back());
+    EXPECT_TRUE(seq.ok());
+    w.poses.push_back(seq->poses);
+  }
+  return w;
+}
+
+std::string robots_toml(const World& w) {
+  std::string t;
+  for (const auto& d : w.dirs) t += "[[robot]]\ndir = \"" + d + "\"\n";
+  return t;
+}
+
+const char* kCnn = "[description]\ndescriptor = \"cnn\"\nmodel = \"" SEGMAP_SOURCE_DIR "/models/segmap64.segmapnn\"\nint8 = true\n";
+
+struct DaemonRun {
+  std::vector<Localization> localizations;
+  daemon::DaemonReport report;
+  std::string log;
+};
+
+// Starts the daemon, lets `during` feed it (sockets), waits for the replay
+// to finish (or `until` to hold), stops it.
+DaemonRun run_daemon(const std::string& toml, const std::function<bool(const Daemon&)>& until = nullptr,
+               const std::function<void()>& during = nullptr, double timeout_s = 300) {
+  DaemonRun run;
+  auto cfg = parse_config(toml, "test.toml");
+  EXPECT_TRUE(cfg.ok()) << cfg.error();
+  if (!cfg.ok()) return run;
+  std::ostringstream log_text;
+  auto log = capture_log(&log_text, "daemon");
+  std::mutex mu;  // the test's own collection; the daemon's path stays lock-free
+  auto d = Daemon::create(*cfg, "test.toml", log, [&](const Localization& l) {
+    std::lock_guard<std::mutex> lock(mu);
+    run.localizations.push_back(l);
+  });
+  EXPECT_TRUE(d.ok()) << d.error();
+  if (!d.ok()) return run;
+  auto s = (*d)->start();
+  EXPECT_TRUE(s.ok()) << s.error();
+  std::thread feeder;
+  if (during) feeder = std::thread(during);
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!(until ? until(**d) : (*d)->finished())) {
+    if (std::chrono::steady_clock::now() - t0 > std::chrono::duration<double>(timeout_s)) {
+      ADD_FAILURE() << "the daemon did not finish within " << timeout_s << " s";
+      break;
+    }
+    EXPECT_TRUE((*d)->healthy(30.0));
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  if (feeder.joinable()) feeder.join();
+  EXPECT_TRUE((*d)->stop().ok());
+  run.report = (*d)->report();
+  run.log = log_text.str();
+  return run;
+}
+
+bool is_true(const Localization& l, const World& w, int first_robot = 0) {
+  const auto& pa = w.poses[static_cast<size_t>(l.a.robot - first_robot)];
+  const auto& pb = w.poses[static_cast<size_t>(l.b.robot - first_robot)];
+  const Eigen::Isometry3d truth = pa[l.a.index].inverse() * pb[l.b.index];
+  const Eigen::Isometry3d err = l.a_T_b.inverse() * truth;
+  return err.translation().norm() < 1.0 && Eigen::AngleAxisd(err.linear()).angle() * 180 / M_PI < 2.0;
+}
+
+const HistogramSnapshot* stage(const daemon::DaemonReport& r, const std::string& name, int robot) {
+  for (const auto& h : r.histograms)
+    if (h.stage == name && h.robot == robot) return &h.data;
+  return nullptr;
+}
+
+TEST(Daemon, FiveRobotsAtTenHertzAreLinkedWithTrueLocalizationsAndNoDrops) {
+  // Three laps shared by five robots (0.6 laps each): every robot drives
+  // streets that others drive too. The replay runs at the recorded 10 Hz.
+  const World w = simulate("loop:600:3", 11, 5, "daemon_five");
+  const std::string state = test::temp_dir("daemon_five_state");
+  const DaemonRun run = run_daemon(std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nrate = \"recorded\"\n" +
+                             robots_toml(w));
+  size_t good = 0;
+  std::map<int, int> parent;
+  std::function<int(int)> find = [&](int x) { return parent.count(x) && parent[x] != x ? find(parent[x]) : x; };
+  for (const auto& l : run.localizations) {
+    good += is_true(l, w);
+    parent[find(l.a.robot)] = find(l.b.robot);
+  }
+  std::set<int> components;
+  for (int r = 0; r < 5; ++r) components.insert(find(r));
+  const HistogramSnapshot* e2e = stage(run.report, "end_to_end", 0);
+  ASSERT_NE(e2e, nullptr);
+  std::printf("[measured] daemon, 5 robots at 10 Hz: %zu localizations (%zu true), %zu component(s); robot 0 "
+              "end-to-end p50 %.1f ms p99 %.1f ms\n",
+              run.localizations.size(), good, components.size(), e2e->quantile(0.5) * 1e3, e2e->quantile(0.99) * 1e3);
+  EXPECT_GE(run.localizations.size(), 20u);
+  EXPECT_GE(good, run.localizations.size() * 95 / 100) << "false localizations";
+  EXPECT_EQ(components.size(), 1u) << "every robot must be linked to the others";
+  for (int r = 0; r < 5; ++r) {
+    const auto& rb = run.report.robots[static_cast<size_t>(r)];
+    EXPECT_EQ(rb.scans, 120u);
+    EXPECT_EQ(rb.batches, 120u) << rb.name;
+    EXPECT_EQ(rb.dropped, 0u) << rb.name << " dropped batches at 10 Hz";
+    for (const char* name : {"ingest", "filter", "voxel", "segment", "preprocess", "describe", "queue_wait", "match",
+                             "verify", "end_to_end"}) {
+      const HistogramSnapshot* h = stage(run.report, name, r);
+      ASSERT_NE(h, nullptr) << name;
+      EXPECT_EQ(h->count, 120u) << name << " of robot " << r;
+    }
+  }
+  EXPECT_GT(stage(run.report, "optimise", -1)->count, 0u);
+  // The reporter's outputs carry the same figures.
+  const std::string prom = Daemon::report_prometheus(run.report);
+  EXPECT_THAT(prom, testing::HasSubstr("segmap_stage_latency_seconds_count{stage=\"describe\",robot=\"4\"} 120"));
+  EXPECT_THAT(prom, testing::HasSubstr("segmap_dropped_total{robot=\"robot_2\",queue=\"localization\"} 0"));
+  EXPECT_THAT(Daemon::report_json(run.report), testing::HasSubstr("\"end_to_end\":{\"count\":600"));
+  // The final snapshot holds the map.
+  daemon::SnapshotStore store(state, 3);
+  Localizer loc{LocalizerParams{}};
+  ASSERT_TRUE(store.load_newest(&loc).found);
+  EXPECT_EQ(loc.map().size(), run.report.map_segments);
+}
+
+// The fast replay is the deterministic twin of `segmap replay`: same order,
+// same localizations, bit for bit. It also exports the map on request.
+TEST(Daemon, FastReplayEqualsSegmapReplayAndExportsTheMap) {
+  const World w = simulate("loop:600", 7, 2, "daemon_fast");
+  const std::string state = test::temp_dir("daemon_fast_state");
+  auto cfg = parse_config(std::string(kCnn), "cnn.toml");
+  ASSERT_TRUE(cfg.ok());
+  auto expected = replay(w.dirs, *cfg);
+  ASSERT_TRUE(expected.ok()) << expected.error();
+  const std::string toml = std::string(kCnn) + "[daemon]\nstate_dir = \"" + state +
+                           "\"\nrate = \"fast\"\noptimise_in_background = false\n" + robots_toml(w);
+  const DaemonRun run = run_daemon(toml);
+  ASSERT_EQ(run.localizations.size(), expected->localizations.size());
+  ASSERT_GE(run.localizations.size(), 5u);
+  for (size_t i = 0; i < run.localizations.size(); ++i) {
+    const Localization& a = run.localizations[i];
+    const Localization& b = expected->localizations[i].localization;
+    EXPECT_EQ(a.a.robot, b.a.robot);
+    EXPECT_EQ(a.a.index, b.a.index);
+    EXPECT_EQ(a.b.robot, b.b.robot);
+    EXPECT_EQ(a.b.index, b.b.index);
+    EXPECT_TRUE(a.a_T_b.isApprox(b.a_T_b, 1e-9)) << i;
+  }
+  EXPECT_EQ(run.report.map_segments, expected->map_segments);
+
+  // Restart on the same state: the snapshot loads, and SIGUSR1's export decodes it.
+  auto cfg2 = parse_config(std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + state +
+                               "/s.sock\"\n[[robot]]\nname = \"idle\"\n",
+                           "restart.toml");
+  ASSERT_TRUE(cfg2.ok()) << cfg2.error();
+  std::ostringstream log_text;
+  auto d = Daemon::create(*cfg2, "restart.toml", capture_log(&log_text, "restart"));
+  ASSERT_TRUE(d.ok()) << d.error();
+  ASSERT_TRUE((*d)->start().ok());
+  (*d)->request_export();
+  const std::string ply = state + "/map.ply";
+  for (int i = 0; i < 3000 && !std::filesystem::exists(ply); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_TRUE((*d)->stop().ok());
+  EXPECT_THAT(log_text.str(), testing::HasSubstr("map loaded from " + state + "/snapshot-00000001.segmap"));
+  auto points = io::read_ply(ply);
+  ASSERT_TRUE(points.ok()) << log_text.str();
+  EXPECT_GT(points->positions.size(), 1000u);
+}
+
+// ---------------------------------------------------------------- socket
+
+int spawn(const std::vector<std::string>& args) {
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  EXPECT_EQ(posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), environ), 0) << args[0];
+  return pid;
+}
+
+int wait_exit(int pid) {
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+TEST(Daemon, SocketFedBySegmapSendGivesTheLocalizationsOfFileReplay) {
+  const World w = simulate("loop:600", 7, 2, "daemon_socket");
+  const std::string state = test::temp_dir("daemon_socket_state");
+  const std::string sock = state + "/segmapd.sock";
+  auto cfg = parse_config(std::string(kCnn), "cnn.toml");
+  auto expected = replay(w.dirs, *cfg);
+  ASSERT_TRUE(expected.ok()) << expected.error();
+  // Two live robots; a generous merge wait keeps the replay's time order
+  // although the two senders start a few milliseconds apart.
+  const std::string toml = std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + sock +
+                           "\"\nmerge_wait_s = 1.0\noptimise_in_background = false\n"
+                           "[[robot]]\nname = \"alpha\"\n[[robot]]\nname = \"bravo\"\n";
+  std::atomic<bool> sent{false};
+  const DaemonRun run = run_daemon(
+      toml,
+      [&](const Daemon& d) {
+        const auto r = d.report();
+        return sent.load() && r.robots[0].batches == 300 && r.robots[1].batches == 300;
+      },
+      [&] {
+        const int a = spawn({SEGMAP_CLI, "send", w.dirs[0], "--socket", sock, "--robot", "0", "--rate", "20"});
+        const int b = spawn({SEGMAP_CLI, "send", w.dirs[1], "--socket", sock, "--robot", "1", "--rate", "20"});
+        EXPECT_EQ(wait_exit(a), 0);
+        EXPECT_EQ(wait_exit(b), 0);
+        sent = true;
+      },
+      120);
+  std::set<std::pair<size_t, size_t>> got, want;
+  for (const auto& l : run.localizations) got.insert({l.b.index * 10 + l.b.robot, l.a.index * 10 + l.a.robot});
+  for (const auto& l : expected->localizations)
+    want.insert({l.localization.b.index * 10 + l.localization.b.robot, l.localization.a.index * 10 + l.localization.a.robot});
+  std::printf("[measured] socket: %zu localizations, file replay: %zu\n", got.size(), want.size());
+  EXPECT_EQ(got, want);
+  EXPECT_EQ(run.report.frames_accepted, 600u);
+  EXPECT_EQ(run.report.frames_rejected, 0u);
+  EXPECT_EQ(run.report.robots[0].input_dropped + run.report.robots[1].input_dropped, 0u);
+}
+
+int connect_to(const std::string& path) {
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
+  for (int i = 0; i < 200; ++i) {
+    if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0) return fd;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ADD_FAILURE() << "cannot connect to " << path;
+  return fd;
+}
+
+void send_bytes(int fd, const std::string& b) {
+  size_t done = 0;
+  while (done < b.size()) {
+    const ssize_t n = ::send(fd, b.data() + done, b.size() - done, MSG_NOSIGNAL);
+    ASSERT_GT(n, 0);
+    done += static_cast<size_t>(n);
+  }
+}
+
+TEST(Daemon, MalformedTruncatedAndOversizedFramesAreCountedAndServingGoesOn) {
+  const World w = simulate("loop:60", 3, 1, "daemon_frames");
+  auto seq = io::open_kitti_sequence(w.dirs[0]);
+  ASSERT_TRUE(seq.ok());
+  const std::string state = test::temp_dir("daemon_frames_state");
+  const std::string sock = state + "/segmapd.sock";
+  const std::string toml = "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + sock +
+                           "\"\nmax_points_per_frame = 200000\n[[robot]]\nname = \"live\"\n";
+  auto frame_of = [&](size_t i, uint16_t robot) {
+    daemon::Frame f;
+    f.robot = robot;
+    f.time = 0.1 * static_cast<double>(i);
+    f.pose = seq->poses[i];
+    f.points = *io::read_kitti_bin(seq->scan_files[i]);
+    return daemon::encode_frame(f);
+  };
+  const DaemonRun run = run_daemon(
+      toml, [&](const Daemon& d) { return d.report().robots[0].scans == 20; },
+      [&] {
+        // One connection with everything that can go wrong, then good frames.
+        const int fd = connect_to(sock);
+        send_bytes(fd, std::string(1000, 'x'));                            // garbage: resynchronise
+        std::string bad_crc = frame_of(0, 0);
+        bad_crc[bad_crc.size() / 2] ^= 1;
+        send_bytes(fd, bad_crc);                                           // checksum
+        std::string huge = frame_of(1, 0);
+        const uint32_t too_many = 50'000'000;
+        std::memcpy(huge.data() + 112, &too_many, 4);
+        send_bytes(fd, huge.substr(0, 4096));                              // oversized: refused from the header
+        send_bytes(fd, frame_of(2, 7));                                    // a robot the daemon does not have
+        for (size_t i = 0; i < 10; ++i) send_bytes(fd, frame_of(i, 0));
+        // A second connection dies in the middle of a frame.
+        const int fd2 = connect_to(sock);
+        send_bytes(fd2, frame_of(10, 0).substr(0, 5000));
+        ::close(fd2);
+        for (size_t i = 10; i < 20; ++i) send_bytes(fd, frame_of(i, 0));
+        ::close(fd);
+      },
+      120);
+  EXPECT_EQ(run.report.robots[0].scans, 20u);
+  EXPECT_EQ(run.report.frames_accepted, 21u);  // 20 + the unknown robot's (parsed, then refused)
+  EXPECT_EQ(run.report.frames_unknown_robot, 1u);
+  EXPECT_GE(run.report.frames_rejected, 3u);   // garbage, checksum, oversized
+  EXPECT_EQ(run.report.socket_connections, 2u);
+}
+
+// ---------------------------------------------------------------- crashes
+
+TEST(Daemon, KillNineWhileWritingSnapshotsAlwaysLeavesALoadableMap) {
+  const World w = simulate("loop:300", 5, 2, "daemon_kill");
+  const std::string state = test::temp_dir("daemon_kill_state");
+  const std::string cfg_path = state + "/kill.toml";
+  // A snapshot every 20 ms: most kills land in or near a write.
+  std::ofstream(cfg_path) << "[daemon]\nstate_dir = \"" << state << "/state\"\nrate = \"fast\"\n"
+                          << "snapshot_interval_s = 0.02\nsnapshots_kept = 2\nreport_interval_s = 1000\n"
+                          << robots_toml(w);
+  std::mt19937 rng(42);
+  int loaded = 0;
+  for (int trial = 0; trial < 12; ++trial) {
+    const int pid = spawn({SEGMAPD, "--config", cfg_path});
+    std::this_thread::sleep_for(std::chrono::milliseconds(300 + rng() % 1500));
+    ::kill(pid, SIGKILL);
+    wait_exit(pid);
+    const std::string out = state + "/check.txt";
+    const std::string cmd = std::string(SEGMAPD) + " --config " + cfg_path + " --check-state > " + out;
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << "trial " << trial;
+    const auto text = read_file(out);
+    ASSERT_TRUE(text.ok());
+    EXPECT_THAT(*text, testing::Not(testing::HasSubstr("rejected"))) << "trial " << trial << ": " << *text;
+    loaded += text->find("loaded: ") != std::string::npos;
+  }
+  std::printf("[measured] 12 kill -9 trials: a snapshot loaded after %d\n", loaded);
+  EXPECT_GE(loaded, 10);
+}
+
+// ---------------------------------------------------------------- reload
+
+TEST(Daemon, ReloadAppliesLiveKeysAndNamesThoseThatNeedARestart) {
+  const std::string state = test::temp_dir("daemon_reload");
+  const std::string base = "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + state + "/s.sock\"\n";
+  auto cfg = parse_config(base + "[[robot]]\nname = \"live\"\n", "a.toml");
+  ASSERT_TRUE(cfg.ok()) << cfg.error();
+  std::ostringstream log_text;
+  auto d = Daemon::create(*cfg, "a.toml", capture_log(&log_text, "reload"));
+  ASSERT_TRUE(d.ok()) << d.error();
+  ASSERT_TRUE((*d)->start().ok());
+  auto next = parse_config(base + "log_level = \"warn\"\ncpus = [0]\n[matching]\nknn = 10\n[[robot]]\nname = \"live\"\n",
+                           "a.toml");
+  ASSERT_TRUE(next.ok()) << next.error();
+  (*d)->reload(*next);
+  EXPECT_EQ((*d)->config().localization.matching.knn, 10);
+  EXPECT_TRUE((*d)->config().daemon.cpus.empty());
+  ASSERT_TRUE((*d)->stop().ok());
+  EXPECT_THAT(log_text.str(), testing::HasSubstr("reload: matching.knn applied"));
+  EXPECT_THAT(log_text.str(), testing::HasSubstr("reload: daemon.log_level applied"));
+  EXPECT_THAT(log_text.str(), testing::HasSubstr("reload: daemon.cpus changed but needs a restart"));
+}
+
+}  // namespace
+}  // namespace segmap

@@ -1,0 +1,114 @@
+// segmap send: stream a recorded sequence into a running segmapd over its
+// UNIX socket, frame by frame (daemon/frame.hpp), at a fixed rate.
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <charconv>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <thread>
+
+#include "core/io/kitti.hpp"
+#include "daemon/frame.hpp"
+#include "tools/segmap/cli.hpp"
+
+namespace segmap::cli {
+namespace {
+
+bool write_all(int fd, const std::string& bytes) {
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::send(fd, bytes.data() + done, bytes.size() - done, MSG_NOSIGNAL);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return false;
+    done += static_cast<size_t>(n);
+  }
+  return true;
+}
+
+int run_send(const std::vector<std::string>& positional, const std::map<std::string, std::string>& opt) {
+  if (positional.size() != 1) return usage_error("send", "expects exactly one ROBOT_DIR");
+  if (!opt.count("--socket")) return usage_error("send", "--socket is required");
+  if (!opt.count("--robot")) return usage_error("send", "--robot is required (the daemon's [[robot]] index)");
+  unsigned robot = 0;
+  double rate = 10.0;
+  const std::string& rs = opt.at("--robot");
+  if (auto [p, ec] = std::from_chars(rs.data(), rs.data() + rs.size(), robot); ec != std::errc() || p != rs.data() + rs.size() || robot > 65535)
+    return usage_error("send", "--robot expects an integer in [0, 65535]");
+  if (opt.count("--rate")) {
+    const std::string& v = opt.at("--rate");
+    auto [p, ec] = std::from_chars(v.data(), v.data() + v.size(), rate);
+    if (ec != std::errc() || p != v.data() + v.size() || rate < 0) return usage_error("send", "--rate expects Hz >= 0 (0: as fast as the socket takes)");
+  }
+  auto seq = io::open_kitti_sequence(positional[0]);
+  if (!seq) { std::fprintf(stderr, "segmap send: %s\n", seq.error().c_str()); return 1; }
+  const auto& poses = !seq->odometry.empty() ? seq->odometry : seq->poses;
+
+  const std::string& path = opt.at("--socket");
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  if (path.size() >= sizeof addr.sun_path) return usage_error("send", "--socket path too long");
+  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
+  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  // The daemon may still be starting: retry for a few seconds.
+  bool connected = false;
+  for (int attempt = 0; attempt < 100 && fd >= 0 && !connected; ++attempt) {
+    connected = ::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0;
+    if (!connected) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  if (!connected) {
+    std::fprintf(stderr, "segmap send: %s: cannot connect: %s\n", path.c_str(), std::strerror(errno));
+    return 1;
+  }
+  using clock = std::chrono::steady_clock;
+  const auto start = clock::now();
+  size_t sent = 0, skipped = 0;
+  for (size_t i = 0; i < seq->scan_files.size(); ++i) {
+    auto scan = io::read_kitti_bin(seq->scan_files[i]);
+    if (!scan) {
+      std::fprintf(stderr, "segmap send: %s (skipped)\n", scan.error().c_str());
+      ++skipped;
+      continue;
+    }
+    daemon::Frame f;
+    f.robot = static_cast<uint16_t>(robot);
+    f.time = seq->times.empty() ? 0.1 * static_cast<double>(i) : seq->times[i];
+    if (i < poses.size()) f.pose = poses[i];
+    f.points = std::move(*scan);
+    if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>(static_cast<double>(i) / rate));
+    if (!write_all(fd, daemon::encode_frame(f))) {
+      std::fprintf(stderr, "segmap send: %s: the daemon closed the connection after %zu frames\n", path.c_str(), sent);
+      ::close(fd);
+      return 1;
+    }
+    ++sent;
+  }
+  ::shutdown(fd, SHUT_WR);
+  // Wait for the daemon to take everything (it closes when we do).
+  char c;
+  while (::read(fd, &c, 1) > 0) {}
+  ::close(fd);
+  std::printf("sent %zu frames of %s as robot %u (%zu unreadable scans skipped)\n", sent, positional[0].c_str(), robot, skipped);
+  return skipped == 0 ? 0 : 1;
+}
+
+}  // namespace
+
+const Command& send_command() {
+  static const Command cmd{
+      "send",
+      "send ROBOT_DIR --socket PATH --robot N [--rate HZ]",
+      "Stream a KITTI-layout sequence (velodyne/*.bin, times.txt, odometry.txt or poses.txt) into a running\n"
+      "segmapd as live robot N ([[robot]] index without a dir), one framed scan per period.",
+      {{"--socket", true, "the daemon's socket (daemon.socket)"},
+       {"--robot", true, "robot id: the index of a live [[robot]] in the daemon's config"},
+       {"--rate", true, "frames per second (default 10; 0: as fast as the socket takes them)"}},
+      run_send};
+  return cmd;
+}
+
+}  // namespace segmap::cli
