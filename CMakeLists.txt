@@ -55,3 +55,10 @@ endif()
 if(SEGMAP_BUILD_PERF)
   add_subdirectory(perf)
 endif()
+
+# `cmake --install build`: the daemon as a service (systemd/segmapd.service).
+include(GNUInstallDirs)
+install(TARGETS segmapd segmap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES systemd/segmapd.service DESTINATION ${CMAKE_INSTALL_PREFIX}/lib/systemd/system)
+install(FILES models/segmap64.segmapnn models/MODEL_CARD.md DESTINATION ${CMAKE_INSTALL_DATADIR}/segmap/models)
+install(FILES config/segmapd.toml config/kitti.toml DESTINATION ${CMAKE_INSTALL_DATADIR}/segmap/config)

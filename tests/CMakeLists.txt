@@ -26,6 +26,7 @@ target_link_libraries(test_sim PRIVATE segmap_sim)
 segmap_test(test_dataset)
 target_link_libraries(test_dataset PRIVATE segmap_dataset segmap_sim)
 segmap_test(test_odometry)
+target_link_libraries(test_odometry PRIVATE segmap_sim)
 segmap_test(test_histogram)
 segmap_test(test_frame)
 target_link_libraries(test_frame PRIVATE segmap_daemon)
@@ -44,6 +45,8 @@ endif()
 
 add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $<TARGET_FILE:segmap>
          ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})
+add_test(NAME daemon_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_cli.sh $<TARGET_FILE:segmapd> $<TARGET_FILE:segmap>
+         ${PROJECT_SOURCE_DIR})
 if(SEGMAP_BUILD_PERF)
   add_test(NAME perf_frontend_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/perf_smoke.sh $<TARGET_FILE:perf_frontend>
            ${SEGMAP_SHARED_DIR})

@@ -38,6 +38,35 @@ TEST(Config, ShippedModelConfigNamesTheShippedModel) {
       << c->front_end.description.model;
 }
 
+TEST(Config, DaemonConfigsParseWithTheirDocumentedValues) {
+  // The service's example: the defaults written out, two live robots.
+  auto c = load_config(std::string(SEGMAP_SOURCE_DIR) + "/config/segmapd.toml");
+  ASSERT_TRUE(c.ok()) << c.error();
+  const DaemonParams defaults;
+  EXPECT_EQ(c->daemon.state_dir, defaults.state_dir);
+  EXPECT_EQ(c->daemon.queue_capacity, defaults.queue_capacity);
+  EXPECT_EQ(c->daemon.merge_wait_s, defaults.merge_wait_s);
+  EXPECT_EQ(c->daemon.snapshot_interval_s, defaults.snapshot_interval_s);
+  EXPECT_EQ(c->daemon.drop_policy, defaults.drop_policy);
+  EXPECT_EQ(c->daemon.socket, "/run/segmap/segmapd.sock");
+  ASSERT_EQ(c->robots.size(), 2u);
+  EXPECT_TRUE(c->robots[0].dir.empty());
+  EXPECT_EQ(c->robots[1].name, "car_1");
+  // The demo: two replayed robots, fast.
+  auto d = load_config(std::string(SEGMAP_SOURCE_DIR) + "/config/demo.toml");
+  ASSERT_TRUE(d.ok()) << d.error();
+  EXPECT_EQ(d->daemon.rate, DaemonParams::Rate::kFast);
+  ASSERT_EQ(d->robots.size(), 2u);
+  EXPECT_EQ(d->robots[1].dir, "out/sim/robot_1");
+  EXPECT_EQ(d->robots[1].odometry, OdometryParams::Source::kFile);
+  // A robot's own odometry source overrides [odometry].
+  auto e = parse_config("[odometry]\nsource = \"icp\"\n[[robot]]\ndir = \"a\"\n[[robot]]\ndir = \"b\"\nodometry = \"file\"\n", "r.toml");
+  ASSERT_TRUE(e.ok()) << e.error();
+  EXPECT_EQ(e->robots[0].odometry, OdometryParams::Source::kIcp);
+  EXPECT_EQ(e->robots[1].odometry, OdometryParams::Source::kFile);
+  EXPECT_EQ(e->key_lines.at("robot[1].odometry"), "7");
+}
+
 TEST(Config, OdometrySourceAndIcpKeys) {
   auto c = parse_config("[odometry]\nsource = \"icp\"\nicp_voxel_size_m = 0.5\n", "t.toml");
   ASSERT_TRUE(c.ok()) << c.error();

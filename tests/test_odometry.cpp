@@ -9,6 +9,7 @@
 #include "core/io/scan_source.hpp"
 #include "core/odometry/icp_odometry.hpp"
 #include "test_support.hpp"
+#include "tools/sim/simulate.hpp"
 
 namespace segmap {
 namespace {
@@ -17,6 +18,34 @@ std::vector<PointCloud> real_scans() {
   auto scans = io::load_scans({test::shared_path("data/mulls_demo_16scans/demo_data/pcd")});
   EXPECT_TRUE(scans.ok()) << scans.error();
   return scans.ok() ? std::move(*scans) : std::vector<PointCloud>{};
+}
+
+// Regression: the constant-velocity prediction amplified rounding in the
+// rotation ~2.4x per scan; after 60 simulated scans the "rotation" scaled
+// points by 4 % and saved maps were refused on load.
+TEST(IcpOdometry, PosesStayRigidTransformsOverManyScans) {
+  auto route = sim::load_route("loop:120");
+  ASSERT_TRUE(route.ok());
+  sim::WorldParams wp;
+  wp.seed = 3;
+  auto world = sim::generate_world(*route, wp);
+  ASSERT_TRUE(world.ok());
+  sim::SimParams sp;
+  sp.first_frame = 0;
+  sp.last_frame = route->samples.size();
+  sp.threads = 2;
+  const std::string dir = test::temp_dir("icp_rigid");
+  ASSERT_TRUE(sim::simulate(*world, sp, dir, nullptr).ok());
+  auto seq = io::open_kitti_sequence(dir + "/robot_0");
+  ASSERT_TRUE(seq.ok());
+  IcpOdometry icp{IcpOdometryParams{}};
+  double worst = 0;
+  for (const auto& file : seq->scan_files) {
+    const Eigen::Matrix3d R = icp.register_frame(*io::read_kitti_bin(file)).pose.linear();
+    worst = std::max(worst, (R.transpose() * R - Eigen::Matrix3d::Identity()).norm());
+  }
+  EXPECT_EQ(seq->scan_files.size(), 120u);
+  EXPECT_LT(worst, 1e-9) << "|R^T R - I| grew over the sequence";
 }
 
 TEST(IcpOdometry, BadScansAreSkippedAndDoNotCorruptThePose) {

@@ -47,7 +47,7 @@ struct RelativePoseError {
 }  // namespace
 
 void PoseGraph::set(Node& n, const Eigen::Isometry3d& T) {
-  const Eigen::Quaterniond q(T.linear());
+  const Eigen::Quaterniond q = Eigen::Quaterniond(T.linear()).normalized();
   n.t[0] = T.translation().x(); n.t[1] = T.translation().y(); n.t[2] = T.translation().z();
   n.q[0] = q.x(); n.q[1] = q.y(); n.q[2] = q.z(); n.q[3] = q.w();
 }

@@ -26,6 +26,16 @@ void downsample(const std::vector<Eigen::Vector3f>& in, double v, FlatHashMap* s
   }
 }
 
+// The nearest rotation (through the unit quaternion). Poses are products of
+// products; without this the constant-velocity prediction T * (T'^-1 T), whose
+// inverse assumes an orthonormal matrix, amplifies rounding ~2.4x per scan
+// until the "rotation" scales points (seen: 4 % after 60 scans).
+Eigen::Isometry3d rigid(const Eigen::Isometry3d& T) {
+  Eigen::Isometry3d out = T;
+  out.linear() = Eigen::Quaterniond(T.linear()).normalized().toRotationMatrix();
+  return out;
+}
+
 // SE(3) exponential of a small twist (translation, rotation vector).
 Eigen::Isometry3d exp_se3(const Eigen::Matrix<double, 6, 1>& dx) {
   const Eigen::Vector3d w = dx.tail<3>(), v = dx.head<3>();
@@ -174,7 +184,7 @@ const IcpFrame& IcpOdometry::register_frame(const PointCloud& scan) {
   const size_t n = poses_.size();
   const Eigen::Isometry3d last = n > 0 ? poses_[n - 1] : Eigen::Isometry3d::Identity();
   const Eigen::Isometry3d motion = n > 1 ? poses_[n - 2].inverse() * last : Eigen::Isometry3d::Identity();
-  const Eigen::Isometry3d prediction = last * motion;
+  const Eigen::Isometry3d prediction = rigid(last * motion);
 
   cropped_.clear();
   const float lo2 = static_cast<float>(params_.min_range_m * params_.min_range_m);
@@ -271,6 +281,7 @@ const IcpFrame& IcpOdometry::register_frame(const PointCloud& scan) {
   if (!ok) return skip("registration failed (" + std::to_string(f.correspondences) + " correspondences within " +
                        std::to_string(f.threshold_m) + " m)");
   if (!T.matrix().allFinite()) return skip("registration diverged");
+  T = rigid(T);
   // Learn the threshold from how far the prediction was off.
   const Eigen::Isometry3d error = prediction.inverse() * T;
   const double angle = Eigen::AngleAxisd(error.linear()).angle();

@@ -1,0 +1,88 @@
+#!/usr/bin/env bash
+# segmapd as a process: usage, bad configs refused with file:line, signals
+# (SIGTERM drains and snapshots, SIGHUP reloads, SIGUSR1 exports), a restart
+# loading the snapshot, a per-robot ICP switch, and the systemd unit verified.
+set -u
+segmapd=$1; segmap=$2; src=$3
+fail=0
+check() { # expected-rc description command...
+  local want=$1 what=$2; shift 2
+  local out rc
+  out=$("$@" 2>&1); rc=$?
+  if [[ $rc -ne $want ]]; then echo "FAIL: $what: exit $rc, want $want: $out"; fail=1; else echo "ok: $what"; fi
+  LAST_OUT=$out
+}
+expect_text() { # description pattern
+  echo "$LAST_OUT" | grep -q -- "$2" || { echo "FAIL: $1: no '$2' in: $LAST_OUT"; fail=1; }
+}
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+check 0 "--help" "$segmapd" --help
+check 2 "no --config" "$segmapd"
+check 2 "unknown argument" "$segmapd" --config x --frobnicate
+printf '[daemon]\nstate_dir = "%s/s"\nsnapshot_every = 3\n' "$tmp" > "$tmp/bad.toml"
+check 2 "unknown key" "$segmapd" --config "$tmp/bad.toml"
+expect_text "unknown key message" "bad.toml:3: daemon.snapshot_every: unknown key"
+printf '[daemon]\ncpus = "0-3"\n' > "$tmp/cpus.toml"
+check 2 "CPU list of the wrong type" "$segmapd" --config "$tmp/cpus.toml"
+expect_text "CPU list message" "cpus.toml:2: daemon.cpus: expected an array of integers"
+check 2 "the service's config without the installed model" "$segmapd" --config "$src/config/segmapd.toml" --check-config
+expect_text "missing model message" "segmapd.toml:9: description.model: /usr/local/share/segmap/models/segmap64.segmapnn: cannot open"
+
+# A small world: robot 0 with recorded odometry, robot 1 with ICP only.
+check 0 "sim" "$segmap" sim --route loop:120 --robots 2 --threads 2 --out "$tmp/sim"
+rm -f "$tmp/sim/robot_1/odometry.txt"
+cat > "$tmp/run.toml" <<TOML
+[daemon]
+state_dir = "$tmp/state"
+socket = "$tmp/segmapd.sock"
+report_interval_s = 0.5
+snapshot_interval_s = 0
+[[robot]]
+dir = "$tmp/sim/robot_0"
+[[robot]]
+dir = "$tmp/sim/robot_1"
+odometry = "icp"
+[[robot]]
+name = "live"
+TOML
+check 0 "--check-config" "$segmapd" --config "$tmp/run.toml" --check-config
+"$segmapd" --config "$tmp/run.toml" --rate fast > "$tmp/log1" 2>&1 &
+pid=$!
+for _ in $(seq 200); do [[ -S $tmp/segmapd.sock ]] && break; sleep 0.05; done
+[[ -S $tmp/segmapd.sock ]] || { echo "FAIL: no socket"; fail=1; }
+# Wait until both replays are done (a socket keeps the daemon serving).
+for _ in $(seq 600); do [[ $(grep -c "replay done" "$tmp/log1") -eq 2 ]] && break; sleep 0.1; done
+sed -i 's/report_interval_s = 0.5/report_interval_s = 0.7/' "$tmp/run.toml"
+kill -HUP $pid; sleep 0.5
+kill -USR1 $pid; sleep 0.5
+kill -TERM $pid; wait $pid; rc=$?
+LAST_OUT=$(cat "$tmp/log1")
+[[ $rc -eq 0 ]] && echo "ok: SIGTERM exits 0" || { echo "FAIL: SIGTERM exit $rc: $LAST_OUT"; fail=1; }
+expect_text "ready" "ready: 3 robots"
+expect_text "ICP robot" "robot_1: $tmp/sim/robot_1, 60 scans (ICP odometry"
+expect_text "reload" "reload: daemon.report_interval_s applied"
+expect_text "export with eigen features" "export: the map holds eigen features"
+expect_text "final snapshot" "snapshot $tmp/state/snapshot-00000001.segmap written"
+grep -q '"odometry":{"count":60' "$tmp/state/latency.json" || { echo "FAIL: no odometry stage in latency.json"; fail=1; }
+check 0 "--check-state" "$segmapd" --config "$tmp/run.toml" --check-state
+expect_text "check-state" "loaded: $tmp/state/snapshot-00000001.segmap"
+# A restart loads it; SIGINT stops as cleanly.
+"$segmapd" --config "$tmp/run.toml" > "$tmp/log2" 2>&1 &
+pid=$!
+for _ in $(seq 200); do grep -q "ready:" "$tmp/log2" && break; sleep 0.05; done
+kill -INT $pid; wait $pid; rc=$?
+LAST_OUT=$(cat "$tmp/log2")
+[[ $rc -eq 0 ]] || { echo "FAIL: SIGINT exit $rc"; fail=1; }
+expect_text "restart loads the snapshot" "map loaded from $tmp/state/snapshot-00000001.segmap"
+
+# The unit, pointed at this build's binary.
+if command -v systemd-analyze > /dev/null; then
+  sed "s|/usr/local/bin/segmapd|$segmapd|" "$src/systemd/segmapd.service" > "$tmp/segmapd.service"
+  check 0 "systemd-analyze verify" systemd-analyze verify "$tmp/segmapd.service"
+  [[ -z $LAST_OUT ]] || { echo "FAIL: systemd-analyze verify warns: $LAST_OUT"; fail=1; }
+else
+  echo "FAIL: systemd-analyze not found (scripts/install-deps installs systemd)"; fail=1
+fi
+exit $fail
