@@ -26,3 +26,8 @@ target_link_libraries(perf_knn PRIVATE segmap_core lz4)
 add_executable(perf_icp icp.cpp)
 target_link_libraries(perf_icp PRIVATE segmap_core)
 target_compile_definitions(perf_icp PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}")
+
+# The daemon's latency suite (docs/performance.md): simulated KITTI 00 robots at 10 Hz.
+add_executable(perf_latency latency.cpp)
+target_link_libraries(perf_latency PRIVATE segmap_daemon segmap_sim)
+target_compile_definitions(perf_latency PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}" SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

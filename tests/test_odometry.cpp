@@ -1,12 +1,13 @@
-// ICP odometry on the real scans: smooth forward motion that independent
-// estimates agree on, a sharper map than without it, and bad scans skipped
-// without corrupting the pose. (The simulator's drift goal is not met yet:
-// see docs/odometry.md.)
+// ICP odometry: on simulated sequences (exact ground truth) the KITTI drift
+// metric within the goal; on the real scans smooth forward motion that
+// independent estimates agree on, a sharper map than without it; bad scans
+// skipped without corrupting the pose.
 #include <Eigen/Eigenvalues>
 #include <map>
 
 #include "core/io/kitti.hpp"
 #include "core/io/scan_source.hpp"
+#include "core/odometry/drift.hpp"
 #include "core/odometry/icp_odometry.hpp"
 #include "test_support.hpp"
 #include "tools/sim/simulate.hpp"
@@ -20,32 +21,61 @@ std::vector<PointCloud> real_scans() {
   return scans.ok() ? std::move(*scans) : std::vector<PointCloud>{};
 }
 
-// Regression: the constant-velocity prediction amplified rounding in the
-// rotation ~2.4x per scan; after 60 simulated scans the "rotation" scaled
-// points by 4 % and saved maps were refused on load.
-TEST(IcpOdometry, PosesStayRigidTransformsOverManyScans) {
-  auto route = sim::load_route("loop:120");
-  ASSERT_TRUE(route.ok());
+// A simulated sequence (exact ground truth) of one robot: truth poses and scans.
+io::KittiSequence simulate_one(const std::string& route_spec, const std::string& frames, uint64_t seed,
+                               const std::string& name) {
+  auto route = sim::load_route(route_spec);
+  EXPECT_TRUE(route.ok()) << route.error();
   sim::WorldParams wp;
-  wp.seed = 3;
+  wp.seed = seed;
   auto world = sim::generate_world(*route, wp);
-  ASSERT_TRUE(world.ok());
+  EXPECT_TRUE(world.ok());
   sim::SimParams sp;
-  sp.first_frame = 0;
-  sp.last_frame = route->samples.size();
+  const size_t colon = frames.find(':');
+  sp.first_frame = std::stoul(frames.substr(0, colon));
+  sp.last_frame = std::stoul(frames.substr(colon + 1));
   sp.threads = 2;
-  const std::string dir = test::temp_dir("icp_rigid");
-  ASSERT_TRUE(sim::simulate(*world, sp, dir, nullptr).ok());
+  const std::string dir = test::temp_dir(name);
+  EXPECT_TRUE(sim::simulate(*world, sp, dir, nullptr).ok());
   auto seq = io::open_kitti_sequence(dir + "/robot_0");
-  ASSERT_TRUE(seq.ok());
+  EXPECT_TRUE(seq.ok());
+  return std::move(*seq);
+}
+
+// The goal, on the KITTI metric: <= 1 % and <= 0.005 deg/m over 100 m.
+// Also a regression test: the constant-velocity prediction amplified rounding
+// in the rotation ~2.4x per scan; after 60 scans the "rotation" scaled points
+// by 4 %, registration slid onto the last scan (75 % drift) and saved maps
+// were refused on load.
+void expect_sim_drift_within_goal(const io::KittiSequence& seq, const std::string& what) {
   IcpOdometry icp{IcpOdometryParams{}};
+  std::vector<Eigen::Isometry3d> est;
   double worst = 0;
-  for (const auto& file : seq->scan_files) {
-    const Eigen::Matrix3d R = icp.register_frame(*io::read_kitti_bin(file)).pose.linear();
+  for (const auto& file : seq.scan_files) {
+    const Eigen::Isometry3d T = icp.register_frame(*io::read_kitti_bin(file)).pose;
+    const Eigen::Matrix3d R = T.linear();
     worst = std::max(worst, (R.transpose() * R - Eigen::Matrix3d::Identity()).norm());
+    est.push_back(T);
   }
-  EXPECT_EQ(seq->scan_files.size(), 120u);
+  const RelativeDrift d = relative_drift(seq.poses, est, 100.0);
+  std::printf("[measured] ICP on %s: %.3f %% and %.5f deg/m over 100 m (%zu segments), %zu skipped\n", what.c_str(),
+              d.translation * 100, d.rotation_deg_per_m, d.segments, icp.skipped());
   EXPECT_LT(worst, 1e-9) << "|R^T R - I| grew over the sequence";
+  EXPECT_GE(d.segments, 5u);
+  EXPECT_LE(d.translation, 0.01) << what;
+  EXPECT_LE(d.rotation_deg_per_m, 0.005) << what;
+  EXPECT_EQ(icp.skipped(), 0u);
+}
+
+TEST(IcpOdometry, SimulatedLoopDriftsLessThanOnePercent) {
+  expect_sim_drift_within_goal(simulate_one("loop:300", "0:300", 3, "icp_loop"), "loop:300 seed 3");
+}
+
+TEST(IcpOdometry, SimulatedKittiRouteDriftsLessThanOnePercent) {
+  SEGMAP_REQUIRE_SHARED("data/kitti00_gt_poses/KITTI_00_gt.txt");
+  expect_sim_drift_within_goal(simulate_one(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"), "0:300", 5,
+                                            "icp_kitti"),
+                               "KITTI 00 frames 0:300 seed 5");
 }
 
 TEST(IcpOdometry, BadScansAreSkippedAndDoNotCorruptThePose) {
