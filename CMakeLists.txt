@@ -43,6 +43,21 @@ if(SEGMAP_BUILD_TRAINER)
   endif()
 endif()
 
+# Fuzzing build (clang; scripts/build makes it in build-fuzz when clang++ is
+# there): every parser's code instrumented, under ASan and UBSan, and only the
+# libFuzzer targets (tests/fuzz) built.
+option(SEGMAP_FUZZ "Build only the libFuzzer targets (clang)" OFF)
+if(SEGMAP_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+  add_subdirectory(kernels)
+  add_subdirectory(core)
+  add_library(segmap_frame STATIC daemon/frame.cpp)
+  target_link_libraries(segmap_frame PUBLIC segmap_core)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
+
 add_subdirectory(kernels)
 add_subdirectory(core)
 add_subdirectory(tools)

@@ -8,8 +8,9 @@
 //   perf_latency [--world DIR] [--frames a:b] [--robots 1,5] [--descriptors eigen,fp32,int8]
 //                [--json out.json]
 //
-// Without --world it renders one (KITTI 00 route from ../shared, frames
-// 0:1000 split among 5 robots, seed 17) into a temp folder.
+// Without --world it renders one (the whole KITTI 00 route from ../shared,
+// 4541 frames split among 5 robots as the paper's multi-robot experiment,
+// seed 17: revisits within and across robots) into a temp folder.
 #include <unistd.h>
 
 #include <chrono>
@@ -56,7 +57,7 @@ struct RunResult {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string world_dir, json_out, frames = "0:1000";
+  std::string world_dir, json_out, frames = "0:4541";
   std::vector<int> robot_counts = {1, 5};
   std::vector<std::string> descriptors = {"eigen", "fp32", "int8"};
   for (int i = 1; i < argc; ++i) {

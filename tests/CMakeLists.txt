@@ -47,6 +47,10 @@ add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $
          ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})
 add_test(NAME daemon_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_cli.sh $<TARGET_FILE:segmapd> $<TARGET_FILE:segmap>
          ${PROJECT_SOURCE_DIR})
+# The fuzz targets live in their own clang build (build-fuzz, scripts/build).
+add_test(NAME fuzz_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_smoke.sh ${PROJECT_SOURCE_DIR}/build-fuzz
+         ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR} $<TARGET_FILE:segmap>)
+set_tests_properties(fuzz_smoke PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 if(SEGMAP_BUILD_PERF)
   add_test(NAME perf_frontend_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/perf_smoke.sh $<TARGET_FILE:perf_frontend>
            ${SEGMAP_SHARED_DIR})

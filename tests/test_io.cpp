@@ -78,6 +78,11 @@ TEST(Pcd, MalformedInputsAreClearErrors) {
       {"VERSION 0.7\nFIELDS x y z\nSIZE 4 4\n", "SIZE lists 2 entries"},
       {"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\nHEIGHT 1\nPOINTS 2\nDATA ascii\n", "WIDTH*HEIGHT"},
       {"VERSION 0.7\nFIELDS x y z\n", "header ends before the DATA line"},
+      // Found by fuzz_pcd: a header promising 10^9 points made the reader reserve 16 GB before reading.
+      {"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000000000\nHEIGHT 1\n"
+       "POINTS 1000000000\nDATA ascii\n1 2 3\n", "truncated"},
+      // Found by fuzz_pcd: a whitespace-only header line indexed an empty token list.
+      {"VERSION 0.7\n \t \nFIELDS x y z\n", "header ends before the DATA line"},
       {"garbage\n", "unknown header keyword"},
   };
   for (const auto& c : cases) {
@@ -130,6 +135,10 @@ TEST(KittiText, PosesTimesCalibAndLabels) {
   EXPECT_EQ(semantic_class((*l)[0]), 10);
   EXPECT_EQ(instance_id((*l)[0]), 7);
   EXPECT_THAT(read_semantic_kitti_labels(lpath, 4).error(), HasSubstr("holds 3 labels but the scan has 4"));
+  // Found by fuzz_kitti: an empty label file for an empty scan (memcpy from null before).
+  auto none = read_semantic_kitti_labels(write(dir, "e.label", ""), 0);
+  ASSERT_TRUE(none.ok()) << none.error();
+  EXPECT_TRUE(none->empty());
   const auto trunc = write(dir, "t.label", std::string(reinterpret_cast<char*>(labels), 10));
   EXPECT_THAT(read_semantic_kitti_labels(trunc, 3).error(), HasSubstr("truncated record at offset 8"));
 }

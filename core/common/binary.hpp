@@ -36,7 +36,7 @@ class ByteReader {
   }
   bool get_bytes(void* p, size_t n, const char* what) {
     if (n > end_ - pos_) return fail(what);
-    std::memcpy(p, b_.data() + pos_, n);
+    if (n > 0) std::memcpy(p, b_.data() + pos_, n);  // an empty vector's data() may be null (fuzz_map)
     pos_ += n;
     return true;
   }

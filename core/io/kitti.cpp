@@ -49,7 +49,7 @@ Result<std::vector<uint32_t>> read_semantic_kitti_labels(const std::string& path
     return Error{path + ": holds " + std::to_string(n) + " labels but the scan has " +
                  std::to_string(expected_points) + " points"};
   std::vector<uint32_t> labels(n);
-  std::memcpy(labels.data(), bytes->data(), n * 4);
+  if (n > 0) std::memcpy(labels.data(), bytes->data(), n * 4);  // an empty vector's data() may be null
   return labels;
 }
 

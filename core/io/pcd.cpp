@@ -1,5 +1,6 @@
 #include "core/io/pcd.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -84,6 +85,7 @@ Result<PointCloud> parse_pcd(const std::string& bytes, const std::string& name) 
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty() || line[0] == '#') continue;
     const auto tok = split_ws(line);
+    if (tok.empty()) continue;  // whitespace only (found by fuzz_pcd)
     const std::string& key = tok[0];
     const size_t n = tok.size() - 1;
     if (key == "VERSION") continue;
@@ -144,7 +146,10 @@ Result<PointCloud> parse_pcd(const std::string& bytes, const std::string& name) 
   if (ix < 0 || iy < 0 || iz < 0) return err("FIELDS must include x, y and z");
 
   PointCloud cloud;
-  cloud.reserve(static_cast<size_t>(points));
+  // Never more than the data can hold (a point takes at least one byte per
+  // field even in ASCII): a header cannot make us allocate (found by fuzz_pcd).
+  const size_t remaining = bytes.size() > pos ? bytes.size() - pos : 0;
+  cloud.reserve(std::min(static_cast<size_t>(points), remaining / std::max<size_t>(1, fields.size())));
   // `where` is a byte offset (binary) or a line number (ascii), formatted only on error.
   auto add = [&](double x, double y, double z, double in, const char* unit, size_t where) -> Status {
     if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z))

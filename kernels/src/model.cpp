@@ -318,7 +318,7 @@ bool parse_model(const std::string& bytes, const std::string& name, Model* out, 
       return fail(tname + ": unsupported dtype " + std::to_string(dtype) + " at offset " + std::to_string(entry_at));
     if (rank > 8 || !need(4u * rank + 16)) return fail(tname + ": bad table entry at offset " + std::to_string(entry_at));
     std::vector<uint32_t> dims(rank);
-    std::memcpy(dims.data(), bytes.data() + pos, 4u * rank);
+    if (rank > 0) std::memcpy(dims.data(), bytes.data() + pos, 4u * rank);  // rank 0: data() may be null (fuzz_model)
     pos += 4u * rank;
     uint64_t off, nbytes;
     std::memcpy(&off, bytes.data() + pos, 8);

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# A short libFuzzer run of every parser's target (built by scripts/build into
+# build-fuzz with clang, ASan and UBSan). Seeds: the project's configs, real
+# scan and model headers, a small simulated scan folder and map. A crash, a
+# sanitizer report, a leak or a hang fails the test. `--seconds N` sets the time per target.
+set -u
+fuzzdir=$1; src=$2; shared=$3; segmap=$4; seconds=${5:-8}
+if [[ ! -x $fuzzdir/tests/fuzz/fuzz_pcd ]]; then
+  if command -v clang++ > /dev/null; then echo "FAIL: clang++ is here but $fuzzdir has no fuzz targets (scripts/build)"; exit 1; fi
+  echo "SKIP: no clang++: the fuzz targets are not built"; exit 77
+fi
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+"$segmap" sim --route loop:40 --frames 0:3 --threads 2 --out "$tmp/sim" > /dev/null
+"$segmap" replay "$tmp/sim/robot_0" --map-out "$tmp/map.segmap" --out "$tmp/replay" > /dev/null
+for t in pcd kitti config map model frame; do mkdir -p "$tmp/seeds/$t" "$tmp/corpus/$t"; done
+pcd=$(ls "$shared"/data/mulls_demo_16scans/demo_data/pcd/*.pcd 2>/dev/null | head -1)
+[[ -n $pcd ]] && head -c 8192 "$pcd" > "$tmp/seeds/pcd/real.pcd"
+head -c 4096 "$(ls "$tmp"/sim/robot_0/velodyne/*.bin | head -1)" > "$tmp/seeds/kitti/scan.bin"
+cp "$tmp/sim/robot_0/poses.txt" "$tmp/sim/robot_0/calib.txt" "$tmp/sim/robot_0/times.txt" "$tmp/seeds/kitti/"
+cp "$src"/config/*.toml "$tmp/seeds/config/"
+cp "$tmp/map.segmap" "$tmp/seeds/map/"
+head -c 4096 "$src/models/segmap64.segmapnn" > "$tmp/seeds/model/head.segmapnn"
+printf 'SGMF\001\000' > "$tmp/seeds/frame/magic"
+fail=0
+for t in pcd kitti config map model frame; do
+  out=$("$fuzzdir/tests/fuzz/fuzz_$t" "$tmp/corpus/$t" "$tmp/seeds/$t" -max_total_time="$seconds" -max_len=65536 \
+        -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$tmp/" 2>&1)
+  rc=$?
+  runs=$(echo "$out" | sed -n 's/^stat::number_of_executed_units: *//p')
+  if [[ $rc -ne 0 ]]; then echo "FAIL: fuzz_$t (exit $rc):"; echo "$out" | tail -40; fail=1
+  else echo "ok: fuzz_$t: ${runs:-?} inputs in ${seconds} s, corpus $(ls "$tmp/corpus/$t" | wc -l)"; fi
+done
+exit $fail
