@@ -114,24 +114,39 @@ void IcpOdometry::remove_far_voxels(const Eigen::Vector3d& centre) {
   }
 }
 
-bool IcpOdometry::nearest(const Eigen::Vector3f& p, Eigen::Vector3f* q, float* d2, uint32_t* voxel) const {
-  const float inv = static_cast<float>(1.0 / params_.voxel_size_m);
-  const int cx = static_cast<int>(std::floor(p.x() * inv)), cy = static_cast<int>(std::floor(p.y() * inv)),
-            cz = static_cast<int>(std::floor(p.z() * inv));
-  float best = INFINITY;
-  for (int dx = -1; dx <= 1; ++dx)
-    for (int dy = -1; dy <= 1; ++dy)
-      for (int dz = -1; dz <= 1; ++dz) {
-        const uint32_t i = index_.find(pack(cx + dx, cy + dy, cz + dz));
+bool IcpOdometry::nearest(const Eigen::Vector3f& p, float max_d2, Eigen::Vector3f* q, float* d2,
+                          uint32_t* voxel) const {
+  const float size = static_cast<float>(params_.voxel_size_m), inv = 1.0f / size;
+  const int c[3] = {static_cast<int>(std::floor(p.x() * inv)), static_cast<int>(std::floor(p.y() * inv)),
+                    static_cast<int>(std::floor(p.z() * inv))};
+  // Squared distance from p to the voxel faces below (index 0) and above (2)
+  // along each axis: a neighbour voxel no nearer than the best so far (or the
+  // correspondence threshold) is skipped without being looked up.
+  float gap[3][3];
+  for (int a = 0; a < 3; ++a) {
+    const float lo = p[a] - static_cast<float>(c[a]) * size, hi = static_cast<float>(c[a] + 1) * size - p[a];
+    gap[a][0] = lo * lo;
+    gap[a][1] = 0.0f;
+    gap[a][2] = hi * hi;
+  }
+  // The centre first: it usually holds the nearest point, which then prunes the rest.
+  static constexpr int kOrder[3] = {0, -1, 1};
+  float best = max_d2;
+  bool found = false;
+  for (int dx : kOrder)
+    for (int dy : kOrder)
+      for (int dz : kOrder) {
+        if (gap[0][dx + 1] + gap[1][dy + 1] + gap[2][dz + 1] > best) continue;
+        const uint32_t i = index_.find(pack(c[0] + dx, c[1] + dy, c[2] + dz));
         if (i == FlatHashMap::kMissing) continue;
         const Voxel& v = voxels_[i];
         for (int k = 0; k < v.count; ++k) {
           const float d = (v.points[k] - p).squaredNorm();
-          if (d < best) { best = d; *q = v.points[k]; *voxel = i; }
+          if (d <= best) { best = d; *q = v.points[k]; *voxel = i; found = true; }
         }
       }
   *d2 = best;
-  return best < INFINITY;
+  return found;
 }
 
 const IcpOdometry::Voxel& IcpOdometry::with_normal(uint32_t i) {
@@ -234,7 +249,7 @@ const IcpFrame& IcpOdometry::register_frame(const PointCloud& scan) {
         Eigen::Vector3f q;
         float d2;
         uint32_t voxel = 0;
-        if (!nearest(p, &q, &d2, &voxel) || d2 > max_d2) continue;
+        if (!nearest(p, max_d2, &q, &d2, &voxel)) continue;
         const Eigen::Vector3d pd = p.cast<double>();
         Eigen::Vector3d r = pd - q.cast<double>();
         // d(p + w x p + t)/d[t, w] = [I, -[p]x]

@@ -69,8 +69,8 @@ class IcpOdometry {
   uint64_t key_of(const Eigen::Vector3f& p) const;
   void add_to_map(const std::vector<Eigen::Vector3f>& world);
   void remove_far_voxels(const Eigen::Vector3d& centre);
-  // Nearest map point within the 27 voxels around p; false if none.
-  bool nearest(const Eigen::Vector3f& p, Eigen::Vector3f* q, float* d2, uint32_t* voxel) const;
+  // Nearest map point within the 27 voxels around p and within sqrt(max_d2); false if none.
+  bool nearest(const Eigen::Vector3f& p, float max_d2, Eigen::Vector3f* q, float* d2, uint32_t* voxel) const;
   // The plane through the points of a voxel and its 26 neighbours (one
   // voxel's points can be a single scan line), re-estimated after map updates.
   const Voxel& with_normal(uint32_t voxel);
