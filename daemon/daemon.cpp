@@ -39,6 +39,12 @@ struct BatchMsg {
   int64_t enqueued_ns = 0;
 };
 
+// Socket -> robot: a parsed frame and when it was complete.
+struct LiveFrame {
+  Frame frame;
+  int64_t received_ns = 0;
+};
+
 // Localization -> robot: where the pose graph now puts the robot's odometry frame.
 struct Correction {
   Eigen::Isometry3d world_T_odometry = Eigen::Isometry3d::Identity();
@@ -76,7 +82,7 @@ struct Robot {
   std::unique_ptr<RobotPipeline> pipeline;
   DropQueue<BatchMsg> out;
   DropQueue<Correction> corrections;
-  DropQueue<Frame> live;     // socket -> this robot
+  DropQueue<LiveFrame> live;  // socket -> this robot
   std::thread thread;
   // Written by the robot thread.
   std::atomic<bool> finished{false};
@@ -145,7 +151,7 @@ struct Daemon::Impl {
   std::unique_ptr<SocketInput> socket;
   int first_robot = 0;
 
-  std::atomic<bool> stop_inputs{false}, stop_localization{false}, stop_writer{false};
+  std::atomic<bool> stop_socket{false}, stop_inputs{false}, stop_localization{false}, stop_writer{false};
   std::atomic<bool> localization_idle_done{false}, export_requested{false};
   std::atomic<int64_t> localization_heartbeat{0}, writer_heartbeat{0};
   std::atomic<uint64_t> localizations{0}, map_segments{0}, snapshots_written{0}, snapshot_failures{0};
@@ -179,7 +185,7 @@ struct Daemon::Impl {
     const bool fast = config.daemon.rate == DaemonParams::Rate::kFast;
     const int64_t start_ns = now_ns() + static_cast<int64_t>(r.input.start_offset_s * 1e9);
     size_t next = 0;
-    Frame frame;
+    LiveFrame live;
     auto handle = [&](const PointCloud& scan, double time, const Eigen::Isometry3d& recorded, int64_t arrived) {
       const SegmentBatch& b = r.pipeline->step(scan, time, recorded);
       const RobotStepTimes& t = r.pipeline->times();
@@ -197,7 +203,8 @@ struct Daemon::Impl {
                   r.out.dropped());
       r.scans.fetch_add(1, std::memory_order_relaxed);
     };
-    while (!stop_inputs.load(std::memory_order_relaxed)) {
+    // On stop, a live robot still processes the frames it has accepted.
+    while (!stop_inputs.load(std::memory_order_relaxed) || (r.is_live() && r.live.size() > 0)) {
       r.heartbeat_ns.store(now_ns(), std::memory_order_relaxed);
       r.out.flush();
       Correction c;
@@ -207,13 +214,13 @@ struct Daemon::Impl {
                    c.world_T_odometry.translation().z());
       }
       if (r.is_live()) {
-        if (!r.live.try_pop(&frame)) {
+        if (!r.live.try_pop(&live)) {
           std::this_thread::sleep_for(std::chrono::microseconds(500));
           continue;
         }
-        const int64_t arrived = now_ns();
-        r.robot_stages.record(Stage::kIngest, 0.0);  // parsed on the socket thread; see frame counters
-        handle(frame.points, frame.time, frame.pose, arrived);
+        // Ingest of a live frame: from parsed (socket thread) to taken up here.
+        r.robot_stages.record(Stage::kIngest, seconds_between(live.received_ns, now_ns()));
+        handle(live.frame.points, live.frame.time, live.frame.pose, live.received_ns);
         continue;
       }
       if (next >= r.seq.scan_files.size()) break;
@@ -564,7 +571,7 @@ Status Daemon::start() {
   if (d.socket) {
     d.socket_thread = std::thread([&d] {
       d.socket->run(
-          d.stop_inputs,
+          d.stop_socket,
           [&d](uint16_t robot) {
             if (robot < d.robots.size() && d.robots[robot]->is_live()) {
               d.robots[robot]->connections.fetch_add(1, std::memory_order_relaxed);
@@ -574,7 +581,8 @@ Status Daemon::start() {
           [&d](Frame&& f) {
             if (f.robot >= d.robots.size() || !d.robots[f.robot]->is_live()) return false;
             Robot& r = *d.robots[f.robot];
-            if (!r.live.push(std::move(f))) d.log->warn("{}: input queue full, frame dropped", r.input.name);
+            if (!r.live.push(LiveFrame{std::move(f), now_ns()}))
+              d.log->warn("{}: input queue full, frame dropped", r.input.name);
             return true;
           },
           [&d](const std::vector<uint16_t>& robots) {
@@ -652,8 +660,11 @@ Status Daemon::stop() {
   if (!d.started || d.stopped) return Status::Ok();
   d.stopped = true;
   d.log->info("stopping: inputs first, then draining the queues");
-  d.stop_inputs.store(true);
+  // The socket first, so that every frame it accepted is in a robot's queue
+  // before the robots are told to stop (they finish what they hold).
+  d.stop_socket.store(true);
   if (d.socket_thread.joinable()) d.socket_thread.join();
+  d.stop_inputs.store(true);
   for (auto& r : d.robots)
     if (r->thread.joinable()) r->thread.join();
   // Localization drains what the robots queued (every robot is finished now).
