@@ -3,14 +3,7 @@
 # misuse, and `segmap segment` writing a readable PLY and JSON on real scans.
 set -u
 segmap=$1; src=$2; shared=$3
-fail=0
-check() { # expected-rc description command...
-  local want=$1 what=$2; shift 2
-  local out rc
-  out=$("$@" 2>&1); rc=$?
-  if [[ $rc -ne $want ]]; then echo "FAIL: $what: exit $rc, want $want: $out"; fail=1; else echo "ok: $what"; fi
-  LAST_OUT=$out
-}
+source "$(dirname "$0")/check.sh"
 check 0 "top-level help" "$segmap" --help
 check 2 "no command" "$segmap"
 check 2 "unknown command" "$segmap" frobnicate

@@ -4,17 +4,7 @@
 # loading the snapshot, a per-robot ICP switch, and the systemd unit verified.
 set -u
 segmapd=$1; segmap=$2; src=$3
-fail=0
-check() { # expected-rc description command...
-  local want=$1 what=$2; shift 2
-  local out rc
-  out=$("$@" 2>&1); rc=$?
-  if [[ $rc -ne $want ]]; then echo "FAIL: $what: exit $rc, want $want: $out"; fail=1; else echo "ok: $what"; fi
-  LAST_OUT=$out
-}
-expect_text() { # description pattern
-  echo "$LAST_OUT" | grep -q -- "$2" || { echo "FAIL: $1: no '$2' in: $LAST_OUT"; fail=1; }
-}
+source "$(dirname "$0")/check.sh"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 
