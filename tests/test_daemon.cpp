@@ -25,6 +25,7 @@
 #include "daemon/drop_queue.hpp"
 #include "daemon/frame.hpp"
 #include "daemon/snapshots.hpp"
+#include "segmap/kernels/model.hpp"
 #include "test_support.hpp"
 #include "tools/sim/simulate.hpp"
 
@@ -155,6 +156,33 @@ TEST(Snapshots, KeepTheNewestAndFallBackPastCorruptOnes) {
   auto next = again.write(small_map(2));
   ASSERT_TRUE(next.ok());
   EXPECT_EQ(next->seq, 6u);
+}
+
+// Found by fuzz_map: a map whose robots name each other as component roots
+// (with a matching CRC) hung the daemon's start in an endless union-find walk.
+TEST(Snapshots, ACycleOfComponentRootsIsRefusedNotFollowed) {
+  Localizer loc{LocalizerParams{}};
+  for (int robot : {0, 1}) {
+    SegmentBatch b;
+    b.robot = robot;
+    loc.process(b);
+  }
+  std::string bytes = loc.serialize();
+  // magic 8, version 4, robot count 4; per robot: id, root, keyframe count, 160 bytes per keyframe.
+  const size_t robot0 = 16, robot1 = robot0 + 12 + 160;
+  int32_t id0, id1, one = 1, zero = 0;
+  std::memcpy(&id0, bytes.data() + robot0, 4);
+  std::memcpy(&id1, bytes.data() + robot1, 4);
+  ASSERT_EQ(id0, 0);
+  ASSERT_EQ(id1, 1);
+  std::memcpy(bytes.data() + robot0 + 4, &one, 4);
+  std::memcpy(bytes.data() + robot1 + 4, &zero, 4);
+  const uint32_t crc = kernels::crc32(bytes.data(), bytes.size() - 4);
+  std::memcpy(bytes.data() + bytes.size() - 4, &crc, 4);
+  Localizer other{LocalizerParams{}};
+  auto s = other.deserialize(bytes, "cycle.segmap");
+  ASSERT_FALSE(s.ok());
+  EXPECT_THAT(s.error(), testing::HasSubstr("component root 1 is not a root"));
 }
 
 // ---------------------------------------------------------------- config

@@ -242,8 +242,13 @@ bool PoseGraph::deserialize(ByteReader* r) {
       if (!(std::abs(qn - 1.0) < 1e-3)) return r->fail("keyframe rotation is not a unit quaternion");
     }
   }
-  for (const auto& [robot, root] : parent_)
+  for (const auto& [robot, root] : parent_) {
     if (!parent_.count(root)) return r->fail("robot " + std::to_string(robot) + " linked to unknown robot");
+    // Each robot names its component's root, which must be its own root: a
+    // cycle here would make component() loop forever (found by fuzz_map).
+    if (parent_.at(root) != root)
+      return r->fail("robot " + std::to_string(robot) + "'s component root " + std::to_string(root) + " is not a root");
+  }
   uint32_t closures = 0;
   if (!r->get_count(&closures, 24 + 96, "closure count")) return false;
   for (uint32_t k = 0; k < closures; ++k) {
