@@ -421,6 +421,20 @@ TEST(Daemon, FastReplayEqualsSegmapReplayAndExportsTheMap) {
   EXPECT_GT(points->positions.size(), 1000u);
 }
 
+// Recorded rate: scans are handed over at their time stamps, a robot's start
+// offset delays it (lower bounds only: pacing can be late, never early).
+TEST(Daemon, RecordedRateKeepsTimeStampsAndStartOffsets) {
+  const World w = simulate("loop:20", 4, 2, "daemon_offset");  // 10 scans each, 0.9 s of time stamps
+  const std::string state = test::temp_dir("daemon_offset_state");
+  const auto t0 = std::chrono::steady_clock::now();
+  const DaemonRun run = run_daemon("[daemon]\nstate_dir = \"" + state + "\"\nrate = \"recorded\"\n[[robot]]\ndir = \"" +
+                                   w.dirs[0] + "\"\n[[robot]]\ndir = \"" + w.dirs[1] + "\"\nstart_offset_s = 1.5\n");
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(run.report.robots[0].scans, 10u);
+  EXPECT_EQ(run.report.robots[1].scans, 10u);
+  EXPECT_GE(wall, 1.5 + 0.9) << "robot 1 cannot finish before its offset plus its 0.9 s of scans";
+}
+
 // ---------------------------------------------------------------- socket
 
 int spawn(const std::vector<std::string>& args) {
