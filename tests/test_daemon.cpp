@@ -459,10 +459,11 @@ TEST(Daemon, SocketFedBySegmapSendGivesTheLocalizationsOfFileReplay) {
   auto cfg = parse_config(std::string(kCnn), "cnn.toml");
   auto expected = replay(w.dirs, *cfg);
   ASSERT_TRUE(expected.ok()) << expected.error();
-  // Two live robots; a generous merge wait keeps the replay's time order
-  // although the two senders start a few milliseconds apart.
+  // Two live robots. A merge wait longer than a robot can lag without
+  // dropping (its input queue: 32 frames at 10 Hz) keeps the replay's time
+  // order even on a loaded machine (CI runs tests in parallel).
   const std::string toml = std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + sock +
-                           "\"\nmerge_wait_s = 1.0\noptimise_in_background = false\n"
+                           "\"\nmerge_wait_s = 5.0\noptimise_in_background = false\n"
                            "[[robot]]\nname = \"alpha\"\n[[robot]]\nname = \"bravo\"\n";
   std::atomic<bool> sent{false};
   const DaemonRun run = run_daemon(
@@ -472,8 +473,8 @@ TEST(Daemon, SocketFedBySegmapSendGivesTheLocalizationsOfFileReplay) {
         return sent.load() && r.robots[0].batches == 300 && r.robots[1].batches == 300;
       },
       [&] {
-        const int a = spawn({SEGMAP_CLI, "send", w.dirs[0], "--socket", sock, "--robot", "0", "--rate", "20"});
-        const int b = spawn({SEGMAP_CLI, "send", w.dirs[1], "--socket", sock, "--robot", "1", "--rate", "20"});
+        const int a = spawn({SEGMAP_CLI, "send", w.dirs[0], "--socket", sock, "--robot", "0", "--rate", "10"});
+        const int b = spawn({SEGMAP_CLI, "send", w.dirs[1], "--socket", sock, "--robot", "1", "--rate", "10"});
         EXPECT_EQ(wait_exit(a), 0);
         EXPECT_EQ(wait_exit(b), 0);
         sent = true;
