@@ -26,6 +26,7 @@
 #include "daemon/frame.hpp"
 #include "daemon/snapshots.hpp"
 #include "segmap/kernels/model.hpp"
+#include "sim_dataset.hpp"
 #include "test_support.hpp"
 #include "tools/sim/simulate.hpp"
 
@@ -243,20 +244,9 @@ World simulate(const std::string& route_spec, uint64_t seed, int robots, const s
   World w;
   auto route = sim::load_route(route_spec);
   EXPECT_TRUE(route.ok());
-  sim::WorldParams wp;
-  wp.seed = seed;
-  auto world = sim::generate_world(*route, wp);
-  EXPECT_TRUE(world.ok()) << world.error();
-  sim::SimParams sp;
-  sp.first_frame = 0;
-  sp.last_frame = route->samples.size();
-  sp.robots = robots;
-  sp.threads = 2;
-  const auto dir = test::temp_dir(name);
-  EXPECT_TRUE(sim::simulate(*world, sp, dir, nullptr).ok());
-  for (int r = 0; r < robots; ++r) {
-    w.dirs.push_back(dir + "/robot_" + std::to_string(r));
-    auto seq = io::open_kitti_sequence(w.dirs.back());
+  w.dirs = test::simulate_robots(*route, seed, robots, name);
+  for (const auto& d : w.dirs) {
+    auto seq = io::open_kitti_sequence(d);
     EXPECT_TRUE(seq.ok());
     w.poses.push_back(seq->poses);
   }

@@ -10,7 +10,7 @@
 #include "core/odometry/drift.hpp"
 #include "core/odometry/icp_odometry.hpp"
 #include "test_support.hpp"
-#include "tools/sim/simulate.hpp"
+#include "sim_dataset.hpp"
 
 namespace segmap {
 namespace {
@@ -22,24 +22,14 @@ std::vector<PointCloud> real_scans() {
 }
 
 // A simulated sequence (exact ground truth) of one robot: truth poses and scans.
-io::KittiSequence simulate_one(const std::string& route_spec, const std::string& frames, uint64_t seed,
+io::KittiSequence simulate_one(const std::string& route_spec, size_t first, size_t last, uint64_t seed,
                                const std::string& name) {
   auto route = sim::load_route(route_spec);
   EXPECT_TRUE(route.ok()) << route.error();
-  sim::WorldParams wp;
-  wp.seed = seed;
-  auto world = sim::generate_world(*route, wp);
-  EXPECT_TRUE(world.ok());
-  sim::SimParams sp;
-  const size_t colon = frames.find(':');
-  sp.first_frame = std::stoul(frames.substr(0, colon));
-  sp.last_frame = std::stoul(frames.substr(colon + 1));
-  sp.threads = 2;
-  const std::string dir = test::temp_dir(name);
-  EXPECT_TRUE(sim::simulate(*world, sp, dir, nullptr).ok());
-  auto seq = io::open_kitti_sequence(dir + "/robot_0");
+  const auto dirs = test::simulate_robots(*route, seed, 1, name, first, last);
+  auto seq = io::open_kitti_sequence(dirs.empty() ? std::string() : dirs[0]);
   EXPECT_TRUE(seq.ok());
-  return std::move(*seq);
+  return seq.ok() ? std::move(*seq) : io::KittiSequence{};
 }
 
 // The goal, on the KITTI metric: <= 1 % and <= 0.005 deg/m over 100 m.
@@ -68,12 +58,12 @@ void expect_sim_drift_within_goal(const io::KittiSequence& seq, const std::strin
 }
 
 TEST(IcpOdometry, SimulatedLoopDriftsLessThanOnePercent) {
-  expect_sim_drift_within_goal(simulate_one("loop:300", "0:300", 3, "icp_loop"), "loop:300 seed 3");
+  expect_sim_drift_within_goal(simulate_one("loop:300", 0, 300, 3, "icp_loop"), "loop:300 seed 3");
 }
 
 TEST(IcpOdometry, SimulatedKittiRouteDriftsLessThanOnePercent) {
   SEGMAP_REQUIRE_SHARED("data/kitti00_gt_poses/KITTI_00_gt.txt");
-  expect_sim_drift_within_goal(simulate_one(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"), "0:300", 5,
+  expect_sim_drift_within_goal(simulate_one(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"), 0, 300, 5,
                                             "icp_kitti"),
                                "KITTI 00 frames 0:300 seed 5");
 }

@@ -13,6 +13,7 @@
 #include "core/pipeline/replay.hpp"
 #include "segmap/kernels/model.hpp"
 #include "test_support.hpp"
+#include "sim_dataset.hpp"
 #include "tools/sim/simulate.hpp"
 
 namespace segmap {
@@ -152,22 +153,7 @@ TEST(PoseGraph, ClosuresLinkRobotsAndPullDriftBack) {
   EXPECT_GT(before, 1.5);
 }
 
-std::vector<std::string> simulate_robots(const sim::Route& route, uint64_t seed, int robots, const std::string& name) {
-  sim::WorldParams wp;
-  wp.seed = seed;
-  auto world = sim::generate_world(route, wp);
-  EXPECT_TRUE(world.ok()) << world.error();
-  sim::SimParams sp;
-  sp.first_frame = 0;
-  sp.last_frame = route.samples.size();
-  sp.robots = robots;
-  sp.threads = 2;
-  const auto dir = test::temp_dir(name);
-  EXPECT_TRUE(sim::simulate(*world, sp, dir, nullptr).ok());
-  std::vector<std::string> dirs;
-  for (int r = 0; r < robots; ++r) dirs.push_back(dir + "/robot_" + std::to_string(r));
-  return dirs;
-}
+using test::simulate_robots;
 
 void expect_good_replay(const std::vector<std::string>& dirs, const std::string& what) {
   Config config;
