@@ -203,6 +203,63 @@ TEST(KernelsInt8, PathsMatchTheInt8ReferenceAndTrackFp32OnRealGrids) {
   EXPECT_GE(agree, 0.95 * n);
 }
 
+// The int8 paths skip work by the background and read padded input maps: grids
+// that touch every border and corner, the empty and the full grid, single
+// voxels anywhere, and batches longer than the workspace must all agree with
+// the dense int8 reference. Needs no ../shared.
+TEST(KernelsInt8, PathsMatchTheInt8ReferenceOnBordersCornersAndBatches) {
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<int> ux(0, kGridX - 1), uy(0, kGridY - 1), uz(0, kGridZ - 1);
+  std::vector<SegmentGrid> calib;
+  for (double fill : {0.01, 0.03, 0.06, 0.1}) calib.push_back(random_grid(rng, fill));
+  Model m = random_model(7);
+  quantize_model(&m, calib);
+  const Network net(m);
+  std::vector<SegmentGrid> grids;
+  grids.push_back(SegmentGrid{});
+  SegmentGrid full;
+  full.occupancy.fill(1);
+  full.occupied = kGridVoxels;
+  full.scale = {3, 3, 1};
+  grids.push_back(full);
+  SegmentGrid corners;  // the eight corners and the twelve edges' midpoints
+  for (int x : {0, kGridX - 1})
+    for (int y : {0, kGridY - 1})
+      for (int z : {0, kGridZ - 1}) corners.occupancy[grid_index(x, y, z)] = 1;
+  for (int a : {0, kGridX - 1})
+    for (int b : {0, kGridZ - 1}) {
+      corners.occupancy[grid_index(a, kGridY / 2, b)] = 1;
+      corners.occupancy[grid_index(kGridX / 2, a, b)] = 1;
+    }
+  corners.scale = {1, 2, 3};
+  grids.push_back(corners);
+  for (int i = 0; i < 12; ++i) {  // one voxel, anywhere
+    SegmentGrid g;
+    g.occupancy[grid_index(ux(rng), uy(rng), uz(rng))] = 1;
+    g.scale = {2, 2, 1};
+    grids.push_back(g);
+  }
+  for (int i = 0; i < 12; ++i) grids.push_back(random_grid(rng, 0.002 * i));
+  const int D = net.descriptor_size(), n = static_cast<int>(grids.size());
+  std::vector<float> truth(n * D);
+  for (int i = 0; i < n; ++i) reference_describe_int8(m, grids[i], truth.data() + i * D);
+  size_t nonzero = 0;
+  for (float v : truth) nonzero += v != 0.f;
+  ASSERT_GT(nonzero, truth.size() / 4) << "random weights gave a dead network: the test would prove nothing";
+  for (Isa isa : supported_isas()) {
+    Workspace ws(net, 5);  // not a divisor of the batch
+    std::vector<float> got(truth.size());
+    net.describe(isa, Precision::kInt8, grids.data(), n, got.data(), &ws);
+    for (int i = 0; i < n; ++i)
+      expect_close(got.data() + i * D, truth.data() + i * D, D, 1e-4f,
+                   std::string("int8 ") + isa_name(isa) + " grid " + std::to_string(i));
+    // The workspace's maps are restored: the same batch again gives the same answer.
+    std::vector<float> again(truth.size());
+    net.describe(isa, Precision::kInt8, grids.data(), n, again.data(), &ws);
+    EXPECT_EQ(again, got) << isa_name(isa);
+  }
+}
+
 TEST(KernelIsa, EnvironmentForcesAPathOrSaysWhy) {
   Isa isa;
   std::string error;

@@ -105,11 +105,19 @@ Workspace::Workspace(const Network& net, int max_batch) : b_(std::make_unique<Bu
   b.h.resize(static_cast<size_t>(max_batch_) * 512);
   b.dh.resize(8192); b.dd1.resize(16 * 16 * 8 * 32); b.dd2.resize(kGridVoxels * 32);
   // int8 input maps hold the background between calls (kernels restore what they touch).
-  b.qin1.resize(2048 * 32);
-  b.qin2.resize(256 * 64);
+  // Both carry a zero border (padding): 18x18x10 and 10x10x6 cells.
+  b.qin1.assign(18 * 18 * 10 * 32, 0);
+  b.qin2.assign(10 * 10 * 6 * 64, 0);
   if (net.model().has_int8) {
-    for (int v = 0; v < 2048; ++v) std::memcpy(b.qin1.data() + v * 32, net.background().q_pool1.data(), 32);
-    std::memcpy(b.qin2.data(), net.background().q_pool2.data(), 256 * 64);
+    for (int x = 0; x < 16; ++x)
+      for (int y = 0; y < 16; ++y)
+        for (int z = 0; z < 8; ++z)
+          std::memcpy(b.qin1.data() + (((x + 1) * 18 + y + 1) * 10 + z + 1) * 32, net.background().q_pool1.data(), 32);
+    for (int x = 0; x < 8; ++x)
+      for (int y = 0; y < 8; ++y)
+        for (int z = 0; z < 4; ++z)
+          std::memcpy(b.qin2.data() + (((x + 1) * 10 + y + 1) * 6 + z + 1) * 64,
+                      net.background().q_pool2.data() + ((x * 8 + y) * 4 + z) * 64, 64);
     b.qx.resize(static_cast<size_t>(max_batch_) * 16384);
   }
 }

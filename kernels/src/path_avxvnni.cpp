@@ -6,6 +6,7 @@ namespace segmap::kernels::detail {
 namespace {
 
 struct VnniDot {
+  static constexpr int kCells = 2;
   static __m256i dpbusd(__m256i acc, __m256i u8, __m256i s8) { return _mm256_dpbusd_avx_epi32(acc, u8, s8); }
 };
 

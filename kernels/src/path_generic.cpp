@@ -43,6 +43,13 @@ struct GenericOps {
         for (int j = 0; j < 4; ++j) acc[co] += x[4 * g + j] * wg[co * 4 + j];
     }
   }
+  // acc[m][64] = sum over 27 taps t and CIN inputs of base[m][off[t] + ci] . w[t][ci/4][co][ci%4].
+  static constexpr int kConvCells = 1;
+  template <int CIN>
+  static void conv_cells(const uint8_t* const* base, const int32_t* off, const int8_t* w, int32_t* acc) {
+    for (int co = 0; co < 64; ++co) acc[co] = 0;
+    for (int t = 0; t < 27; ++t) dot_u8s8<64>(acc, base[0] + off[t], w + t * CIN * 64, CIN / 4, 64 * 4);
+  }
   static void quantize(const float* a, uint8_t* q, int n, float inv) {
     for (int i = 0; i < n; ++i) q[i] = quantize_u7(a[i], inv);
   }

@@ -17,7 +17,39 @@ inline float fmax0(float a, float b) { return a > b ? a : b; }
 inline int at1(int x, int y, int z) { return (x * 32 + y) * 16 + z; }
 inline int at2(int x, int y, int z) { return (x * 16 + y) * 8 + z; }
 inline int at3(int x, int y, int z) { return (x * 8 + y) * 4 + z; }
-inline int tap(int dx, int dy, int dz) { return ((dx + 1) * 3 + (dy + 1)) * 3 + (dz + 1); }
+constexpr int tap(int dx, int dy, int dz) { return ((dx + 1) * 3 + (dy + 1)) * 3 + (dz + 1); }
+
+// The int8 input maps of conv2 and conv3 carry a zero border one cell wide, so
+// that every output cell reads all 27 taps at fixed offsets (zero padding).
+inline int pad2(int x, int y, int z) { return ((x + 1) * 18 + (y + 1)) * 10 + (z + 1); }
+inline int pad3(int x, int y, int z) { return ((x + 1) * 10 + (y + 1)) * 6 + (z + 1); }
+struct TapOffsets {
+  int32_t off[27];
+  constexpr TapOffsets(int ny, int nz, int channels) : off{} {
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) off[tap(dx, dy, dz)] = ((dx * ny + dy) * nz + dz) * channels;
+  }
+};
+constexpr TapOffsets kTaps2(18, 10, 32), kTaps3(10, 6, 64);
+
+// out[i] = ReLU(requantised conv) for every listed cell: Ops::kConvCells cells
+// at a time share each weight load (the tail repeats its last cell).
+template <typename Ops, int CIN>
+void conv_int8_cells(const int32_t* list, int n, const uint8_t* in, int (*pad)(int, int, int), int ny, int nz,
+                     const int32_t* off, const int8_t* w, const float* m, const float* b, float* out) {
+  constexpr int M = Ops::kConvCells;
+  alignas(64) int32_t acc[M * 64];
+  for (int i = 0; i < n; i += M) {
+    const uint8_t* base[M];
+    for (int k = 0; k < M; ++k) {
+      const int v = list[i + k < n ? i + k : n - 1];
+      base[k] = in + pad(v / (ny * nz), v / nz % ny, v % nz) * CIN;
+    }
+    Ops::template conv_cells<CIN>(base, off, w, acc);
+    for (int k = 0; k < M && i + k < n; ++k) Ops::requantize(acc + k * 64, m, b, out + (i + k) * 64, 64);
+  }
+}
 
 // Packs the non-zero entries of v[0..n) to its front; their indices into idx.
 inline int compact(float* v, int32_t* idx, int n) {
@@ -246,24 +278,11 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
       const int cs = s.map1[at1(2 * cx + (ch >> 2), 2 * cy + ((ch >> 1) & 1), 2 * cz + (ch & 1))];
       Ops::max_into(pooled, cs >= 0 ? s.val1 + cs * 32 : w.bg1, 32);
     }
-    Ops::quantize(pooled, s.qin1 + c * 32, 32, q.inv2);
+    Ops::quantize(pooled, s.qin1 + pad2(cx, cy, cz) * 32, 32, q.inv2);
   }
   // conv2 by gathering all 27 taps' int8 inputs at every cell that can differ.
   const int nd2 = dilate(s.list2, n2, 16, 16, 8, s.mapd2, s.listd2);
-  alignas(32) int32_t acc[512];
-  for (int i = 0; i < nd2; ++i) {
-    const int v = s.listd2[i];
-    const int vx = v / (16 * 8), vy = v / 8 % 16, vz = v % 8;
-    for (int k = 0; k < 64; ++k) acc[k] = 0;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const int ux = vx + dx, uy = vy + dy, uz = vz + dz;
-          if (ux < 0 || uy < 0 || uz < 0 || ux >= 16 || uy >= 16 || uz >= 8) continue;
-          Ops::template dot_u8s8<64>(acc, s.qin1 + at2(ux, uy, uz) * 32, q.w2 + tap(dx, dy, dz) * 32 * 64, 8, 64 * 4);
-        }
-    Ops::requantize(acc, q.m2, q.b2, s.c2 + i * 64, 64);
-  }
+  conv_int8_cells<Ops, 32>(s.listd2, nd2, s.qin1, pad2, 16, 8, kTaps2.off, q.w2, q.m2, q.b2, s.c2);
   // pool2 where a child was recomputed, quantised into conv3's input map.
   int n3 = 0;
   for (int i = 0; i < nd2; ++i) {
@@ -279,26 +298,22 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
       const int cs = s.mapd2[child];
       Ops::max_into(pooled, cs >= 0 ? s.c2 + cs * 64 : q.c2bg + child * 64, 64);
     }
-    Ops::quantize(pooled, s.qin2 + c * 64, 64, q.inv3);
+    Ops::quantize(pooled, s.qin2 + pad3(cx, cy, cz) * 64, 64, q.inv3);
   }
   std::memcpy(x, q.c3bg, 256 * 64 * sizeof(float));
   const int nd3 = dilate(s.list3, n3, 8, 8, 4, s.mapd3, s.listd3);
-  for (int i = 0; i < nd3; ++i) {
-    const int v = s.listd3[i];
-    const int vx = v / (8 * 4), vy = v / 4 % 8, vz = v % 4;
-    for (int k = 0; k < 64; ++k) acc[k] = 0;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const int ux = vx + dx, uy = vy + dy, uz = vz + dz;
-          if (ux < 0 || uy < 0 || uz < 0 || ux >= 8 || uy >= 8 || uz >= 4) continue;
-          Ops::template dot_u8s8<64>(acc, s.qin2 + at3(ux, uy, uz) * 64, q.w3 + tap(dx, dy, dz) * 64 * 64, 16, 64 * 4);
-        }
-    Ops::requantize(acc, q.m3, q.b3, x + v * 64, 64);
-  }
+  alignas(64) float c3[256 * 64];
+  conv_int8_cells<Ops, 64>(s.listd3, nd3, s.qin2, pad3, 8, 4, kTaps3.off, q.w3, q.m3, q.b3, c3);
+  for (int i = 0; i < nd3; ++i) std::memcpy(x + s.listd3[i] * 64, c3 + i * 64, 64 * sizeof(float));
   // Restore the input maps to the background and the index maps to -1.
-  for (int i = 0; i < n2; ++i) std::memcpy(s.qin1 + s.list2[i] * 32, q.p1bg, 32);
-  for (int i = 0; i < n3; ++i) std::memcpy(s.qin2 + s.list3[i] * 64, q.p2bg + s.list3[i] * 64, 64);
+  for (int i = 0; i < n2; ++i) {
+    const int c = s.list2[i];
+    std::memcpy(s.qin1 + pad2(c / (16 * 8), c / 8 % 16, c % 8) * 32, q.p1bg, 32);
+  }
+  for (int i = 0; i < n3; ++i) {
+    const int c = s.list3[i];
+    std::memcpy(s.qin2 + pad3(c / (8 * 4), c / 4 % 8, c % 4) * 64, q.p2bg + c * 64, 64);
+  }
   for (int i = 0; i < n1; ++i) s.map1[s.list1[i]] = -1;
   for (int i = 0; i < n2; ++i) s.map2[s.list2[i]] = -1;
   for (int i = 0; i < nd2; ++i) s.mapd2[s.listd2[i]] = -1;

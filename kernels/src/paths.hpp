@@ -25,7 +25,8 @@ struct EncoderScratch {
   float* delta2;           // [list3][64], packed as delta1
   int32_t *index2, *count2;
   int32_t *mapd3, *listd3; // 8x8x4 cells conv3 must recompute
-  uint8_t *qin1, *qin2;    // int8 inputs of conv2 [2048][32] and conv3 [256][64], left holding the background
+  uint8_t *qin1, *qin2;    // int8 inputs of conv2 [18x18x10][32] and conv3 [10x10x6][64] with a zero border,
+                           // left holding the background
 };
 
 struct Int8Weights {
