@@ -121,6 +121,71 @@ struct Avx2Ops {
       }
     }
   }
+  // out[k][64] += W . x[k] - bgt for the two inputs k = 0, 1 (one tap's W):
+  // half of the outputs at a time, each weight register serving both inputs.
+  template <int CIN>
+  static void scatter_tap2(int32_t* const* out, const uint8_t* const* x, const int8_t* w, const int32_t* bgt) {
+    constexpr int G = CIN / 4;
+    for (int half = 0; half < 2; ++half) {
+      __m256i a0[4], a1[4];
+      for (int r = 0; r < 4; ++r) a0[r] = a1[r] = _mm256_setzero_si256();
+      const int8_t* wh = w + half * 128;
+      for (int g = 0; g < G; ++g) {
+        int32_t f0, f1;
+        std::memcpy(&f0, x[0] + 4 * g, 4);
+        std::memcpy(&f1, x[1] + 4 * g, 4);
+        const __m256i x0 = _mm256_set1_epi32(f0), x1 = _mm256_set1_epi32(f1);
+        for (int r = 0; r < 4; ++r) {
+          __m256i wv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(wh + g * 256 + 32 * r));
+          __asm__("" : "+v"(wv));  // one load for both inputs
+          a0[r] = Dot::dpbusd(a0[r], x0, wv);
+          a1[r] = Dot::dpbusd(a1[r], x1, wv);
+        }
+      }
+      for (int r = 0; r < 4; ++r) {
+        const __m256i b = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(bgt + half * 32 + 8 * r));
+        auto* o0 = reinterpret_cast<__m256i*>(out[0] + half * 32 + 8 * r);
+        auto* o1 = reinterpret_cast<__m256i*>(out[1] + half * 32 + 8 * r);
+        _mm256_storeu_si256(o0, _mm256_add_epi32(_mm256_loadu_si256(o0), _mm256_sub_epi32(a0[r], b)));
+        _mm256_storeu_si256(o1, _mm256_add_epi32(_mm256_loadu_si256(o1), _mm256_sub_epi32(a1[r], b)));
+      }
+    }
+  }
+  // acc[k][64] = sum over groups of x[k][4g..4g+3] . w[g][co][0..3]: with VNNI
+  // two input rows and half of the outputs at a time (as conv_cells).
+  static constexpr int kDenseSegments = Dot::kCells;
+  template <int NB>
+  static void dense_rows(int32_t* acc, const uint8_t* const* x, const int8_t* w, int groups, int stride) {
+    if constexpr (NB == 1 || kDenseSegments == 1) {
+      for (int k = 0; k < NB; ++k) {
+        for (int co = 0; co < 64; ++co) acc[k * 64 + co] = 0;
+        dot_u8s8<64>(acc + k * 64, x[k], w, groups, stride);
+      }
+    } else {
+      static_assert(NB == 2);
+      for (int half = 0; half < 2; ++half) {
+        __m256i a0[4], a1[4];
+        for (int r = 0; r < 4; ++r) a0[r] = a1[r] = _mm256_setzero_si256();
+        const int8_t* wg = w + half * 128;
+        for (int g = 0; g < groups; ++g, wg += stride) {
+          int32_t f0, f1;
+          std::memcpy(&f0, x[0] + 4 * g, 4);
+          std::memcpy(&f1, x[1] + 4 * g, 4);
+          const __m256i x0 = _mm256_set1_epi32(f0), x1 = _mm256_set1_epi32(f1);
+          for (int r = 0; r < 4; ++r) {
+            __m256i wv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(wg + 32 * r));
+            __asm__("" : "+v"(wv));
+            a0[r] = Dot::dpbusd(a0[r], x0, wv);
+            a1[r] = Dot::dpbusd(a1[r], x1, wv);
+          }
+        }
+        for (int r = 0; r < 4; ++r) {
+          _mm256_storeu_si256(reinterpret_cast<__m256i*>(acc + half * 32 + 8 * r), a0[r]);
+          _mm256_storeu_si256(reinterpret_cast<__m256i*>(acc + 64 + half * 32 + 8 * r), a1[r]);
+        }
+      }
+    }
+  }
   // q = clamp(a * inv + 0.5, 0, 127), truncated: the scalar quantize_u7, 8 at a time.
   static void quantize(const float* a, uint8_t* q, int n, float inv) {
     const __m256 vi = _mm256_set1_ps(inv), half = _mm256_set1_ps(0.5f), lo = _mm256_setzero_ps(),

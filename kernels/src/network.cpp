@@ -80,23 +80,24 @@ constexpr int kFlat = 16384 + 3;
 }  // namespace
 
 struct Workspace::Buffers {
-  std::vector<int32_t> map1, list1, map2, list2, mapd2, listd2, map3, list3, mapd3, listd3;
-  std::vector<float> val1, delta1, c2, delta2;
-  std::vector<int32_t> index1, count1, index2, count2;
-  std::vector<float> x, h;             // [batch][16387], [batch][512]
-  std::vector<float> dh, dd1, dd2;     // decoder
-  std::vector<uint8_t> qin1, qin2, qx;  // int8 inputs
+  AlignedVector<int32_t> list2, mapd2, listd2, map3, list3, mapd3, listd3;
+  AlignedVector<float> delta1, c2, delta2;
+  AlignedVector<int32_t> index1, count1, index2, count2, acc2;
+  std::vector<int32_t*> tap_out;
+  std::vector<const uint8_t*> tap_in;
+  AlignedVector<float> x, h;             // [batch][16387], [batch][512]
+  AlignedVector<float> dh, dd1, dd2;     // decoder
+  AlignedVector<uint8_t> qin1, qin2, qx;  // int8 inputs
   detail::EncoderScratch enc() {
-    return {map1.data(), list1.data(), val1.data(), map2.data(), list2.data(), delta1.data(), index1.data(),
+    return {list2.data(), delta1.data(), index1.data(),
             count1.data(), mapd2.data(), listd2.data(), c2.data(), map3.data(), list3.data(), delta2.data(),
-            index2.data(), count2.data(), mapd3.data(), listd3.data(), qin1.data(), qin2.data()};
+            index2.data(), count2.data(), mapd3.data(), listd3.data(), acc2.data(), tap_out.data(), tap_in.data(), qin1.data(), qin2.data()};
   }
 };
 
 Workspace::Workspace(const Network& net, int max_batch) : b_(std::make_unique<Buffers>()), max_batch_(std::max(1, max_batch)) {
   auto& b = *b_;
-  b.map1.assign(kGridVoxels, -1); b.list1.resize(kGridVoxels); b.val1.resize(kGridVoxels * 32);
-  b.map2.assign(2048, -1); b.list2.resize(2048); b.delta1.resize(2048 * 32);
+  b.list2.resize(2048); b.delta1.resize(2048 * 32);
   b.index1.resize(2048 * 32); b.count1.resize(2048); b.index2.resize(256 * 64); b.count2.resize(256);
   b.mapd2.assign(2048, -1); b.listd2.resize(2048); b.c2.resize(2048 * 64);
   b.map3.assign(256, -1); b.list3.resize(256); b.delta2.resize(256 * 64);
@@ -118,6 +119,9 @@ Workspace::Workspace(const Network& net, int max_batch) : b_(std::make_unique<Bu
         for (int z = 0; z < 4; ++z)
           std::memcpy(b.qin2.data() + (((x + 1) * 10 + y + 1) * 6 + z + 1) * 64,
                       net.background().q_pool2.data() + ((x * 8 + y) * 4 + z) * 64, 64);
+    b.acc2.resize(2048 * 64);
+    b.tap_out.resize(2048 + 1);
+    b.tap_in.resize(2048 + 1);
     b.qx.resize(static_cast<size_t>(max_batch_) * 16384);
   }
 }
@@ -140,7 +144,7 @@ void Network::describe(Isa isa, Precision precision, const SegmentGrid* grids, i
     q = {model_.q_conv2.packed.data(), model_.q_conv3.packed.data(), model_.q_dense1.packed.data(),
          model_.q_conv2.multiplier.data(), model_.q_conv3.multiplier.data(), model_.q_dense1.multiplier.data(),
          model_.conv2.b.data(), model_.conv3.b.data(), 1.f / model_.q_conv2.in_scale, 1.f / model_.q_conv3.in_scale,
-         1.f / model_.q_dense1.in_scale, bg.q_pool1.data(), bg.q_pool2.data(), bg.q_conv2.data(), bg.q_conv3.data(),
+         1.f / model_.q_dense1.in_scale, bg.q_pool1.data(), bg.q_pool2.data(), bg.q_conv2.data(), bg.q_conv3.data(), bg.q_conv2_acc.data(), bg.q_conv2_tap.data(),
          model_.dense1.w.data(), model_.dense1.b.data()};
   for (int done = 0; done < n; done += ws->max_batch()) {
     const int m = std::min(ws->max_batch(), n - done);

@@ -73,6 +73,54 @@ struct Avx512Ops : Avx2Ops<VnniDot256> {
     for (int m = 0; m < M; ++m)
       for (int r = 0; r < 4; ++r) _mm512_storeu_si512(acc + m * 64 + 16 * r, a[m][r]);
   }
+  // As the AVX2 scatter_tap2, all 64 outputs in four registers per input.
+  template <int CIN>
+  static void scatter_tap2(int32_t* const* out, const uint8_t* const* x, const int8_t* w, const int32_t* bgt) {
+    constexpr int G = CIN / 4;
+    __m512i a0[4], a1[4];
+    for (int r = 0; r < 4; ++r) a0[r] = a1[r] = _mm512_setzero_si512();
+    for (int g = 0; g < G; ++g) {
+      int32_t f0, f1;
+      std::memcpy(&f0, x[0] + 4 * g, 4);
+      std::memcpy(&f1, x[1] + 4 * g, 4);
+      const __m512i x0 = _mm512_set1_epi32(f0), x1 = _mm512_set1_epi32(f1);
+      for (int r = 0; r < 4; ++r) {
+        __m512i wv = _mm512_loadu_si512(w + g * 256 + 64 * r);
+        __asm__("" : "+v"(wv));  // one load for both inputs
+        a0[r] = _mm512_dpbusd_epi32(a0[r], x0, wv);
+        a1[r] = _mm512_dpbusd_epi32(a1[r], x1, wv);
+      }
+    }
+    for (int r = 0; r < 4; ++r) {
+      const __m512i b = _mm512_loadu_si512(bgt + 16 * r);
+      _mm512_storeu_si512(out[0] + 16 * r, _mm512_add_epi32(_mm512_loadu_si512(out[0] + 16 * r), _mm512_sub_epi32(a0[r], b)));
+      _mm512_storeu_si512(out[1] + 16 * r, _mm512_add_epi32(_mm512_loadu_si512(out[1] + 16 * r), _mm512_sub_epi32(a1[r], b)));
+    }
+  }
+  // As the AVX2 dense_rows, four input rows with all 64 outputs each.
+  static constexpr int kDenseSegments = 4;
+  template <int NB>
+  static void dense_rows(int32_t* acc, const uint8_t* const* x, const int8_t* w, int groups, int stride) {
+    __m512i a[NB][4];
+    for (int k = 0; k < NB; ++k)
+      for (int r = 0; r < 4; ++r) a[k][r] = _mm512_setzero_si512();
+    const int8_t* wg = w;
+    for (int g = 0; g < groups; ++g, wg += stride) {
+      __m512i wv[4];
+      for (int r = 0; r < 4; ++r) {
+        wv[r] = _mm512_loadu_si512(wg + 64 * r);
+        if constexpr (NB > 1) __asm__("" : "+v"(wv[r]));
+      }
+      for (int k = 0; k < NB; ++k) {
+        int32_t f;
+        std::memcpy(&f, x[k] + 4 * g, 4);
+        const __m512i xb = _mm512_set1_epi32(f);
+        for (int r = 0; r < 4; ++r) a[k][r] = _mm512_dpbusd_epi32(a[k][r], xb, wv[r]);
+      }
+    }
+    for (int k = 0; k < NB; ++k)
+      for (int r = 0; r < 4; ++r) _mm512_storeu_si512(acc + k * 64 + 16 * r, a[k][r]);
+  }
   static void rows_axpy(float* h, const float* x, const float* w, int out, int r0, int r1) {
     int o = 0;
     for (; o + 64 <= out; o += 64) {

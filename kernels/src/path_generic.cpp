@@ -50,6 +50,23 @@ struct GenericOps {
     for (int co = 0; co < 64; ++co) acc[co] = 0;
     for (int t = 0; t < 27; ++t) dot_u8s8<64>(acc, base[0] + off[t], w + t * CIN * 64, CIN / 4, 64 * 4);
   }
+  // acc[k][64] = sum over groups of x[k][4g..4g+3] . w[g][co][0..3], for NB input rows x[k].
+  static constexpr int kDenseSegments = 1;
+  template <int NB>
+  static void dense_rows(int32_t* acc, const uint8_t* const* x, const int8_t* w, int groups, int stride) {
+    for (int k = 0; k < NB; ++k) {
+      for (int co = 0; co < 64; ++co) acc[k * 64 + co] = 0;
+      dot_u8s8<64>(acc + k * 64, x[k], w, groups, stride);
+    }
+  }
+  // out[k][64] += W . x[k] - bgt for the two inputs k = 0, 1 (one tap's W).
+  template <int CIN>
+  static void scatter_tap2(int32_t* const* out, const uint8_t* const* x, const int8_t* w, const int32_t* bgt) {
+    for (int k = 0; k < 2; ++k) {
+      for (int co = 0; co < 64; ++co) out[k][co] -= bgt[co];
+      dot_u8s8<64>(out[k], x[k], w, CIN / 4, 64 * 4);
+    }
+  }
   static void quantize(const float* a, uint8_t* q, int n, float inv) {
     for (int i = 0; i < n; ++i) q[i] = quantize_u7(a[i], inv);
   }

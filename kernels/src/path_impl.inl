@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstring>
 
+#include <emmintrin.h>  // SSE2, baseline x86-64: the occupancy bit masks
+
 #include "paths.hpp"
 #include "quant.hpp"
 
@@ -59,32 +61,60 @@ inline int compact(float* v, int32_t* idx, int n) {
   return c;
 }
 
-// conv1 by scatter: every occupied voxel adds its tap of W1 to the 27 outputs
-// it reaches. Returns how many outputs were touched (list1, val1).
-template <typename Ops>
-int conv1_scatter(const EncoderWeights& w, const uint8_t* occ, const EncoderScratch& s) {
-  int n1 = 0;
-  for (int ux = 0; ux < 32; ++ux)
-    for (int uy = 0; uy < 32; ++uy)
-      for (int uz = 0; uz < 16; ++uz) {
-        if (!occ[at1(ux, uy, uz)]) continue;
-        for (int dx = -1; dx <= 1; ++dx)
-          for (int dy = -1; dy <= 1; ++dy)
-            for (int dz = -1; dz <= 1; ++dz) {
-              const int vx = ux - dx, vy = uy - dy, vz = uz - dz;
-              if (vx < 0 || vy < 0 || vz < 0 || vx >= 32 || vy >= 32 || vz >= 16) continue;
-              const int v = at1(vx, vy, vz);
-              int slot = s.map1[v];
-              if (slot < 0) {
-                slot = s.map1[v] = n1;
-                s.list1[n1++] = v;
-                std::memcpy(s.val1 + slot * 32, w.b1, 32 * sizeof(float));
-              }
-              Ops::add(s.val1 + slot * 32, w.w1 + tap(dx, dy, dz) * 32, 32);
-            }
+// conv1 and pool1 together, by pooled cell: a cell differs from the background
+// when one of its eight children has an occupied voxel within one step. Those
+// children gather bias + the taps of W1 whose input voxel is occupied (in tap
+// order, the reference's order of summation); the others are the background.
+// Occupancy is read as one bit mask per (x, y) column, bit z + 1 for voxel z
+// (zero bits around it are the padding), so finding the taps is bit arithmetic.
+// Calls on_cell(cell, pooled[32]) for every differing cell, in raster order.
+template <typename Ops, typename OnCell>
+void conv1_pool1(const EncoderWeights& w, const uint8_t* occ, OnCell&& on_cell) {
+  uint32_t col[34][34] = {};  // columns with a one-column border
+  uint32_t near[32][32];      // voxels with an occupied voxel within one step (bit z + 1)
+  const __m128i zero = _mm_setzero_si128();
+  bool any = false;
+  for (int x = 0; x < 32; ++x)
+    for (int y = 0; y < 32; ++y) {
+      const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(occ + at1(x, y, 0)));
+      const uint32_t m = ~static_cast<uint32_t>(_mm_movemask_epi8(_mm_cmpeq_epi8(v, zero))) & 0xffffu;
+      col[x + 1][y + 1] = m << 1;
+      any |= m != 0;
+    }
+  if (!any) return;
+  for (int x = 0; x < 32; ++x)
+    for (int y = 0; y < 32; ++y) {
+      uint32_t m = 0;
+      for (int dx = 0; dx < 3; ++dx)
+        for (int dy = 0; dy < 3; ++dy) m |= col[x + dx][y + dy];
+      near[x][y] = (m | m << 1 | m >> 1) & 0x1fffeu;
+    }
+  alignas(64) float pooled[32], child[32];
+  for (int cx = 0; cx < 16; ++cx)
+    for (int cy = 0; cy < 16; ++cy) {
+      const uint32_t cells = near[2 * cx][2 * cy] | near[2 * cx + 1][2 * cy] | near[2 * cx][2 * cy + 1] |
+                             near[2 * cx + 1][2 * cy + 1];
+      if (cells == 0) continue;
+      for (int cz = 0; cz < 8; ++cz) {
+        if ((cells >> (2 * cz + 1) & 3u) == 0) continue;
+        for (int k = 0; k < 32; ++k) pooled[k] = -INFINITY;
+        for (int ch = 0; ch < 8; ++ch) {
+          const int x = 2 * cx + (ch >> 2), y = 2 * cy + ((ch >> 1) & 1), z = 2 * cz + (ch & 1);
+          if ((near[x][y] >> (z + 1) & 1u) == 0) {
+            Ops::max_into(pooled, w.bg1, 32);
+            continue;
+          }
+          uint32_t taps = 0;  // bit tap(dx, dy, dz) set when voxel (x, y, z) + d is occupied
+          for (int dx = 0; dx < 3; ++dx)
+            for (int dy = 0; dy < 3; ++dy) taps |= (col[x + dx][y + dy] >> z & 7u) << (dx * 9 + dy * 3);
+          std::memcpy(child, w.b1, sizeof child);
+          for (; taps != 0; taps &= taps - 1) Ops::add(child, w.w1 + __builtin_ctz(taps) * 32, 32);
+          Ops::relu(child, 32);
+          Ops::max_into(pooled, child, 32);
+        }
+        on_cell(at2(cx, cy, cz), cx, cy, cz, pooled);
       }
-  for (int i = 0; i < n1; ++i) Ops::relu(s.val1 + i * 32, 32);
-  return n1;
+    }
 }
 
 // Cells within one step of the listed cells, in an n-grid of size gx*gy*gz.
@@ -109,27 +139,16 @@ inline int dilate(const int32_t* list, int n, int gx, int gy, int gz, int32_t* m
 
 template <typename Ops>
 void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScratch& s, float* x) {
-  const int n1 = conv1_scatter<Ops>(w, occ, s);
-
   // pool1 where a child differs from the background; keep the difference.
   int n2 = 0;
-  for (int i = 0; i < n1; ++i) {
-    const int v = s.list1[i];
-    const int cx = (v / (32 * 16)) / 2, cy = (v / 16 % 32) / 2, cz = (v % 16) / 2;
-    const int c = at2(cx, cy, cz);
-    if (s.map2[c] >= 0) continue;
-    const int slot = s.map2[c] = n2;
-    s.list2[n2++] = c;
+  conv1_pool1<Ops>(w, occ, [&](int c, int, int, int, float* pooled) {
+    const int slot = n2++;
+    s.list2[slot] = c;
     float* d = s.delta1 + slot * 32;
-    for (int k = 0; k < 32; ++k) d[k] = -INFINITY;
-    for (int ch = 0; ch < 8; ++ch) {
-      const int child = at1(2 * cx + (ch >> 2), 2 * cy + ((ch >> 1) & 1), 2 * cz + (ch & 1));
-      const int cs = s.map1[child];
-      Ops::max_into(d, cs >= 0 ? s.val1 + cs * 32 : w.bg1, 32);
-    }
+    std::memcpy(d, pooled, 32 * sizeof(float));
     Ops::sub(d, w.bg1, 32);
     s.count1[slot] = compact(d, s.index1 + slot * 32, 32);
-  }
+  });
 
   // conv2: background pre-activation plus the differing cells' contributions.
   const int nd2 = dilate(s.list2, n2, 16, 16, 8, s.mapd2, s.listd2);
@@ -188,8 +207,6 @@ void encode_conv(const EncoderWeights& w, const uint8_t* occ, const EncoderScrat
   for (int i = 0; i < nd3; ++i) Ops::relu(x + s.listd3[i] * 64, 64);
 
   // Leave the maps as found: cost proportional to what was touched.
-  for (int i = 0; i < n1; ++i) s.map1[s.list1[i]] = -1;
-  for (int i = 0; i < n2; ++i) s.map2[s.list2[i]] = -1;
   for (int i = 0; i < nd2; ++i) s.mapd2[s.listd2[i]] = -1;
   for (int i = 0; i < n3; ++i) s.map3[s.list3[i]] = -1;
   for (int i = 0; i < nd3; ++i) s.mapd3[s.listd3[i]] = -1;
@@ -262,27 +279,43 @@ void decode(const DecoderWeights& w, const float* desc, const DecoderScratch& s,
 template <typename Ops>
 void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8_t* occ, const EncoderScratch& s,
                       float* x) {
-  const int n1 = conv1_scatter<Ops>(w, occ, s);
-  // pool1 where a child was touched, quantised into conv2's input map.
+  // pool1 where a child differs, quantised into conv2's input map.
   int n2 = 0;
-  float pooled[64];
-  for (int i = 0; i < n1; ++i) {
-    const int v = s.list1[i];
-    const int cx = (v / (32 * 16)) / 2, cy = (v / 16 % 32) / 2, cz = (v % 16) / 2;
-    const int c = at2(cx, cy, cz);
-    if (s.map2[c] >= 0) continue;
-    s.map2[c] = n2;
+  conv1_pool1<Ops>(w, occ, [&](int c, int cx, int cy, int cz, float* pooled) {
     s.list2[n2++] = c;
-    for (int k = 0; k < 32; ++k) pooled[k] = -INFINITY;
-    for (int ch = 0; ch < 8; ++ch) {
-      const int cs = s.map1[at1(2 * cx + (ch >> 2), 2 * cy + ((ch >> 1) & 1), 2 * cz + (ch & 1))];
-      Ops::max_into(pooled, cs >= 0 ? s.val1 + cs * 32 : w.bg1, 32);
-    }
     Ops::quantize(pooled, s.qin1 + pad2(cx, cy, cz) * 32, 32, q.inv2);
-  }
-  // conv2 by gathering all 27 taps' int8 inputs at every cell that can differ.
+  });
+  float pooled[64];
+  // conv2: the background's integer accumulators, corrected where an input
+  // differs. W.q(u) - W.q_bg = W.q(u) - (one tap's share): exact in integers,
+  // and unsigned inputs as vpmaddubsw/vpdpbusd need. Tap by tap, so that one
+  // tap's 2 KB of weights stay in L1 while every differing input (about a fifth
+  // of the cells) adds to the output it reaches; within a tap no two inputs
+  // share an output, so the updates are independent. Two inputs per weight load.
   const int nd2 = dilate(s.list2, n2, 16, 16, 8, s.mapd2, s.listd2);
-  conv_int8_cells<Ops, 32>(s.listd2, nd2, s.qin1, pad2, 16, 8, kTaps2.off, q.w2, q.m2, q.b2, s.c2);
+  for (int i = 0; i < nd2; ++i) std::memcpy(s.acc2 + i * 64, q.c2acc + s.listd2[i] * 64, 64 * sizeof(int32_t));
+  alignas(64) int32_t spare[64];
+  for (int dx = -1; dx <= 1; ++dx)
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dz = -1; dz <= 1; ++dz) {
+        int m = 0;
+        for (int i = 0; i < n2; ++i) {
+          const int u = s.list2[i];
+          const int ux = u / (16 * 8), uy = u / 8 % 16, uz = u % 8;
+          const int vx = ux - dx, vy = uy - dy, vz = uz - dz;
+          if (vx < 0 || vy < 0 || vz < 0 || vx >= 16 || vy >= 16 || vz >= 8) continue;
+          s.tap_out[m] = s.acc2 + s.mapd2[at2(vx, vy, vz)] * 64;
+          s.tap_in[m++] = s.qin1 + pad2(ux, uy, uz) * 32;
+        }
+        if (m % 2 != 0) {  // an even count: the last pair's second half writes to a spare
+          s.tap_out[m] = spare;
+          s.tap_in[m++] = s.tap_in[0];
+        }
+        const int t = tap(dx, dy, dz);
+        for (int k = 0; k < m; k += 2)
+          Ops::template scatter_tap2<32>(s.tap_out + k, s.tap_in + k, q.w2 + t * 32 * 64, q.c2tap + t * 64);
+      }
+  for (int i = 0; i < nd2; ++i) Ops::requantize(s.acc2 + i * 64, q.m2, q.b2, s.c2 + i * 64, 64);
   // pool2 where a child was recomputed, quantised into conv3's input map.
   int n3 = 0;
   for (int i = 0; i < nd2; ++i) {
@@ -314,8 +347,6 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
     const int c = s.list3[i];
     std::memcpy(s.qin2 + pad3(c / (8 * 4), c / 4 % 8, c % 4) * 64, q.p2bg + c * 64, 64);
   }
-  for (int i = 0; i < n1; ++i) s.map1[s.list1[i]] = -1;
-  for (int i = 0; i < n2; ++i) s.map2[s.list2[i]] = -1;
   for (int i = 0; i < nd2; ++i) s.mapd2[s.listd2[i]] = -1;
   for (int i = 0; i < n3; ++i) s.map3[s.list3[i]] = -1;
   for (int i = 0; i < nd3; ++i) s.mapd3[s.listd3[i]] = -1;
@@ -323,7 +354,7 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
 
 template <typename Ops>
 void dense1_int8(const Int8Weights& q, const float* x, int n, int sx, uint8_t* qx, float* h, int sh) {
-  alignas(32) int32_t acc[64];
+  alignas(64) int32_t acc[Ops::kDenseSegments * 64];
   for (int b = 0; b < n; ++b) {
     const float* xb = x + static_cast<long>(b) * sx;
     Ops::quantize(xb, qx + static_cast<long>(b) * 16384, 16384, q.inv1);
@@ -335,14 +366,28 @@ void dense1_int8(const Int8Weights& q, const float* x, int n, int sx, uint8_t* q
       hb[o] = e;
     }
   }
-  // Output tiles outermost: a tile's 2 MB of int8 weights serve the whole batch from cache.
-  for (int t = 0; t < 512; t += 64)
-    for (int b = 0; b < n; ++b) {
-      for (int k = 0; k < 64; ++k) acc[k] = 0;
-      Ops::template dot_u8s8<64>(acc, qx + static_cast<long>(b) * 16384, q.w1 + t * 4, 4096, 512 * 4);
+  // Output tiles outermost, Ops::kDenseSegments segments at a time in
+  // registers: each 64-output weight row is loaded once for all of them, so the
+  // 8 MB of int8 weights stream once per that many segments, not per segment.
+  constexpr int NB = Ops::kDenseSegments;
+  for (int t = 0; t < 512; t += 64) {
+    int b = 0;
+    for (; b + NB <= n; b += NB) {
+      const uint8_t* xs[NB];
+      for (int k = 0; k < NB; ++k) xs[k] = qx + static_cast<long>(b + k) * 16384;
+      Ops::template dense_rows<NB>(acc, xs, q.w1 + t * 4, 4096, 512 * 4);
+      for (int k = 0; k < NB; ++k) {
+        float* hb = h + static_cast<long>(b + k) * sh + t;
+        Ops::requantize(acc + k * 64, q.m1 + t, hb, hb, 64);
+      }
+    }
+    for (; b < n; ++b) {
+      const uint8_t* xs[1] = {qx + static_cast<long>(b) * 16384};
+      Ops::template dense_rows<1>(acc, xs, q.w1 + t * 4, 4096, 512 * 4);
       float* hb = h + static_cast<long>(b) * sh + t;
       Ops::requantize(acc, q.m1 + t, hb, hb, 64);
     }
+  }
 }
 
 template <typename Ops>

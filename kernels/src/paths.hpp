@@ -14,9 +14,7 @@ struct EncoderWeights {
 
 // Index maps start (and are left) at -1; lists and values are sized for the worst case.
 struct EncoderScratch {
-  int32_t *map1, *list1;   // 32x32x16 voxels touched by conv1
-  float* val1;             // [list1][32]
-  int32_t *map2, *list2;   // 16x16x8 pooled cells that differ from the background
+  int32_t* list2;          // 16x16x8 pooled cells that differ from the background
   float* delta1;           // [list2][32], non-zero differences packed to the front
   int32_t *index1, *count1;  // their channels [list2][32], and how many
   int32_t *mapd2, *listd2; // 16x16x8 cells conv2 must recompute
@@ -25,6 +23,9 @@ struct EncoderScratch {
   float* delta2;           // [list3][64], packed as delta1
   int32_t *index2, *count2;
   int32_t *mapd3, *listd3; // 8x8x4 cells conv3 must recompute
+  int32_t* acc2;           // int8 conv2 accumulators [listd2][64]
+  int32_t** tap_out;       // int8 conv2, one tap: [list2] the accumulators each input adds to,
+  const uint8_t** tap_in;  // and the inputs
   uint8_t *qin1, *qin2;    // int8 inputs of conv2 [18x18x10][32] and conv3 [10x10x6][64] with a zero border,
                            // left holding the background
 };
@@ -36,6 +37,7 @@ struct Int8Weights {
   float inv2, inv3, inv1;          // 1 / input scale of conv2, conv3, dense1
   const uint8_t *p1bg, *p2bg;      // quantised background inputs of conv2 [32] and conv3 [256][64]
   const float *c2bg, *c3bg;        // the int8 network's background outputs
+  const int32_t *c2acc, *c2tap;    // conv2's background accumulators [2048][64], one tap's share [27][64]
   const float *dense1_w, *dense1_b;  // fp32 dense1 (its 3 scale rows)
 };
 

@@ -240,6 +240,23 @@ void compute_int8_background(const Model& m, Background* bg) {
   std::vector<uint8_t> in1(2048 * 32);
   for (int v = 0; v < 2048; ++v) std::memcpy(in1.data() + v * 32, bg->q_pool1.data(), 32);
   conv_int8(in1, {16, 16, 8}, m.q_conv2, m.conv2.b, &bg->q_conv2);
+  bg->q_conv2_tap.assign(27 * 64, 0);
+  for (int t = 0; t < 27; ++t)
+    for (int ci = 0; ci < 32; ++ci)
+      for (int co = 0; co < 64; ++co)
+        bg->q_conv2_tap[t * 64 + co] += bg->q_pool1[ci] * m.q_conv2.w[(static_cast<size_t>(t) * 32 + ci) * 64 + co];
+  bg->q_conv2_acc.assign(2048 * 64, 0);
+  for (int x = 0; x < 16; ++x)
+    for (int y = 0; y < 16; ++y)
+      for (int z = 0; z < 8; ++z)
+        for (int kx = 0; kx < 3; ++kx)
+          for (int ky = 0; ky < 3; ++ky)
+            for (int kz = 0; kz < 3; ++kz) {
+              const int ix = x + kx - 1, iy = y + ky - 1, iz = z + kz - 1;
+              if (ix < 0 || iy < 0 || iz < 0 || ix >= 16 || iy >= 16 || iz >= 8) continue;
+              for (int co = 0; co < 64; ++co)
+                bg->q_conv2_acc[((x * 16 + y) * 8 + z) * 64 + co] += bg->q_conv2_tap[((kx * 3 + ky) * 3 + kz) * 64 + co];
+            }
   std::vector<float> p2;
   maxpool2(bg->q_conv2, {16, 16, 8}, 64, &p2);
   bg->q_pool2 = quantize_all(p2, m.q_conv3.in_scale);

@@ -43,6 +43,8 @@ struct Background {
   // The int8 network's empty-grid response (present when the model has int8 layers).
   std::vector<uint8_t> q_pool1;  // [32] quantised conv2 input
   std::vector<float> q_conv2;    // [16*16*8][64]
+  AlignedVector<int32_t> q_conv2_acc;  // [16*16*8][64] its integer accumulators (before requantisation)
+  AlignedVector<int32_t> q_conv2_tap;  // [27][64] one tap's share of them: W2[tap] . q_pool1
   std::vector<uint8_t> q_pool2;  // [8*8*4][64] quantised conv3 input
   std::vector<float> q_conv3;    // [8*8*4][64]
 };

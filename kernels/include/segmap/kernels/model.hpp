@@ -22,6 +22,8 @@
 #include <string>
 #include <vector>
 
+#include "segmap/kernels/aligned.hpp"
+
 namespace segmap::kernels {
 
 struct DenseLayer {
@@ -46,7 +48,7 @@ struct Int8Layer {
   float in_scale = 1.f;
   // Derived when the model is prepared: w packed [taps][cin/4][cout][4] for
   // the dot-product instructions, and in_scale * w_scale per output.
-  std::vector<int8_t> packed;
+  AlignedVector<int8_t> packed;
   std::vector<float> multiplier;
 };
 
