@@ -84,14 +84,15 @@ struct Workspace::Buffers {
   AlignedVector<float> delta1, c2, delta2;
   AlignedVector<int32_t> index1, count1, index2, count2, acc2;
   std::vector<int32_t*> tap_out;
-  std::vector<const uint8_t*> tap_in;
+  std::vector<const uint8_t*> tap_in, row2;
+  std::vector<uint32_t> reach2;
   AlignedVector<float> x, h;             // [batch][16387], [batch][512]
   AlignedVector<float> dh, dd1, dd2;     // decoder
   AlignedVector<uint8_t> qin1, qin2, qx;  // int8 inputs
   detail::EncoderScratch enc() {
     return {list2.data(), delta1.data(), index1.data(),
             count1.data(), mapd2.data(), listd2.data(), c2.data(), map3.data(), list3.data(), delta2.data(),
-            index2.data(), count2.data(), mapd3.data(), listd3.data(), acc2.data(), tap_out.data(), tap_in.data(), qin1.data(), qin2.data()};
+            index2.data(), count2.data(), mapd3.data(), listd3.data(), acc2.data(), tap_out.data(), tap_in.data(), reach2.data(), row2.data(), qin1.data(), qin2.data()};
   }
 };
 
@@ -122,6 +123,8 @@ Workspace::Workspace(const Network& net, int max_batch) : b_(std::make_unique<Bu
     b.acc2.resize(2048 * 64);
     b.tap_out.resize(2048 + 1);
     b.tap_in.resize(2048 + 1);
+    b.reach2.resize(2048);
+    b.row2.resize(2048);
     b.qx.resize(static_cast<size_t>(max_batch_) * 16384);
   }
 }

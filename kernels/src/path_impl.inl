@@ -33,7 +33,7 @@ struct TapOffsets {
         for (int dz = -1; dz <= 1; ++dz) off[tap(dx, dy, dz)] = ((dx * ny + dy) * nz + dz) * channels;
   }
 };
-constexpr TapOffsets kTaps2(18, 10, 32), kTaps3(10, 6, 64);
+constexpr TapOffsets kTaps2(18, 10, 32), kTaps3(10, 6, 64), kCellShift2(16, 8, 1);
 
 // out[i] = ReLU(requantised conv) for every listed cell: Ops::kConvCells cells
 // at a time share each weight load (the tail repeats its last cell).
@@ -294,27 +294,36 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
   // share an output, so the updates are independent. Two inputs per weight load.
   const int nd2 = dilate(s.list2, n2, 16, 16, 8, s.mapd2, s.listd2);
   for (int i = 0; i < nd2; ++i) std::memcpy(s.acc2 + i * 64, q.c2acc + s.listd2[i] * 64, 64 * sizeof(int32_t));
-  alignas(64) int32_t spare[64];
-  for (int dx = -1; dx <= 1; ++dx)
-    for (int dy = -1; dy <= 1; ++dy)
-      for (int dz = -1; dz <= 1; ++dz) {
-        int m = 0;
-        for (int i = 0; i < n2; ++i) {
-          const int u = s.list2[i];
-          const int ux = u / (16 * 8), uy = u / 8 % 16, uz = u % 8;
+  // Per input: its cell, its padded input row and which taps reach an output.
+  for (int i = 0; i < n2; ++i) {
+    const int u = s.list2[i];
+    const int ux = u / (16 * 8), uy = u / 8 % 16, uz = u % 8;
+    uint32_t reach = 0;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
           const int vx = ux - dx, vy = uy - dy, vz = uz - dz;
-          if (vx < 0 || vy < 0 || vz < 0 || vx >= 16 || vy >= 16 || vz >= 8) continue;
-          s.tap_out[m] = s.acc2 + s.mapd2[at2(vx, vy, vz)] * 64;
-          s.tap_in[m++] = s.qin1 + pad2(ux, uy, uz) * 32;
+          if (vx >= 0 && vy >= 0 && vz >= 0 && vx < 16 && vy < 16 && vz < 8) reach |= 1u << tap(dx, dy, dz);
         }
-        if (m % 2 != 0) {  // an even count: the last pair's second half writes to a spare
-          s.tap_out[m] = spare;
-          s.tap_in[m++] = s.tap_in[0];
-        }
-        const int t = tap(dx, dy, dz);
-        for (int k = 0; k < m; k += 2)
-          Ops::template scatter_tap2<32>(s.tap_out + k, s.tap_in + k, q.w2 + t * 32 * 64, q.c2tap + t * 64);
-      }
+    s.reach2[i] = reach;
+    s.row2[i] = s.qin1 + pad2(ux, uy, uz) * 32;
+  }
+  alignas(64) int32_t spare[64];
+  for (int t = 0; t < 27; ++t) {
+    const int shift = kCellShift2.off[t];  // cell index of v = u - d
+    int m = 0;
+    for (int i = 0; i < n2; ++i) {
+      if ((s.reach2[i] >> t & 1u) == 0) continue;
+      s.tap_out[m] = s.acc2 + s.mapd2[s.list2[i] - shift] * 64;
+      s.tap_in[m++] = s.row2[i];
+    }
+    if (m % 2 != 0) {  // an even count: the last pair's second half writes to a spare
+      s.tap_out[m] = spare;
+      s.tap_in[m++] = s.tap_in[0];
+    }
+    for (int k = 0; k < m; k += 2)
+      Ops::template scatter_tap2<32>(s.tap_out + k, s.tap_in + k, q.w2 + t * 32 * 64, q.c2tap + t * 64);
+  }
   for (int i = 0; i < nd2; ++i) Ops::requantize(s.acc2 + i * 64, q.m2, q.b2, s.c2 + i * 64, 64);
   // pool2 where a child was recomputed, quantised into conv3's input map.
   int n3 = 0;

@@ -26,6 +26,8 @@ struct EncoderScratch {
   int32_t* acc2;           // int8 conv2 accumulators [listd2][64]
   int32_t** tap_out;       // int8 conv2, one tap: [list2] the accumulators each input adds to,
   const uint8_t** tap_in;  // and the inputs
+  uint32_t* reach2;        // [list2] the taps by which each input reaches an output (bit tap)
+  const uint8_t** row2;    // [list2] each input's row in qin1
   uint8_t *qin1, *qin2;    // int8 inputs of conv2 [18x18x10][32] and conv3 [10x10x6][64] with a zero border,
                            // left holding the background
 };
