@@ -10,6 +10,22 @@ struct GenericOps {
   static void sub(float* a, const float* b, int n) { for (int i = 0; i < n; ++i) a[i] -= b[i]; }
   static void relu(float* a, int n) { for (int i = 0; i < n; ++i) a[i] = fmax0(a[i], 0.f); }
   static void max_into(float* a, const float* b, int n) { for (int i = 0; i < n; ++i) a[i] = fmax0(a[i], b[i]); }
+  // pooled[32] = max over eight children of ReLU(b1 + sum of W1 rows of the
+  // set bits of taps[child], in tap order), or bg1 for a child with none.
+  static void pool1_cell(float* pooled, const float* b1, const float* w1, const float* bg1, const uint32_t* taps) {
+    float child[32];
+    for (int k = 0; k < 32; ++k) pooled[k] = -INFINITY;
+    for (int ch = 0; ch < 8; ++ch) {
+      if (taps[ch] == 0) {
+        max_into(pooled, bg1, 32);
+        continue;
+      }
+      for (int k = 0; k < 32; ++k) child[k] = b1[k];
+      for (uint32_t t = taps[ch]; t != 0; t &= t - 1) add(child, w1 + __builtin_ctz(t) * 32, 32);
+      relu(child, 32);
+      max_into(pooled, child, 32);
+    }
+  }
   template <int CIN, int COUT>
   static void matvec(float* acc, const float* x, const float* w) {
     for (int ci = 0; ci < CIN; ++ci) {

@@ -89,7 +89,8 @@ void conv1_pool1(const EncoderWeights& w, const uint8_t* occ, OnCell&& on_cell) 
         for (int dy = 0; dy < 3; ++dy) m |= col[x + dx][y + dy];
       near[x][y] = (m | m << 1 | m >> 1) & 0x1fffeu;
     }
-  alignas(64) float pooled[32], child[32];
+  alignas(64) float pooled[32];
+  uint32_t taps[8];
   for (int cx = 0; cx < 16; ++cx)
     for (int cy = 0; cy < 16; ++cy) {
       const uint32_t cells = near[2 * cx][2 * cy] | near[2 * cx + 1][2 * cy] | near[2 * cx][2 * cy + 1] |
@@ -97,21 +98,14 @@ void conv1_pool1(const EncoderWeights& w, const uint8_t* occ, OnCell&& on_cell) 
       if (cells == 0) continue;
       for (int cz = 0; cz < 8; ++cz) {
         if ((cells >> (2 * cz + 1) & 3u) == 0) continue;
-        for (int k = 0; k < 32; ++k) pooled[k] = -INFINITY;
         for (int ch = 0; ch < 8; ++ch) {
           const int x = 2 * cx + (ch >> 2), y = 2 * cy + ((ch >> 1) & 1), z = 2 * cz + (ch & 1);
-          if ((near[x][y] >> (z + 1) & 1u) == 0) {
-            Ops::max_into(pooled, w.bg1, 32);
-            continue;
-          }
-          uint32_t taps = 0;  // bit tap(dx, dy, dz) set when voxel (x, y, z) + d is occupied
+          uint32_t t = 0;  // bit tap(dx, dy, dz) set when voxel (x, y, z) + d is occupied
           for (int dx = 0; dx < 3; ++dx)
-            for (int dy = 0; dy < 3; ++dy) taps |= (col[x + dx][y + dy] >> z & 7u) << (dx * 9 + dy * 3);
-          std::memcpy(child, w.b1, sizeof child);
-          for (; taps != 0; taps &= taps - 1) Ops::add(child, w.w1 + __builtin_ctz(taps) * 32, 32);
-          Ops::relu(child, 32);
-          Ops::max_into(pooled, child, 32);
+            for (int dy = 0; dy < 3; ++dy) t |= (col[x + dx][y + dy] >> z & 7u) << (dx * 9 + dy * 3);
+          taps[ch] = t;  // zero: the child is the background
         }
+        Ops::pool1_cell(pooled, w.b1, w.w1, w.bg1, taps);
         on_cell(at2(cx, cy, cz), cx, cy, cz, pooled);
       }
     }
