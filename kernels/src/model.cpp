@@ -395,6 +395,15 @@ void prepare_int8(Model* m) {
   prep(m->q_conv2, 27, 32, 64);
   prep(m->q_conv3, 27, 64, 64);
   prep(m->q_dense1, 1, 16384, 512);
+  // dense1 is read one tile of 64 outputs at a time: store each tile's rows
+  // contiguously, [512 / 64][16384 / 4][64][4], so that a tile streams in order.
+  auto& d = m->q_dense1;
+  AlignedVector<int8_t> tiled(d.packed.size());
+  for (int t = 0; t < 512 / 64; ++t)
+    for (int g = 0; g < 16384 / 4; ++g)
+      std::memcpy(tiled.data() + (static_cast<size_t>(t) * 4096 + g) * 256,
+                  d.packed.data() + (static_cast<size_t>(g) * 512 + t * 64) * 4, 256);
+  d.packed = std::move(tiled);
 }
 
 }  // namespace segmap::kernels

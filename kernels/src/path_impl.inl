@@ -378,7 +378,7 @@ void dense1_int8(const Int8Weights& q, const float* x, int n, int sx, uint8_t* q
     for (; b + NB <= n; b += NB) {
       const uint8_t* xs[NB];
       for (int k = 0; k < NB; ++k) xs[k] = qx + static_cast<long>(b + k) * 16384;
-      Ops::template dense_rows<NB>(acc, xs, q.w1 + t * 4, 4096, 512 * 4);
+      Ops::template dense_rows<NB>(acc, xs, q.w1 + static_cast<long>(t) * 16384, 4096, 64 * 4);
       for (int k = 0; k < NB; ++k) {
         float* hb = h + static_cast<long>(b + k) * sh + t;
         Ops::requantize(acc + k * 64, q.m1 + t, hb, hb, 64);
@@ -386,7 +386,7 @@ void dense1_int8(const Int8Weights& q, const float* x, int n, int sx, uint8_t* q
     }
     for (; b < n; ++b) {
       const uint8_t* xs[1] = {qx + static_cast<long>(b) * 16384};
-      Ops::template dense_rows<1>(acc, xs, q.w1 + t * 4, 4096, 512 * 4);
+      Ops::template dense_rows<1>(acc, xs, q.w1 + static_cast<long>(t) * 16384, 4096, 64 * 4);
       float* hb = h + static_cast<long>(b) * sh + t;
       Ops::requantize(acc, q.m1 + t, hb, hb, 64);
     }

@@ -33,7 +33,7 @@ struct EncoderScratch {
 };
 
 struct Int8Weights {
-  const int8_t *w2, *w3, *w1;      // packed [taps][cin/4][cout][4]; w1 = dense1's 16384 conv rows
+  const int8_t *w2, *w3, *w1;      // packed [taps][cin/4][cout][4]; w1 = dense1's 16384 conv rows, by tile [8][4096][64][4]
   const float *m2, *m3, *m1;       // requantisation multipliers
   const float *b2, *b3;            // conv biases (fp32)
   float inv2, inv3, inv1;          // 1 / input scale of conv2, conv3, dense1

@@ -46,7 +46,8 @@ struct Int8Layer {
   std::vector<int8_t> w;        // [taps][cin][cout]
   std::vector<float> w_scale;   // [cout]
   float in_scale = 1.f;
-  // Derived when the model is prepared: w packed [taps][cin/4][cout][4] for
+  // Derived when the model is prepared: w packed [taps][cin/4][cout][4] (dense1:
+  // [cout/64][cin/4][64][4], one 64-output tile after another) for
   // the dot-product instructions, and in_scale * w_scale per output.
   AlignedVector<int8_t> packed;
   std::vector<float> multiplier;
