@@ -52,20 +52,6 @@ struct Avx2Ops {
     }
     for (int r = 0; r < 4; ++r) _mm256_storeu_ps(pooled + 8 * r, p[r]);
   }
-  // acc[COUT] += x[CIN] . W[CIN][COUT], the accumulators held in registers.
-  template <int CIN, int COUT>
-  static void matvec(float* acc, const float* x, const float* w) {
-    constexpr int R = COUT / 8;
-    __m256 a[R];
-    for (int r = 0; r < R; ++r) a[r] = _mm256_loadu_ps(acc + 8 * r);
-    for (int ci = 0; ci < CIN; ++ci) {
-      if (x[ci] == 0.f) continue;  // post-ReLU differences are often exactly zero
-      const __m256 v = _mm256_broadcast_ss(x + ci);
-      const float* row = w + ci * COUT;
-      for (int r = 0; r < R; ++r) a[r] = _mm256_fmadd_ps(v, _mm256_loadu_ps(row + 8 * r), a[r]);
-    }
-    for (int r = 0; r < R; ++r) _mm256_storeu_ps(acc + 8 * r, a[r]);
-  }
   // acc[COUT] += sum_j val[j] W[idx[j]]: only the non-zero inputs, no branches.
   template <int COUT>
   static void sparse_matvec(float* acc, const int32_t* idx, const float* val, int n, const float* w) {
@@ -79,14 +65,48 @@ struct Avx2Ops {
     }
     for (int r = 0; r < R; ++r) _mm256_storeu_ps(acc + 8 * r, a[r]);
   }
-  static void matvec_32x64(float* acc, const float* x, const float* w) { matvec<32, 64>(acc, x, w); }
-  static void matvec_64x64(float* acc, const float* x, const float* w) { matvec<64, 64>(acc, x, w); }
-  static void matvec_32x32(float* acc, const float* x, const float* w) { matvec<32, 32>(acc, x, w); }
-  static float dot32(const float* a, const float* b) {
-    __m256 s = _mm256_mul_ps(_mm256_loadu_ps(a), _mm256_loadu_ps(b));
-    for (int i = 8; i < 32; i += 8) s = _mm256_fmadd_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i), s);
-    const __m128 q = _mm_add_ps(_mm256_castps256_ps128(s), _mm256_extractf128_ps(s, 1));
-    const __m128 p = _mm_add_ps(q, _mm_movehl_ps(q, q));
+  // acc[m][32] += in[m * 32 + ci] . w[ci][32] for M consecutive input cells,
+  // dense (no zero tests: they mispredict): each weight row serves M cells.
+  static constexpr int kDeconvCells = 2;
+  template <int M>
+  static void deconv_cells(float* acc, const float* in, const float* w) {
+    __m256 a[M][4];
+    for (int m = 0; m < M; ++m)
+      for (int r = 0; r < 4; ++r) a[m][r] = _mm256_loadu_ps(acc + m * 32 + 8 * r);
+    for (int ci = 0; ci < 32; ++ci) {
+      __m256 wv[4];
+      for (int r = 0; r < 4; ++r) {
+        wv[r] = _mm256_loadu_ps(w + ci * 32 + 8 * r);
+        if constexpr (M > 1) __asm__("" : "+v"(wv[r]));
+      }
+      for (int m = 0; m < M; ++m) {
+        const __m256 v = _mm256_broadcast_ss(in + m * 32 + ci);
+        for (int r = 0; r < 4; ++r) a[m][r] = _mm256_fmadd_ps(v, wv[r], a[m][r]);
+      }
+    }
+    for (int m = 0; m < M; ++m)
+      for (int r = 0; r < 4; ++r) _mm256_storeu_ps(acc + m * 32 + 8 * r, a[m][r]);
+  }
+  // sum over 27 taps t and 32 channels of base[off[t] + ci] * w[t][ci]: two
+  // sets of accumulators on alternate taps, one horizontal sum at the end.
+  static float dot_taps(const float* base, const int32_t* off, const float* w) {
+    __m256 a[4], b[4];
+    for (int r = 0; r < 4; ++r) a[r] = b[r] = _mm256_setzero_ps();
+    int t = 0;
+    for (; t + 1 < 27; t += 2) {
+      const float* p = base + off[t];
+      const float* q = base + off[t + 1];
+      for (int r = 0; r < 4; ++r) {
+        a[r] = _mm256_fmadd_ps(_mm256_loadu_ps(p + 8 * r), _mm256_loadu_ps(w + t * 32 + 8 * r), a[r]);
+        b[r] = _mm256_fmadd_ps(_mm256_loadu_ps(q + 8 * r), _mm256_loadu_ps(w + (t + 1) * 32 + 8 * r), b[r]);
+      }
+    }
+    for (int r = 0; r < 4; ++r)
+      a[r] = _mm256_fmadd_ps(_mm256_loadu_ps(base + off[t] + 8 * r), _mm256_loadu_ps(w + t * 32 + 8 * r), a[r]);
+    __m256 s = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(a[0], b[0]), _mm256_add_ps(a[1], b[1])),
+                             _mm256_add_ps(_mm256_add_ps(a[2], b[2]), _mm256_add_ps(a[3], b[3])));
+    const __m128 h = _mm_add_ps(_mm256_castps256_ps128(s), _mm256_extractf128_ps(s, 1));
+    const __m128 p = _mm_add_ps(h, _mm_movehl_ps(h, h));
     return _mm_cvtss_f32(_mm_add_ss(p, _mm_shuffle_ps(p, p, 1)));
   }
   // acc[COUT] += sum over `groups` of 4 inputs x[4g..4g+3] . w[g][co][0..3].

@@ -87,7 +87,7 @@ struct Workspace::Buffers {
   std::vector<const uint8_t*> tap_in, row2;
   std::vector<uint32_t> reach2;
   AlignedVector<float> x, h;             // [batch][16387], [batch][512]
-  AlignedVector<float> dh, dd1, dd2;     // decoder
+  AlignedVector<float> dh, dhp, dd1p, dd2p;  // decoder
   AlignedVector<uint8_t> qin1, qin2, qx;  // int8 inputs
   detail::EncoderScratch enc() {
     return {list2.data(), delta1.data(), index1.data(),
@@ -105,7 +105,10 @@ Workspace::Workspace(const Network& net, int max_batch) : b_(std::make_unique<Bu
   b.mapd3.assign(256, -1); b.listd3.resize(256);
   b.x.resize(static_cast<size_t>(max_batch_) * kFlat);
   b.h.resize(static_cast<size_t>(max_batch_) * 512);
-  b.dh.resize(8192); b.dd1.resize(16 * 16 * 8 * 32); b.dd2.resize(kGridVoxels * 32);
+  b.dh.resize(8192);
+  b.dhp.assign(9 * 9 * 5 * 32, 0.f);
+  b.dd1p.assign(17 * 17 * 9 * 32, 0.f);
+  b.dd2p.assign(34 * 34 * 18 * 32, 0.f);
   // int8 input maps hold the background between calls (kernels restore what they touch).
   // Both carry a zero border (padding): 18x18x10 and 10x10x6 cells.
   b.qin1.assign(18 * 18 * 10 * 32, 0);
@@ -175,7 +178,7 @@ void Network::decode(Isa isa, const float* descriptors, int n, float* out, Works
   const detail::DecoderWeights w{{model_.dec_dense.w.data(), model_.dec_dense.b.data(), model_.dec_dense.in,
                                   model_.dec_dense.out},
                                  model_.deconv1.w.data(), model_.deconv2.w.data(), model_.deconv3.w.data()};
-  const detail::DecoderScratch s{b.dh.data(), b.dd1.data(), b.dd2.data()};
+  const detail::DecoderScratch s{b.dh.data(), b.dhp.data(), b.dd1p.data(), b.dd2p.data()};
   for (int i = 0; i < n; ++i)
     k.decode(w, descriptors + static_cast<size_t>(i) * model_.descriptor_size, s, out + static_cast<size_t>(i) * kGridVoxels);
 }

@@ -75,6 +75,27 @@ struct Avx512Ops : Avx2Ops<VnniDot256> {
         for (int r = 0; r < 2; ++r) _mm512_storeu_si512(acc + m * 64 + half * 32 + 16 * r, a[m][r]);
     }
   }
+  // As the AVX2 deconv_cells, four cells with 32 outputs in two registers each.
+  static constexpr int kDeconvCells = 4;
+  template <int M>
+  static void deconv_cells(float* acc, const float* in, const float* w) {
+    __m512 a[M][2];
+    for (int m = 0; m < M; ++m)
+      for (int r = 0; r < 2; ++r) a[m][r] = _mm512_loadu_ps(acc + m * 32 + 16 * r);
+    for (int ci = 0; ci < 32; ++ci) {
+      __m512 wv[2];
+      for (int r = 0; r < 2; ++r) {
+        wv[r] = _mm512_loadu_ps(w + ci * 32 + 16 * r);
+        __asm__("" : "+v"(wv[r]));
+      }
+      for (int m = 0; m < M; ++m) {
+        const __m512 v = _mm512_set1_ps(in[m * 32 + ci]);
+        for (int r = 0; r < 2; ++r) a[m][r] = _mm512_fmadd_ps(v, wv[r], a[m][r]);
+      }
+    }
+    for (int m = 0; m < M; ++m)
+      for (int r = 0; r < 2; ++r) _mm512_storeu_ps(acc + m * 32 + 16 * r, a[m][r]);
+  }
   // As the AVX2 scatter_tap2, all 64 outputs in four registers per input.
   template <int CIN>
   static void scatter_tap2(int32_t* const* out, const uint8_t* const* x, const int8_t* w, const int32_t* bgt) {

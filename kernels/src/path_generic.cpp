@@ -42,12 +42,19 @@ struct GenericOps {
       for (int co = 0; co < COUT; ++co) acc[co] += v * row[co];
     }
   }
-  static void matvec_32x64(float* acc, const float* x, const float* w) { matvec<32, 64>(acc, x, w); }
-  static void matvec_64x64(float* acc, const float* x, const float* w) { matvec<64, 64>(acc, x, w); }
-  static void matvec_32x32(float* acc, const float* x, const float* w) { matvec<32, 32>(acc, x, w); }
-  static float dot32(const float* a, const float* b) {
+  // acc[m][32] += in[m * 32 + ci] . w[ci][32] for M consecutive input cells.
+  static constexpr int kDeconvCells = 1;
+  template <int M>
+  static void deconv_cells(float* acc, const float* in, const float* w) {
+    for (int m = 0; m < M; ++m) matvec<32, 32>(acc + m * 32, in + m * 32, w);
+  }
+  // sum over 27 taps t and 32 channels of base[off[t] + ci] * w[t][ci].
+  static float dot_taps(const float* base, const int32_t* off, const float* w) {
+    float a[32] = {};  // one partial sum per channel: the loop vectorises
+    for (int t = 0; t < 27; ++t)
+      for (int ci = 0; ci < 32; ++ci) a[ci] += base[off[t] + ci] * w[t * 32 + ci];
     float s = 0.f;
-    for (int i = 0; i < 32; ++i) s += a[i] * b[i];
+    for (int ci = 0; ci < 32; ++ci) s += a[ci];
     return s;
   }
   // acc[COUT] += sum over `groups` of 4 inputs x[4g..4g+3] . w[g][co][0..3] (w rows `stride` bytes apart).

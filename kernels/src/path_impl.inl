@@ -219,54 +219,57 @@ void dense_batch(const DenseView& l, const float* x, int n, int sx, float* h, in
     for (int b = 0; b < n; ++b) Ops::relu(h + b * sh, l.out);
 }
 
+// Transposed convolution, stride 2, 32 -> 32 channels, + ReLU, as a gather:
+// output o collects inputs i with o = 2i + k, so its parity picks the taps
+// (k in {0, 2} for even o, {1} for odd). Outputs z, z + 2, ... of one parity
+// share taps and read consecutive input cells: Ops::kDeconvCells of them at a
+// time share each weight load. `in` has a zero low border ((n + 1) per axis);
+// out is written at (x + 1, y + 1, z + 1) of an (oy, oz)-sized padded grid.
+template <typename Ops>
+void deconv2x(const float* in, int nx, int ny, int nz, const float* wt, float* out, int oy, int oz) {
+  constexpr int M = Ops::kDeconvCells;
+  alignas(64) float acc[M * 32];
+  for (int x = 0; x < 2 * nx; ++x)
+    for (int y = 0; y < 2 * ny; ++y)
+      for (int pz = 0; pz < 2; ++pz)
+        for (int j0 = 0; j0 < nz; j0 += M) {
+          for (int k = 0; k < M * 32; ++k) acc[k] = 0.f;
+          for (int kx = (x & 1); kx < 3; kx += 2)
+            for (int ky = (y & 1); ky < 3; ky += 2)
+              for (int kz = pz; kz < 3; kz += 2) {
+                const int ix = (x - kx) / 2, iy = (y - ky) / 2, iz = (pz + 2 * j0 - kz) / 2;  // >= -1
+                const float* base = in + (((ix + 1) * (ny + 1) + (iy + 1)) * (nz + 1) + (iz + 1)) * 32;
+                Ops::template deconv_cells<M>(acc, base, wt + ((kx * 3 + ky) * 3 + kz) * 32 * 32);
+              }
+          for (int m = 0; m < M; ++m) {
+            float* o = out + (((x + 1) * oy + (y + 1)) * oz + (pz + 2 * (j0 + m) + 1)) * 32;
+            std::memcpy(o, acc + m * 32, 32 * sizeof(float));
+            Ops::relu(o, 32);
+          }
+        }
+}
+
 template <typename Ops>
 void decode(const DecoderWeights& w, const float* desc, const DecoderScratch& s, float* out) {
   dense_batch<Ops>(w.dense, desc, 1, 0, s.h, 0, true);
-  // Transposed convolutions as gathers: output o collects inputs i with o = 2i + k.
-  auto deconv2x = [](const float* in, int nx, int ny, int nz, const float* wt, float* o) {
-    const int ox = 2 * nx, oy = 2 * ny, oz = 2 * nz;
-    for (int x = 0; x < ox; ++x)
-      for (int y = 0; y < oy; ++y)
-        for (int z = 0; z < oz; ++z) {
-          float* acc = o + ((x * oy + y) * oz + z) * 32;
-          for (int k = 0; k < 32; ++k) acc[k] = 0.f;
-          for (int kx = (x & 1); kx < 3; kx += 2) {
-            const int ix = (x - kx) / 2;
-            if (x - kx < 0 || ix >= nx) continue;
-            for (int ky = (y & 1); ky < 3; ky += 2) {
-              const int iy = (y - ky) / 2;
-              if (y - ky < 0 || iy >= ny) continue;
-              for (int kz = (z & 1); kz < 3; kz += 2) {
-                const int iz = (z - kz) / 2;
-                if (z - kz < 0 || iz >= nz) continue;
-                Ops::matvec_32x32(acc, in + ((ix * ny + iy) * nz + iz) * 32, wt + ((kx * 3 + ky) * 3 + kz) * 32 * 32);
-              }
-            }
-          }
-          Ops::relu(acc, 32);
-        }
-  };
-  deconv2x(s.h, 8, 8, 4, w.w1, s.d1);
-  deconv2x(s.d1, 16, 16, 8, w.w2, s.d2);
-  // Stride 1: output o collects inputs i = o - k + 1.
+  for (int x = 0; x < 8; ++x)
+    for (int y = 0; y < 8; ++y)
+      std::memcpy(s.hp + (((x + 1) * 9 + (y + 1)) * 5 + 1) * 32, s.h + (x * 8 + y) * 4 * 32, 4 * 32 * sizeof(float));
+  deconv2x<Ops>(s.hp, 8, 8, 4, w.w1, s.d1p, 17, 9);
+  deconv2x<Ops>(s.d1p, 16, 16, 8, w.w2, s.d2p, 34, 18);
+  // Stride 1, one output channel: output o collects inputs o + 1 - k, all
+  // inside the padded grid; each voxel sums 27 taps x 32 channels.
+  static constexpr TapOffsets kTaps(34, 18, 32);  // offset of input o + d for tap(d)
+  alignas(64) float w3[27 * 32];
+  for (int dx = -1; dx <= 1; ++dx)  // tap(d) reads input o + d: kernel index k = 1 - d
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dz = -1; dz <= 1; ++dz)
+        std::memcpy(w3 + tap(dx, dy, dz) * 32, w.w3 + (((1 - dx) * 3 + (1 - dy)) * 3 + (1 - dz)) * 32, 32 * sizeof(float));
   for (int x = 0; x < 32; ++x)
     for (int y = 0; y < 32; ++y)
       for (int z = 0; z < 16; ++z) {
-        float acc = 0.f;
-        for (int kx = 0; kx < 3; ++kx) {
-          const int ix = x - kx + 1;
-          if (ix < 0 || ix >= 32) continue;
-          for (int ky = 0; ky < 3; ++ky) {
-            const int iy = y - ky + 1;
-            if (iy < 0 || iy >= 32) continue;
-            for (int kz = 0; kz < 3; ++kz) {
-              const int iz = z - kz + 1;
-              if (iz < 0 || iz >= 16) continue;
-              acc += Ops::dot32(s.d2 + at1(ix, iy, iz) * 32, w.w3 + ((kx * 3 + ky) * 3 + kz) * 32);
-            }
-          }
-        }
-        out[at1(x, y, z)] = 1.f / (1.f + std::exp(-acc));
+        const float a = Ops::dot_taps(s.d2p + (((x + 1) * 34 + (y + 1)) * 18 + (z + 1)) * 32, kTaps.off, w3);
+        out[at1(x, y, z)] = 1.f / (1.f + std::exp(-a));
       }
 }
 

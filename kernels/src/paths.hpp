@@ -54,8 +54,13 @@ struct DecoderWeights {
   const float *w1, *w2, *w3;  // deconv weights
 };
 
+// Activations with a zero border (they are left zero): a stride-2 transposed
+// convolution reads input cell -1, the final stride-1 one cells -1 and n.
 struct DecoderScratch {
-  float *h, *d1, *d2;  // 8x8x4x32, 16x16x8x32, 32x32x16x32
+  float* h;    // dense output 8x8x4x32
+  float* hp;   // it with a low border: 9x9x5x32
+  float* d1p;  // deconv1 output, low border: 17x17x9x32
+  float* d2p;  // deconv2 output, both borders: 34x34x18x32
 };
 
 struct PathKernels {
