@@ -124,6 +124,27 @@ struct Avx512Ops : Avx2Ops<VnniDot256> {
   static constexpr int kDenseSegments = 4;
   template <int NB>
   static void dense_rows(int32_t* acc, const uint8_t* const* x, const int8_t* w, int groups, int stride) {
+    if constexpr (NB == 1) {
+      if (groups % 2 == 0) {  // one row: two halves of the groups as two streams and eight chains
+        const int half = groups / 2;
+        __m512i a[4], b[4];
+        for (int r = 0; r < 4; ++r) a[r] = b[r] = _mm512_setzero_si512();
+        const int8_t* wa = w;
+        const int8_t* wb = w + static_cast<long>(half) * stride;
+        for (int g = 0; g < half; ++g, wa += stride, wb += stride) {
+          int32_t fa, fb;
+          std::memcpy(&fa, x[0] + 4 * g, 4);
+          std::memcpy(&fb, x[0] + 4 * (g + half), 4);
+          const __m512i xa = _mm512_set1_epi32(fa), xb = _mm512_set1_epi32(fb);
+          for (int r = 0; r < 4; ++r) {
+            a[r] = _mm512_dpbusd_epi32(a[r], xa, _mm512_loadu_si512(wa + 64 * r));
+            b[r] = _mm512_dpbusd_epi32(b[r], xb, _mm512_loadu_si512(wb + 64 * r));
+          }
+        }
+        for (int r = 0; r < 4; ++r) _mm512_storeu_si512(acc + 16 * r, _mm512_add_epi32(a[r], b[r]));
+        return;
+      }
+    }
     __m512i a[NB][4];
     for (int k = 0; k < NB; ++k)
       for (int r = 0; r < 4; ++r) a[k][r] = _mm512_setzero_si512();

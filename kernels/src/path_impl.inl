@@ -35,6 +35,25 @@ struct TapOffsets {
 };
 constexpr TapOffsets kTaps2(18, 10, 32), kTaps3(10, 6, 64), kCellShift2(16, 8, 1);
 
+// The taps by which an input at coordinate c of an axis reaches an output
+// (c - d inside the grid): all 27 but at the first and the last coordinate.
+struct AxisReach {
+  uint32_t first = 0, inner = 0, last = 0;
+  constexpr explicit AxisReach(int axis) {
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int d = axis == 0 ? dx : axis == 1 ? dy : dz;
+          const uint32_t bit = 1u << tap(dx, dy, dz);
+          inner |= bit;
+          if (d <= 0) first |= bit;
+          if (d >= 0) last |= bit;
+        }
+  }
+  constexpr uint32_t at(int c, int n) const { return c == 0 ? first : c == n - 1 ? last : inner; }
+};
+constexpr AxisReach kReachX(0), kReachY(1), kReachZ(2);
+
 // out[i] = ReLU(requantised conv) for every listed cell: Ops::kConvCells cells
 // at a time share each weight load (the tail repeats its last cell).
 template <typename Ops, int CIN>
@@ -295,14 +314,7 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
   for (int i = 0; i < n2; ++i) {
     const int u = s.list2[i];
     const int ux = u / (16 * 8), uy = u / 8 % 16, uz = u % 8;
-    uint32_t reach = 0;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const int vx = ux - dx, vy = uy - dy, vz = uz - dz;
-          if (vx >= 0 && vy >= 0 && vz >= 0 && vx < 16 && vy < 16 && vz < 8) reach |= 1u << tap(dx, dy, dz);
-        }
-    s.reach2[i] = reach;
+    s.reach2[i] = kReachX.at(ux, 16) & kReachY.at(uy, 16) & kReachZ.at(uz, 8);
     s.row2[i] = s.qin1 + pad2(ux, uy, uz) * 32;
   }
   alignas(64) int32_t spare[64];
