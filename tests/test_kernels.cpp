@@ -260,6 +260,40 @@ TEST(KernelsInt8, PathsMatchTheInt8ReferenceOnBordersCornersAndBatches) {
   }
 }
 
+// The shipped, trained model has other sparsity than random weights (its
+// empty-grid conv1 response is almost all zero): every path against the dense
+// references on real grids, fp32 and int8, and int8 against fp32.
+TEST(KernelsTrained, EveryPathMatchesTheReferencesOnRealGridsWithTheShippedModel) {
+  SEGMAP_REQUIRE_SHARED("data/mulls_demo_16scans/demo_data/pcd");
+  Model m;
+  std::string why;
+  ASSERT_TRUE(load_model(std::string(SEGMAP_SOURCE_DIR) + "/models/segmap64.segmapnn", &m, &why)) << why;
+  ASSERT_TRUE(m.has_int8);
+  const Network net(m);
+  const auto grids = real_grids(40);
+  ASSERT_GE(grids.size(), 30u);
+  const int D = net.descriptor_size(), n = static_cast<int>(grids.size());
+  std::vector<float> fp32(n * D), ref8(n * D);
+  for (int i = 0; i < n; ++i) {
+    reference_describe(m, grids[i], fp32.data() + i * D);
+    reference_describe_int8(m, grids[i], ref8.data() + i * D);
+  }
+  for (Isa isa : supported_isas()) {
+    Workspace ws(net, 16);
+    std::vector<float> got(n * D), got8(n * D);
+    net.describe(isa, Precision::kFp32, grids.data(), n, got.data(), &ws);
+    net.describe(isa, Precision::kInt8, grids.data(), n, got8.data(), &ws);
+    for (int i = 0; i < n; ++i) {
+      expect_close(got.data() + i * D, fp32.data() + i * D, D, 1e-4f, std::string("fp32 ") + isa_name(isa) + " grid " + std::to_string(i));
+      expect_close(got8.data() + i * D, ref8.data() + i * D, D, 1e-4f, std::string("int8 ") + isa_name(isa) + " grid " + std::to_string(i));
+    }
+  }
+  double cos_sum = 0;
+  for (int i = 0; i < n; ++i) cos_sum += cosine(ref8.data() + i * D, fp32.data() + i * D, D);
+  std::cout << "[measured] shipped model, int8 vs fp32 on " << n << " real grids: mean cosine " << cos_sum / n << "\n";
+  EXPECT_GE(cos_sum / n, 0.99);
+}
+
 TEST(KernelIsa, EnvironmentForcesAPathOrSaysWhy) {
   Isa isa;
   std::string error;
