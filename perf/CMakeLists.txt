@@ -9,7 +9,7 @@ find_package(benchmark REQUIRED)
 add_executable(perf_kernels kernels.cpp peak_avx2.cpp)
 set_source_files_properties(peak_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
 target_link_libraries(perf_kernels PRIVATE segmap_core benchmark::benchmark)
-target_compile_definitions(perf_kernels PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}")
+target_compile_definitions(perf_kernels PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}" SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # oneDNN is a benchmark anchor only (scripts/install-deps --bench installs it).
 find_package(dnnl CONFIG QUIET)

@@ -1,5 +1,6 @@
 // Descriptor inference speed, one thread, per segment: the dense reference,
-// the portable path and the AVX2 path, encoder (batch 1 and 32) and decoder.
+// the portable path and the AVX2 path, encoder (batch 1 and 32) and decoder;
+// the encoder also with the shipped trained model.
 // Inputs: segment grids made from the real scans by the front end when
 // ../shared is there, else synthetic surface grids of the same occupancy.
 // Counters: dense MACs per segment, the equivalent GMAC/s, and that rate as a
@@ -8,6 +9,7 @@
 #include <benchmark/benchmark.h>
 
 #include <filesystem>
+#include <memory>
 #include <random>
 
 #include "core/io/pcd.hpp"
@@ -57,9 +59,19 @@ Model quantized_random_model(const std::vector<SegmentGrid>& grids) {
   return m;
 }
 
+// The shipped model (trained weights: other sparsity than random ones).
+Model shipped_model() {
+  Model m;
+  std::string why;
+  if (!load_model(std::string(SEGMAP_SOURCE_DIR) + "/models/segmap64.segmapnn", &m, &why)) return Model{};
+  return m;
+}
+
 struct Fixture {
   std::vector<SegmentGrid> grids = load_grids();
   Network net{quantized_random_model(grids)};
+  Model trained = shipped_model();
+  std::unique_ptr<Network> shipped = trained.has_int8 ? std::make_unique<Network>(trained) : nullptr;
   double peak = measure_fma256_gmacs();
   double occupancy = [this] {
     double s = 0;
@@ -112,6 +124,26 @@ void BM_Encoder(benchmark::State& state) {
   state.SetLabel(std::string(isa_name(isa)) + (precision == Precision::kInt8 ? " int8" : " fp32"));
 }
 
+void BM_EncoderShipped(benchmark::State& state) {
+  auto& f = fixture();
+  const Isa isa = static_cast<Isa>(state.range(0));
+  const int batch = static_cast<int>(state.range(1));
+  const Precision precision = static_cast<Precision>(state.range(2));
+  if (!isa_supported(isa, detect_cpu_features())) { state.SkipWithError("CPU lacks this ISA"); return; }
+  if (!f.shipped) { state.SkipWithError("models/segmap64.segmapnn did not load"); return; }
+  Workspace ws(*f.shipped, batch);
+  std::vector<float> out(static_cast<size_t>(batch) * 64);
+  size_t first = 0;
+  for (auto _ : state) {
+    const size_t at = first % (f.grids.size() - batch + 1);
+    f.shipped->describe(isa, precision, f.grids.data() + at, batch, out.data(), &ws);
+    benchmark::DoNotOptimize(out.data());
+    first += batch;
+  }
+  counters(state, kEncoderMacs, batch);
+  state.SetLabel(std::string("shipped model ") + isa_name(isa) + (precision == Precision::kInt8 ? " int8" : " fp32"));
+}
+
 void BM_Decoder(benchmark::State& state) {
   auto& f = fixture();
   const Isa isa = static_cast<Isa>(state.range(0));
@@ -133,6 +165,13 @@ BENCHMARK(BM_EncoderReference)->Unit(benchmark::kMillisecond)->MinTime(0.5);
 BENCHMARK(BM_Encoder)
     ->ArgsProduct({{static_cast<int>(Isa::kScalar), static_cast<int>(Isa::kAvx2), static_cast<int>(Isa::kAvx2Vnni),
                     static_cast<int>(Isa::kAvx512)},
+                   {1, 32},
+                   {static_cast<int>(Precision::kFp32), static_cast<int>(Precision::kInt8)}})
+    ->ArgNames({"isa", "batch", "int8"})
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(0.5);
+BENCHMARK(BM_EncoderShipped)
+    ->ArgsProduct({{static_cast<int>(Isa::kAvx2), static_cast<int>(Isa::kAvx512)},
                    {1, 32},
                    {static_cast<int>(Precision::kFp32), static_cast<int>(Precision::kInt8)}})
     ->ArgNames({"isa", "batch", "int8"})
