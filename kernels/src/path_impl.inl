@@ -309,7 +309,9 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
   // of the cells) adds to the output it reaches; within a tap no two inputs
   // share an output, so the updates are independent. Two inputs per weight load.
   const int nd2 = dilate(s.list2, n2, 16, 16, 8, s.mapd2, s.listd2);
-  for (int i = 0; i < nd2; ++i) std::memcpy(s.acc2 + i * 64, q.c2acc + s.listd2[i] * 64, 64 * sizeof(int32_t));
+  // Accumulators by cell (no slot lookup in the loop below), set for the cells that can differ.
+  for (int i = 0; i < nd2; ++i)
+    std::memcpy(s.acc2 + s.listd2[i] * 64, q.c2acc + s.listd2[i] * 64, 64 * sizeof(int32_t));
   // Per input: its cell, its padded input row and which taps reach an output.
   for (int i = 0; i < n2; ++i) {
     const int u = s.list2[i];
@@ -323,7 +325,7 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
     int m = 0;
     for (int i = 0; i < n2; ++i) {
       if ((s.reach2[i] >> t & 1u) == 0) continue;
-      s.tap_out[m] = s.acc2 + s.mapd2[s.list2[i] - shift] * 64;
+      s.tap_out[m] = s.acc2 + (s.list2[i] - shift) * 64;
       s.tap_in[m++] = s.row2[i];
     }
     if (m % 2 != 0) {  // an even count: the last pair's second half writes to a spare
@@ -333,7 +335,7 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
     for (int k = 0; k < m; k += 2)
       Ops::template scatter_tap2<32>(s.tap_out + k, s.tap_in + k, q.w2 + t * 32 * 64, q.c2tap + t * 64);
   }
-  for (int i = 0; i < nd2; ++i) Ops::requantize(s.acc2 + i * 64, q.m2, q.b2, s.c2 + i * 64, 64);
+  for (int i = 0; i < nd2; ++i) Ops::requantize(s.acc2 + s.listd2[i] * 64, q.m2, q.b2, s.c2 + i * 64, 64);
   // pool2 where a child was recomputed, quantised into conv3's input map.
   int n3 = 0;
   for (int i = 0; i < nd2; ++i) {

@@ -23,7 +23,7 @@ struct EncoderScratch {
   float* delta2;           // [list3][64], packed as delta1
   int32_t *index2, *count2;
   int32_t *mapd3, *listd3; // 8x8x4 cells conv3 must recompute
-  int32_t* acc2;           // int8 conv2 accumulators [listd2][64]
+  int32_t* acc2;           // int8 conv2 accumulators [2048 cells][64] (conv3's by slot [listd3][64])
   int32_t** tap_out;       // int8 conv2, one tap: [list2] the accumulators each input adds to,
   const uint8_t** tap_in;  // and the inputs
   uint32_t* reach2;        // [list2] the taps by which each input reaches an output (bit tap)
