@@ -130,6 +130,7 @@ struct Avx2Ops {
   // serves both cells and eight accumulator chains hide the latency.
   // (vpmaddubsw needs temporaries: it keeps one cell and all eight chains.)
   static constexpr int kConvCells = Dot::kCells;
+  static constexpr bool kUnsaturatedDot = Dot::kUnsaturated;
   template <int CIN>
   static void conv_cells(const uint8_t* const* base, const int32_t* off, const int8_t* w, int32_t* acc) {
     constexpr int G = CIN / 4;

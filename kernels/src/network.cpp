@@ -88,11 +88,11 @@ struct Workspace::Buffers {
   std::vector<uint32_t> reach2;
   AlignedVector<float> x, h;             // [batch][16387], [batch][512]
   AlignedVector<float> dh, dhp, dd1p, dd2p;  // decoder
-  AlignedVector<uint8_t> qin1, qin2, qx;  // int8 inputs
+  AlignedVector<uint8_t> qin1, qin2, qx, qd3;  // int8 inputs
   detail::EncoderScratch enc() {
     return {list2.data(), delta1.data(), index1.data(),
             count1.data(), mapd2.data(), listd2.data(), c2.data(), map3.data(), list3.data(), delta2.data(),
-            index2.data(), count2.data(), mapd3.data(), listd3.data(), acc2.data(), tap_out.data(), tap_in.data(), reach2.data(), row2.data(), qin1.data(), qin2.data()};
+            index2.data(), count2.data(), mapd3.data(), listd3.data(), acc2.data(), tap_out.data(), tap_in.data(), reach2.data(), row2.data(), qd3.data(), qin1.data(), qin2.data()};
   }
 };
 
@@ -128,6 +128,7 @@ Workspace::Workspace(const Network& net, int max_batch) : b_(std::make_unique<Bu
     b.tap_in.resize(2048 + 1);
     b.reach2.resize(2048);
     b.row2.resize(2048);
+    b.qd3.resize(256 * 64);
     b.qx.resize(static_cast<size_t>(max_batch_) * 16384);
   }
 }
@@ -151,6 +152,7 @@ void Network::describe(Isa isa, Precision precision, const SegmentGrid* grids, i
          model_.q_conv2.multiplier.data(), model_.q_conv3.multiplier.data(), model_.q_dense1.multiplier.data(),
          model_.conv2.b.data(), model_.conv3.b.data(), 1.f / model_.q_conv2.in_scale, 1.f / model_.q_conv3.in_scale,
          1.f / model_.q_dense1.in_scale, bg.q_pool1.data(), bg.q_pool2.data(), bg.q_conv2.data(), bg.q_conv3.data(), bg.q_conv2_acc.data(), bg.q_conv2_tap.data(),
+         bg.q_conv3_acc.data(), bg.q_conv3_off.data(),
          model_.dense1.w.data(), model_.dense1.b.data()};
   for (int done = 0; done < n; done += ws->max_batch()) {
     const int m = std::min(ws->max_batch(), n - done);

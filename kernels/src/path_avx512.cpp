@@ -9,6 +9,7 @@ namespace {
 
 struct VnniDot256 {
   static constexpr int kCells = 2;
+  static constexpr bool kUnsaturated = true;  // vpdpbusd sums into int32
   static __m256i dpbusd(__m256i acc, __m256i u8, __m256i s8) { return _mm256_dpbusd_epi32(acc, u8, s8); }
 };
 

@@ -68,6 +68,7 @@ struct GenericOps {
   }
   // acc[m][64] = sum over 27 taps t and CIN inputs of base[m][off[t] + ci] . w[t][ci/4][co][ci%4].
   static constexpr int kConvCells = 1;
+  static constexpr bool kUnsaturatedDot = true;  // plain integer arithmetic
   template <int CIN>
   static void conv_cells(const uint8_t* const* base, const int32_t* off, const int8_t* w, int32_t* acc) {
     for (int co = 0; co < 64; ++co) acc[co] = 0;

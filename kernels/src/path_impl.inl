@@ -33,7 +33,7 @@ struct TapOffsets {
         for (int dz = -1; dz <= 1; ++dz) off[tap(dx, dy, dz)] = ((dx * ny + dy) * nz + dz) * channels;
   }
 };
-constexpr TapOffsets kTaps2(18, 10, 32), kTaps3(10, 6, 64), kCellShift2(16, 8, 1);
+constexpr TapOffsets kTaps2(18, 10, 32), kTaps3(10, 6, 64), kCellShift2(16, 8, 1), kCellShift3(8, 4, 1);
 
 // The taps by which an input at coordinate c of an axis reaches an output
 // (c - d inside the grid): all 27 but at the first and the last coordinate.
@@ -355,9 +355,46 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
   }
   std::memcpy(x, q.c3bg, 256 * 64 * sizeof(float));
   const int nd3 = dilate(s.list3, n3, 8, 8, 4, s.mapd3, s.listd3);
-  alignas(64) float c3[256 * 64];
-  conv_int8_cells<Ops, 64>(s.listd3, nd3, s.qin2, pad3, 8, 4, kTaps3.off, q.w3, q.m3, q.b3, c3);
-  for (int i = 0; i < nd3; ++i) std::memcpy(x + s.listd3[i] * 64, c3 + i * 64, 64 * sizeof(float));
+  if constexpr (Ops::kUnsaturatedDot) {
+    // conv3 as conv2: background accumulators corrected from the differing
+    // inputs, but its background input varies by cell, so the difference
+    // itself goes in, shifted into u8: W.(d + 128) - 128 * sum(W) = W.d (exact,
+    // as vpdpbusd does not saturate; vpmaddubsw would, so that path gathers).
+    int32_t* acc3 = s.acc2;  // conv2's are spent; by cell [256][64]
+    for (int i = 0; i < nd3; ++i)
+      std::memcpy(acc3 + s.listd3[i] * 64, q.c3acc + s.listd3[i] * 64, 64 * sizeof(int32_t));
+    for (int i = 0; i < n3; ++i) {
+      const int c = s.list3[i];
+      const int cx = c / (8 * 4), cy = c / 4 % 8, cz = c % 4;
+      s.reach2[i] = kReachX.at(cx, 8) & kReachY.at(cy, 8) & kReachZ.at(cz, 4);
+      const uint8_t* now = s.qin2 + pad3(cx, cy, cz) * 64;
+      const uint8_t* was = q.p2bg + c * 64;
+      uint8_t* d = s.qd3 + i * 64;
+      for (int k = 0; k < 64; ++k) d[k] = static_cast<uint8_t>(now[k] - was[k] + 128);
+      s.row2[i] = d;
+    }
+    alignas(64) int32_t spare[64];
+    for (int t = 0; t < 27; ++t) {
+      const int shift = kCellShift3.off[t];
+      int m = 0;
+      for (int i = 0; i < n3; ++i) {
+        if ((s.reach2[i] >> t & 1u) == 0) continue;
+        s.tap_out[m] = acc3 + (s.list3[i] - shift) * 64;
+        s.tap_in[m++] = s.row2[i];
+      }
+      if (m % 2 != 0) {
+        s.tap_out[m] = spare;
+        s.tap_in[m++] = s.tap_in[0];
+      }
+      for (int k = 0; k < m; k += 2)
+        Ops::template scatter_tap2<64>(s.tap_out + k, s.tap_in + k, q.w3 + t * 64 * 64, q.c3off + t * 64);
+    }
+    for (int i = 0; i < nd3; ++i) Ops::requantize(acc3 + s.listd3[i] * 64, q.m3, q.b3, x + s.listd3[i] * 64, 64);
+  } else {
+    alignas(64) float c3[256 * 64];
+    conv_int8_cells<Ops, 64>(s.listd3, nd3, s.qin2, pad3, 8, 4, kTaps3.off, q.w3, q.m3, q.b3, c3);
+    for (int i = 0; i < nd3; ++i) std::memcpy(x + s.listd3[i] * 64, c3 + i * 64, 64 * sizeof(float));
+  }
   // Restore the input maps to the background and the index maps to -1.
   for (int i = 0; i < n2; ++i) {
     const int c = s.list2[i];

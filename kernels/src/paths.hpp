@@ -27,7 +27,8 @@ struct EncoderScratch {
   int32_t** tap_out;       // int8 conv2, one tap: [list2] the accumulators each input adds to,
   const uint8_t** tap_in;  // and the inputs
   uint32_t* reach2;        // [list2] the taps by which each input reaches an output (bit tap)
-  const uint8_t** row2;    // [list2] each input's row in qin1
+  const uint8_t** row2;    // [list2] each input's row in qin1 (conv3: in qd3)
+  uint8_t* qd3;            // [list3][64] conv3's input differences from the background, + 128
   uint8_t *qin1, *qin2;    // int8 inputs of conv2 [18x18x10][32] and conv3 [10x10x6][64] with a zero border,
                            // left holding the background
 };
@@ -40,6 +41,7 @@ struct Int8Weights {
   const uint8_t *p1bg, *p2bg;      // quantised background inputs of conv2 [32] and conv3 [256][64]
   const float *c2bg, *c3bg;        // the int8 network's background outputs
   const int32_t *c2acc, *c2tap;    // conv2's background accumulators [2048][64], one tap's share [27][64]
+  const int32_t *c3acc, *c3off;    // conv3's background accumulators [256][64], 128 * tap weight sums [27][64]
   const float *dense1_w, *dense1_b;  // fp32 dense1 (its 3 scale rows)
 };
 

@@ -261,6 +261,26 @@ void compute_int8_background(const Model& m, Background* bg) {
   maxpool2(bg->q_conv2, {16, 16, 8}, 64, &p2);
   bg->q_pool2 = quantize_all(p2, m.q_conv3.in_scale);
   conv_int8(bg->q_pool2, {8, 8, 4}, m.q_conv3, m.conv3.b, &bg->q_conv3);
+  bg->q_conv3_off.assign(27 * 64, 0);
+  for (int t = 0; t < 27; ++t)
+    for (int ci = 0; ci < 64; ++ci)
+      for (int co = 0; co < 64; ++co)
+        bg->q_conv3_off[t * 64 + co] += 128 * m.q_conv3.w[(static_cast<size_t>(t) * 64 + ci) * 64 + co];
+  bg->q_conv3_acc.assign(256 * 64, 0);
+  for (int x = 0; x < 8; ++x)
+    for (int y = 0; y < 8; ++y)
+      for (int z = 0; z < 4; ++z)
+        for (int kx = 0; kx < 3; ++kx)
+          for (int ky = 0; ky < 3; ++ky)
+            for (int kz = 0; kz < 3; ++kz) {
+              const int ix = x + kx - 1, iy = y + ky - 1, iz = z + kz - 1;
+              if (ix < 0 || iy < 0 || iz < 0 || ix >= 8 || iy >= 8 || iz >= 4) continue;
+              const uint8_t* in = bg->q_pool2.data() + ((ix * 8 + iy) * 4 + iz) * 64;
+              const int8_t* w = m.q_conv3.w.data() + static_cast<size_t>((kx * 3 + ky) * 3 + kz) * 64 * 64;
+              int32_t* acc = bg->q_conv3_acc.data() + ((x * 8 + y) * 4 + z) * 64;
+              for (int ci = 0; ci < 64; ++ci)
+                for (int co = 0; co < 64; ++co) acc[co] += in[ci] * w[ci * 64 + co];
+            }
 }
 
 }  // namespace segmap::kernels

@@ -47,6 +47,8 @@ struct Background {
   AlignedVector<int32_t> q_conv2_tap;  // [27][64] one tap's share of them: W2[tap] . q_pool1
   std::vector<uint8_t> q_pool2;  // [8*8*4][64] quantised conv3 input
   std::vector<float> q_conv3;    // [8*8*4][64]
+  AlignedVector<int32_t> q_conv3_acc;  // [8*8*4][64] its integer accumulators
+  AlignedVector<int32_t> q_conv3_off;  // [27][64] 128 * the tap's weight sums (inputs shifted by 128)
 };
 
 class Network;
