@@ -29,26 +29,31 @@ struct Avx2Ops {
     for (int i = 0; i < n; i += 8) _mm256_storeu_ps(a + i, _mm256_max_ps(_mm256_loadu_ps(a + i), _mm256_loadu_ps(b + i)));
   }
   // pooled[32] = max over eight children of ReLU(b1 + sum of W1 rows of the
-  // set bits of taps[child], in tap order), or bg1 for a child with none: in registers.
-  static void pool1_cell(float* pooled, const float* b1, const float* w1, const float* bg1, const uint32_t* taps) {
-    __m256 p[4], bg[4], b[4];
-    for (int r = 0; r < 4; ++r) {
-      p[r] = _mm256_set1_ps(-INFINITY);
-      bg[r] = _mm256_loadu_ps(bg1 + 8 * r);
-      b[r] = _mm256_loadu_ps(b1 + 8 * r);
-    }
+  // set bits of taps[child], in tap order); a child with none is ReLU(b1), the
+  // background. Two children at a time, over the taps any of them has: each
+  // adds a row or +0 (masked), so no per-child loop exits to mispredict and the
+  // two dependency chains overlap. Exact: x + 0 = x.
+  static void pool1_cell(float* pooled, const float* b1, const float* w1, const float*, const uint32_t* taps) {
     const __m256 zero = _mm256_setzero_ps();
-    for (int ch = 0; ch < 8; ++ch) {
-      if (taps[ch] == 0) {
-        for (int r = 0; r < 4; ++r) p[r] = _mm256_max_ps(p[r], bg[r]);
-        continue;
+    __m256 p[4];
+    for (int r = 0; r < 4; ++r) p[r] = zero;  // ReLU outputs are >= 0
+    for (int ch = 0; ch < 8; ch += 2) {
+      __m256 a[4], b[4];
+      for (int r = 0; r < 4; ++r) a[r] = b[r] = _mm256_loadu_ps(b1 + 8 * r);
+      const uint32_t ta = taps[ch], tb = taps[ch + 1];
+      for (uint32_t any = ta | tb; any != 0; any &= any - 1) {
+        const int t = __builtin_ctz(any);
+        const __m256 ma = _mm256_castsi256_ps(_mm256_set1_epi32(-static_cast<int>(ta >> t & 1u)));
+        const __m256 mb = _mm256_castsi256_ps(_mm256_set1_epi32(-static_cast<int>(tb >> t & 1u)));
+        const float* row = w1 + t * 32;
+        for (int r = 0; r < 4; ++r) {
+          const __m256 w = _mm256_loadu_ps(row + 8 * r);
+          a[r] = _mm256_add_ps(a[r], _mm256_and_ps(w, ma));
+          b[r] = _mm256_add_ps(b[r], _mm256_and_ps(w, mb));
+        }
       }
-      __m256 c[4] = {b[0], b[1], b[2], b[3]};
-      for (uint32_t t = taps[ch]; t != 0; t &= t - 1) {
-        const float* row = w1 + __builtin_ctz(t) * 32;
-        for (int r = 0; r < 4; ++r) c[r] = _mm256_add_ps(c[r], _mm256_loadu_ps(row + 8 * r));
-      }
-      for (int r = 0; r < 4; ++r) p[r] = _mm256_max_ps(p[r], _mm256_max_ps(c[r], zero));
+      for (int r = 0; r < 4; ++r)
+        p[r] = _mm256_max_ps(p[r], _mm256_max_ps(_mm256_max_ps(a[r], zero), _mm256_max_ps(b[r], zero)));
     }
     for (int r = 0; r < 4; ++r) _mm256_storeu_ps(pooled + 8 * r, p[r]);
   }

@@ -79,25 +79,30 @@ struct Avx512Ops : Avx2Ops<VnniDot256> {
   // (_mm512_max_ps merges into an undefined register, which GCC 12 reports as
   // maybe-uninitialized: the masked form with every lane set is the same.)
   static __m512 max16(__m512 a, __m512 b) { return _mm512_mask_max_ps(a, 0xffff, a, b); }
-  // As the AVX2 pool1_cell, 32 channels in two registers.
-  static void pool1_cell(float* pooled, const float* b1, const float* w1, const float* bg1, const uint32_t* taps) {
-    const __m512 zero = _mm512_setzero_ps();
+  // As the AVX2 pool1_cell, all eight children at once (two registers each).
+  static void pool1_cell(float* pooled, const float* b1, const float* w1, const float*, const uint32_t* taps) {
+    __m512 c[8][2];
     const __m512 b0 = _mm512_loadu_ps(b1), b16 = _mm512_loadu_ps(b1 + 16);
-    __m512 p0 = _mm512_set1_ps(-INFINITY), p1 = p0;
+    uint32_t any = 0;
     for (int ch = 0; ch < 8; ++ch) {
-      if (taps[ch] == 0) {
-        p0 = max16(p0, _mm512_loadu_ps(bg1));
-        p1 = max16(p1, _mm512_loadu_ps(bg1 + 16));
-        continue;
+      c[ch][0] = b0;
+      c[ch][1] = b16;
+      any |= taps[ch];
+    }
+    for (; any != 0; any &= any - 1) {
+      const int t = __builtin_ctz(any);
+      const __m512 r0 = _mm512_loadu_ps(w1 + t * 32), r1 = _mm512_loadu_ps(w1 + t * 32 + 16);
+      for (int ch = 0; ch < 8; ++ch) {
+        const __mmask16 m = static_cast<__mmask16>(-static_cast<int>(taps[ch] >> t & 1u));
+        c[ch][0] = _mm512_mask_add_ps(c[ch][0], m, c[ch][0], r0);
+        c[ch][1] = _mm512_mask_add_ps(c[ch][1], m, c[ch][1], r1);
       }
-      __m512 c0 = b0, c1 = b16;
-      for (uint32_t t = taps[ch]; t != 0; t &= t - 1) {
-        const float* row = w1 + __builtin_ctz(t) * 32;
-        c0 = _mm512_add_ps(c0, _mm512_loadu_ps(row));
-        c1 = _mm512_add_ps(c1, _mm512_loadu_ps(row + 16));
-      }
-      p0 = max16(p0, max16(c0, zero));
-      p1 = max16(p1, max16(c1, zero));
+    }
+    const __m512 zero = _mm512_setzero_ps();
+    __m512 p0 = max16(c[0][0], zero), p1 = max16(c[0][1], zero);
+    for (int ch = 1; ch < 8; ++ch) {
+      p0 = max16(p0, max16(c[ch][0], zero));
+      p1 = max16(p1, max16(c[ch][1], zero));
     }
     _mm512_storeu_ps(pooled, p0);
     _mm512_storeu_ps(pooled + 16, p1);

@@ -110,19 +110,33 @@ void conv1_pool1(const EncoderWeights& w, const uint8_t* occ, OnCell&& on_cell) 
     }
   alignas(64) float pooled[32];
   uint32_t taps[8];
+  // The three y-neighbour columns of one x-neighbour, 21 bits apart in a word:
+  // a shift by z and one mask pick all three 3-voxel runs, and two shifts line
+  // them up as taps dy * 3 + dz (21 - 18 = 3, 42 - 36 = 6).
+  constexpr uint64_t kRuns = 7ull | 7ull << 21 | 7ull << 42;
+  auto runs = [](uint64_t w, int z) {
+    const uint64_t v = w >> z & kRuns;
+    return static_cast<uint32_t>((v | v >> 18 | v >> 36) & 0x1ffu);
+  };
+  uint64_t packed[2][2][3];  // [child x][child y][dx]
   for (int cx = 0; cx < 16; ++cx)
     for (int cy = 0; cy < 16; ++cy) {
       const uint32_t cells = near[2 * cx][2 * cy] | near[2 * cx + 1][2 * cy] | near[2 * cx][2 * cy + 1] |
                              near[2 * cx + 1][2 * cy + 1];
       if (cells == 0) continue;
+      for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b)
+          for (int dx = 0; dx < 3; ++dx) {
+            const uint32_t* c = col[2 * cx + a + dx] + 2 * cy + b;
+            packed[a][b][dx] = c[0] | static_cast<uint64_t>(c[1]) << 21 | static_cast<uint64_t>(c[2]) << 42;
+          }
       for (int cz = 0; cz < 8; ++cz) {
         if ((cells >> (2 * cz + 1) & 3u) == 0) continue;
         for (int ch = 0; ch < 8; ++ch) {
-          const int x = 2 * cx + (ch >> 2), y = 2 * cy + ((ch >> 1) & 1), z = 2 * cz + (ch & 1);
-          uint32_t t = 0;  // bit tap(dx, dy, dz) set when voxel (x, y, z) + d is occupied
-          for (int dx = 0; dx < 3; ++dx)
-            for (int dy = 0; dy < 3; ++dy) t |= (col[x + dx][y + dy] >> z & 7u) << (dx * 9 + dy * 3);
-          taps[ch] = t;  // zero: the child is the background
+          const uint64_t* p = packed[ch >> 2][(ch >> 1) & 1];
+          const int z = 2 * cz + (ch & 1);
+          // bit tap(dx, dy, dz) set when voxel (x, y, z) + d is occupied; zero: the background
+          taps[ch] = runs(p[0], z) | runs(p[1], z) << 9 | runs(p[2], z) << 18;
         }
         Ops::pool1_cell(pooled, w.b1, w.w1, w.bg1, taps);
         on_cell(at2(cx, cy, cz), cx, cy, cz, pooled);
