@@ -4,6 +4,7 @@
 #include <cstring>
 #include <fstream>
 #include <random>
+#include <thread>
 
 #include "core/description/preprocess.hpp"
 #include "core/io/pcd.hpp"
@@ -292,6 +293,33 @@ TEST(KernelsTrained, EveryPathMatchesTheReferencesOnRealGridsWithTheShippedModel
   for (int i = 0; i < n; ++i) cos_sum += cosine(ref8.data() + i * D, fp32.data() + i * D, D);
   std::cout << "[measured] shipped model, int8 vs fp32 on " << n << " real grids: mean cosine " << cos_sum / n << "\n";
   EXPECT_GE(cos_sum / n, 0.99);
+}
+
+// A const Network is shared by threads, each with its own Workspace: the same
+// answers as one thread alone, bit for bit, on every path and both precisions.
+TEST(KernelsThreads, ConstNetworkSharedByThreadsWithOwnWorkspaces) {
+  std::mt19937 rng(21);
+  std::vector<SegmentGrid> grids;
+  for (int i = 0; i < 12; ++i) grids.push_back(random_grid(rng, 0.004 * i));
+  Model m = random_model(9);
+  quantize_model(&m, std::vector<SegmentGrid>(grids.begin(), grids.begin() + 4));
+  const Network net(m);
+  const int D = net.descriptor_size(), n = static_cast<int>(grids.size());
+  for (Isa isa : supported_isas())
+    for (Precision p : {Precision::kFp32, Precision::kInt8}) {
+      Workspace ws(net, 3);
+      std::vector<float> alone(n * D);
+      net.describe(isa, p, grids.data(), n, alone.data(), &ws);
+      std::vector<std::vector<float>> got(4, std::vector<float>(n * D));
+      std::vector<std::thread> threads;
+      for (int t = 0; t < 4; ++t)
+        threads.emplace_back([&, t] {
+          Workspace own(net, 1 + t);
+          for (int r = 0; r < 3; ++r) net.describe(isa, p, grids.data(), n, got[t].data(), &own);
+        });
+      for (auto& th : threads) th.join();
+      for (int t = 0; t < 4; ++t) EXPECT_EQ(got[t], alone) << isa_name(isa) << " thread " << t;
+    }
 }
 
 TEST(KernelIsa, EnvironmentForcesAPathOrSaysWhy) {
