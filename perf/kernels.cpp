@@ -105,43 +105,31 @@ void BM_EncoderReference(benchmark::State& state) {
   counters(state, kEncoderMacs, 1);
 }
 
-void BM_Encoder(benchmark::State& state) {
+// Encoder throughput of one network: args isa, batch, precision.
+void run_encoder(benchmark::State& state, const Network& net, const std::string& label) {
   auto& f = fixture();
   const Isa isa = static_cast<Isa>(state.range(0));
   const int batch = static_cast<int>(state.range(1));
   const Precision precision = static_cast<Precision>(state.range(2));
   if (!isa_supported(isa, detect_cpu_features())) { state.SkipWithError("CPU lacks this ISA"); return; }
-  Workspace ws(f.net, batch);
+  Workspace ws(net, batch);
   std::vector<float> out(static_cast<size_t>(batch) * 64);
   size_t first = 0;
   for (auto _ : state) {
     const size_t at = first % (f.grids.size() - batch + 1);
-    f.net.describe(isa, precision, f.grids.data() + at, batch, out.data(), &ws);
+    net.describe(isa, precision, f.grids.data() + at, batch, out.data(), &ws);
     benchmark::DoNotOptimize(out.data());
     first += batch;
   }
   counters(state, kEncoderMacs, batch);
-  state.SetLabel(std::string(isa_name(isa)) + (precision == Precision::kInt8 ? " int8" : " fp32"));
+  state.SetLabel(label + isa_name(isa) + (precision == Precision::kInt8 ? " int8" : " fp32"));
 }
 
+void BM_Encoder(benchmark::State& state) { run_encoder(state, fixture().net, ""); }
+
 void BM_EncoderShipped(benchmark::State& state) {
-  auto& f = fixture();
-  const Isa isa = static_cast<Isa>(state.range(0));
-  const int batch = static_cast<int>(state.range(1));
-  const Precision precision = static_cast<Precision>(state.range(2));
-  if (!isa_supported(isa, detect_cpu_features())) { state.SkipWithError("CPU lacks this ISA"); return; }
-  if (!f.shipped) { state.SkipWithError("models/segmap64.segmapnn did not load"); return; }
-  Workspace ws(*f.shipped, batch);
-  std::vector<float> out(static_cast<size_t>(batch) * 64);
-  size_t first = 0;
-  for (auto _ : state) {
-    const size_t at = first % (f.grids.size() - batch + 1);
-    f.shipped->describe(isa, precision, f.grids.data() + at, batch, out.data(), &ws);
-    benchmark::DoNotOptimize(out.data());
-    first += batch;
-  }
-  counters(state, kEncoderMacs, batch);
-  state.SetLabel(std::string("shipped model ") + isa_name(isa) + (precision == Precision::kInt8 ? " int8" : " fp32"));
+  if (!fixture().shipped) { state.SkipWithError("models/segmap64.segmapnn did not load"); return; }
+  run_encoder(state, *fixture().shipped, "shipped model ");
 }
 
 void BM_Decoder(benchmark::State& state) {

@@ -147,15 +147,13 @@ std::vector<uint8_t> quantize_all(const std::vector<float>& a, float scale) {
   return q;
 }
 
-// Integer "same" convolution, then ReLU(acc * multiplier + bias).
-void conv_int8(const std::vector<uint8_t>& in, Dims g, const Int8Layer& l, const std::vector<float>& bias,
-               std::vector<float>* out) {
-  out->assign(static_cast<size_t>(g.count()) * l.cout, 0.f);
-  std::vector<int32_t> acc(l.cout);
+// Integer "same" convolution: the int32 accumulators [cells][cout].
+std::vector<int32_t> conv_int8_acc(const std::vector<uint8_t>& in, Dims g, const Int8Layer& l) {
+  std::vector<int32_t> acc(static_cast<size_t>(g.count()) * l.cout, 0);
   for (int x = 0; x < g.x; ++x)
     for (int y = 0; y < g.y; ++y)
       for (int z = 0; z < g.z; ++z) {
-        std::fill(acc.begin(), acc.end(), 0);
+        int32_t* a = acc.data() + static_cast<size_t>(g.at(x, y, z)) * l.cout;
         for (int kx = 0; kx < 3; ++kx)
           for (int ky = 0; ky < 3; ++ky)
             for (int kz = 0; kz < 3; ++kz) {
@@ -164,11 +162,21 @@ void conv_int8(const std::vector<uint8_t>& in, Dims g, const Int8Layer& l, const
               const uint8_t* i = in.data() + static_cast<size_t>(g.at(ix, iy, iz)) * l.cin;
               const int8_t* w = l.w.data() + static_cast<size_t>((kx * 3 + ky) * 3 + kz) * l.cin * l.cout;
               for (int ci = 0; ci < l.cin; ++ci)
-                for (int co = 0; co < l.cout; ++co) acc[co] += i[ci] * w[ci * l.cout + co];
+                for (int co = 0; co < l.cout; ++co) a[co] += i[ci] * w[ci * l.cout + co];
             }
-        float* o = out->data() + static_cast<size_t>(g.at(x, y, z)) * l.cout;
-        for (int co = 0; co < l.cout; ++co) o[co] = detail::requantize_relu(acc[co], l.multiplier[co], bias[co]);
       }
+  return acc;
+}
+
+// The convolution, then ReLU(acc * multiplier + bias).
+void conv_int8(const std::vector<uint8_t>& in, Dims g, const Int8Layer& l, const std::vector<float>& bias,
+               std::vector<float>* out) {
+  const std::vector<int32_t> acc = conv_int8_acc(in, g, l);
+  out->resize(acc.size());
+  for (size_t i = 0; i < acc.size(); ++i) {
+    const int co = static_cast<int>(i % l.cout);
+    (*out)[i] = detail::requantize_relu(acc[i], l.multiplier[co], bias[co]);
+  }
 }
 
 // pool1 output and everything the int8 network does after it.
@@ -245,18 +253,8 @@ void compute_int8_background(const Model& m, Background* bg) {
     for (int ci = 0; ci < 32; ++ci)
       for (int co = 0; co < 64; ++co)
         bg->q_conv2_tap[t * 64 + co] += bg->q_pool1[ci] * m.q_conv2.w[(static_cast<size_t>(t) * 32 + ci) * 64 + co];
-  bg->q_conv2_acc.assign(2048 * 64, 0);
-  for (int x = 0; x < 16; ++x)
-    for (int y = 0; y < 16; ++y)
-      for (int z = 0; z < 8; ++z)
-        for (int kx = 0; kx < 3; ++kx)
-          for (int ky = 0; ky < 3; ++ky)
-            for (int kz = 0; kz < 3; ++kz) {
-              const int ix = x + kx - 1, iy = y + ky - 1, iz = z + kz - 1;
-              if (ix < 0 || iy < 0 || iz < 0 || ix >= 16 || iy >= 16 || iz >= 8) continue;
-              for (int co = 0; co < 64; ++co)
-                bg->q_conv2_acc[((x * 16 + y) * 8 + z) * 64 + co] += bg->q_conv2_tap[((kx * 3 + ky) * 3 + kz) * 64 + co];
-            }
+  const auto acc2 = conv_int8_acc(in1, {16, 16, 8}, m.q_conv2);
+  bg->q_conv2_acc.assign(acc2.begin(), acc2.end());
   std::vector<float> p2;
   maxpool2(bg->q_conv2, {16, 16, 8}, 64, &p2);
   bg->q_pool2 = quantize_all(p2, m.q_conv3.in_scale);
@@ -266,21 +264,8 @@ void compute_int8_background(const Model& m, Background* bg) {
     for (int ci = 0; ci < 64; ++ci)
       for (int co = 0; co < 64; ++co)
         bg->q_conv3_off[t * 64 + co] += 128 * m.q_conv3.w[(static_cast<size_t>(t) * 64 + ci) * 64 + co];
-  bg->q_conv3_acc.assign(256 * 64, 0);
-  for (int x = 0; x < 8; ++x)
-    for (int y = 0; y < 8; ++y)
-      for (int z = 0; z < 4; ++z)
-        for (int kx = 0; kx < 3; ++kx)
-          for (int ky = 0; ky < 3; ++ky)
-            for (int kz = 0; kz < 3; ++kz) {
-              const int ix = x + kx - 1, iy = y + ky - 1, iz = z + kz - 1;
-              if (ix < 0 || iy < 0 || iz < 0 || ix >= 8 || iy >= 8 || iz >= 4) continue;
-              const uint8_t* in = bg->q_pool2.data() + ((ix * 8 + iy) * 4 + iz) * 64;
-              const int8_t* w = m.q_conv3.w.data() + static_cast<size_t>((kx * 3 + ky) * 3 + kz) * 64 * 64;
-              int32_t* acc = bg->q_conv3_acc.data() + ((x * 8 + y) * 4 + z) * 64;
-              for (int ci = 0; ci < 64; ++ci)
-                for (int co = 0; co < 64; ++co) acc[co] += in[ci] * w[ci * 64 + co];
-            }
+  const auto acc3 = conv_int8_acc(bg->q_pool2, {8, 8, 4}, m.q_conv3);
+  bg->q_conv3_acc.assign(acc3.begin(), acc3.end());
 }
 
 }  // namespace segmap::kernels
