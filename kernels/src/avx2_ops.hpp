@@ -130,47 +130,8 @@ struct Avx2Ops {
     }
     for (int r = 0; r < R; ++r) _mm256_storeu_si256(reinterpret_cast<__m256i*>(acc + 8 * r), a[r]);
   }
-  // acc[m][64] = sum over 27 taps t and CIN inputs of base[m][off[t] + ci] . w[t][ci/4][co][ci%4]:
-  // with VNNI two cells and half of the outputs at a time, so that each weight register
-  // serves both cells and eight accumulator chains hide the latency.
-  // (vpmaddubsw needs temporaries: it keeps one cell and all eight chains.)
-  static constexpr int kConvCells = Dot::kCells;
+  // Whether int8 dot products may take inputs up to 255 (no int16 saturation).
   static constexpr bool kUnsaturatedDot = Dot::kUnsaturated;
-  template <int CIN>
-  static void conv_cells(const uint8_t* const* base, const int32_t* off, const int8_t* w, int32_t* acc) {
-    constexpr int G = CIN / 4;
-    if constexpr (kConvCells == 1) {
-      for (int co = 0; co < 64; ++co) acc[co] = 0;
-      for (int t = 0; t < 27; ++t) dot_u8s8<64>(acc, base[0] + off[t], w + t * CIN * 64, G, 64 * 4);
-      return;
-    }
-    for (int half = 0; half < 2; ++half) {
-      __m256i a0[4], a1[4];
-      for (int r = 0; r < 4; ++r) a0[r] = a1[r] = _mm256_setzero_si256();
-      const int8_t* wt = w + half * 128;
-      for (int t = 0; t < 27; ++t) {
-        const uint8_t* p0 = base[0] + off[t];
-        const uint8_t* p1 = base[1] + off[t];
-#pragma GCC unroll 16
-        for (int g = 0; g < G; ++g, wt += 256) {
-          int32_t f0, f1;
-          std::memcpy(&f0, p0 + 4 * g, 4);
-          std::memcpy(&f1, p1 + 4 * g, 4);
-          const __m256i x0 = _mm256_set1_epi32(f0), x1 = _mm256_set1_epi32(f1);
-          for (int r = 0; r < 4; ++r) {
-            __m256i wv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(wt + 32 * r));
-            __asm__("" : "+v"(wv));  // one load for both cells
-            a0[r] = Dot::dpbusd(a0[r], x0, wv);
-            a1[r] = Dot::dpbusd(a1[r], x1, wv);
-          }
-        }
-      }
-      for (int r = 0; r < 4; ++r) {
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(acc + half * 32 + 8 * r), a0[r]);
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(acc + 64 + half * 32 + 8 * r), a1[r]);
-      }
-    }
-  }
   // out[k][64] += W . x[k] - bgt for the two inputs k = 0, 1 (one tap's W):
   // half of the outputs at a time, each weight register serving both inputs.
   template <int CIN>
@@ -202,7 +163,7 @@ struct Avx2Ops {
     }
   }
   // acc[k][64] = sum over groups of x[k][4g..4g+3] . w[g][co][0..3]: with VNNI
-  // two input rows and half of the outputs at a time (as conv_cells).
+  // two input rows and half of the outputs at a time.
   static constexpr int kDenseSegments = Dot::kCells;
   template <int NB>
   static void dense_rows(int32_t* acc, const uint8_t* const* x, const int8_t* w, int groups, int stride) {

@@ -30,52 +30,6 @@ struct Avx512Ops : Avx2Ops<VnniDot256> {
       for (int r = 0; r < R; ++r) _mm512_storeu_ps(acc + 16 * r, a[r]);
     }
   }
-  template <int COUT>
-  static void dot_u8s8(int32_t* acc, const uint8_t* x, const int8_t* w, int groups, int stride) {
-    constexpr int R = COUT / 16;
-    __m512i a[R];
-    for (int r = 0; r < R; ++r) a[r] = _mm512_loadu_si512(acc + 16 * r);
-    for (int g = 0; g < groups; ++g) {
-      int32_t four;
-      std::memcpy(&four, x + 4 * g, 4);
-      const __m512i xb = _mm512_set1_epi32(four);
-      const int8_t* wg = w + static_cast<long>(g) * stride;
-      for (int r = 0; r < R; ++r) a[r] = _mm512_dpbusd_epi32(a[r], xb, _mm512_loadu_si512(wg + 64 * r));
-    }
-    for (int r = 0; r < R; ++r) _mm512_storeu_si512(acc + 16 * r, a[r]);
-  }
-  // As the AVX2 conv_cells: eight cells and half of the outputs (two
-  // registers) each, so each weight load serves eight cells.
-  static constexpr int kConvCells = 8;
-  template <int CIN>
-  static void conv_cells(const uint8_t* const* base, const int32_t* off, const int8_t* w, int32_t* acc) {
-    constexpr int G = CIN / 4, M = 8;
-    for (int half = 0; half < 2; ++half) {
-      __m512i a[M][2];
-      for (int m = 0; m < M; ++m) a[m][0] = a[m][1] = _mm512_setzero_si512();
-      const int8_t* wt = w + half * 128;
-      for (int t = 0; t < 27; ++t) {
-        const uint8_t* p[M];
-        for (int m = 0; m < M; ++m) p[m] = base[m] + off[t];
-#pragma GCC unroll 16
-        for (int g = 0; g < G; ++g, wt += 256) {
-          __m512i wv[2];
-          for (int r = 0; r < 2; ++r) {
-            wv[r] = _mm512_loadu_si512(wt + 64 * r);
-            __asm__("" : "+v"(wv[r]));  // one load per weight vector, not one per cell
-          }
-          for (int m = 0; m < M; ++m) {
-            int32_t f;
-            std::memcpy(&f, p[m] + 4 * g, 4);
-            const __m512i xb = _mm512_set1_epi32(f);
-            for (int r = 0; r < 2; ++r) a[m][r] = _mm512_dpbusd_epi32(a[m][r], xb, wv[r]);
-          }
-        }
-      }
-      for (int m = 0; m < M; ++m)
-        for (int r = 0; r < 2; ++r) _mm512_storeu_si512(acc + m * 64 + half * 32 + 16 * r, a[m][r]);
-    }
-  }
   // (_mm512_max_ps merges into an undefined register, which GCC 12 reports as
   // maybe-uninitialized: the masked form with every lane set is the same.)
   static __m512 max16(__m512 a, __m512 b) { return _mm512_mask_max_ps(a, 0xffff, a, b); }

@@ -66,14 +66,7 @@ struct GenericOps {
         for (int j = 0; j < 4; ++j) acc[co] += x[4 * g + j] * wg[co * 4 + j];
     }
   }
-  // acc[m][64] = sum over 27 taps t and CIN inputs of base[m][off[t] + ci] . w[t][ci/4][co][ci%4].
-  static constexpr int kConvCells = 1;
   static constexpr bool kUnsaturatedDot = true;  // plain integer arithmetic
-  template <int CIN>
-  static void conv_cells(const uint8_t* const* base, const int32_t* off, const int8_t* w, int32_t* acc) {
-    for (int co = 0; co < 64; ++co) acc[co] = 0;
-    for (int t = 0; t < 27; ++t) dot_u8s8<64>(acc, base[0] + off[t], w + t * CIN * 64, CIN / 4, 64 * 4);
-  }
   // acc[k][64] = sum over groups of x[k][4g..4g+3] . w[g][co][0..3], for NB input rows x[k].
   static constexpr int kDenseSegments = 1;
   template <int NB>

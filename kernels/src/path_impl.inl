@@ -54,21 +54,18 @@ struct AxisReach {
 };
 constexpr AxisReach kReachX(0), kReachY(1), kReachZ(2);
 
-// out[i] = ReLU(requantised conv) for every listed cell: Ops::kConvCells cells
-// at a time share each weight load (the tail repeats its last cell).
+// out[i] = ReLU(requantised conv) for every listed cell, all 27 taps gathered
+// from the zero-bordered input map (the conv3 of the saturating avx2 path).
 template <typename Ops, int CIN>
 void conv_int8_cells(const int32_t* list, int n, const uint8_t* in, int (*pad)(int, int, int), int ny, int nz,
                      const int32_t* off, const int8_t* w, const float* m, const float* b, float* out) {
-  constexpr int M = Ops::kConvCells;
-  alignas(64) int32_t acc[M * 64];
-  for (int i = 0; i < n; i += M) {
-    const uint8_t* base[M];
-    for (int k = 0; k < M; ++k) {
-      const int v = list[i + k < n ? i + k : n - 1];
-      base[k] = in + pad(v / (ny * nz), v / nz % ny, v % nz) * CIN;
-    }
-    Ops::template conv_cells<CIN>(base, off, w, acc);
-    for (int k = 0; k < M && i + k < n; ++k) Ops::requantize(acc + k * 64, m, b, out + (i + k) * 64, 64);
+  alignas(64) int32_t acc[64];
+  for (int i = 0; i < n; ++i) {
+    const int v = list[i];
+    const uint8_t* base = in + pad(v / (ny * nz), v / nz % ny, v % nz) * CIN;
+    for (int co = 0; co < 64; ++co) acc[co] = 0;
+    for (int t = 0; t < 27; ++t) Ops::template dot_u8s8<64>(acc, base + off[t], w + t * CIN * 64, CIN / 4, 64 * 4);
+    Ops::requantize(acc, m, b, out + i * 64, 64);
   }
 }
 
