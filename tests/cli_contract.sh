@@ -74,13 +74,17 @@ head -c 200 "$tmp/sim.ds" > "$tmp/cut.ds"
 check 1 "truncated dataset" "$segmap" dataset info "$tmp/cut.ds"
 echo "$LAST_OUT" | grep -q "cut.ds: checksum mismatch" || { echo "FAIL: truncated dataset text: $LAST_OUT"; fail=1; }
 check 2 "eval without a model" "$segmap" eval "$tmp/sim.ds"
-check 0 "eval on the two robots' dataset" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --json "$tmp/eval.json" \
-  --plots "$tmp/evalplots"
+check 0 "random model of 16 values" "$segmap" model random --out "$tmp/m16.bin" --descriptor 16
+check 0 "eval on the two robots' dataset" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin,$tmp/m16.bin" \
+  --ae "$tmp/m16.bin" --json "$tmp/eval.json" --plots "$tmp/evalplots"
 python3 -c "
 import json, sys
 d = json.load(open(sys.argv[1]))
 assert 0 <= d['auc']['segmap'] <= 1 and 0 <= d['auc']['eigen'] <= 1, d['auc']
-assert '32' in d['reconstruction'] and 'semantics_accuracy' in d and d['size']['descriptors_int8_bytes'] > 0
+assert d['auc_by_size']['32']['segmap'] == d['auc']['segmap'] and d['auc_by_size']['16']['ae'] == d['auc']['ae']
+assert d['auc_by_size']['16']['segmap'] == d['auc']['ae'], d['auc_by_size']  # one file as SegMap-16 and as AE-16
+assert set(d['reconstruction']) == {'16', '32'} and d['reconstruction']['16']['segmap'] == d['reconstruction']['16']['ae']
+assert 'semantics_accuracy' in d and d['size']['descriptors_int8_bytes'] > 0
 " "$tmp/eval.json" || { echo "FAIL: eval JSON"; fail=1; }
 [[ -s $tmp/evalplots/roc.png && -s $tmp/evalplots/neighbours_vs_completeness.png ]] || { echo "FAIL: eval plots"; fail=1; }
 check 1 "eval without correspondences" "$segmap" eval "$tmp/sim/robot_0" --model "$tmp/m.bin"

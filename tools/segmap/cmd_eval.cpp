@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <sstream>
 
 #include "core/common/files.hpp"
@@ -124,6 +125,16 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
       if (n.name == name) return &n;
     return nullptr;
   };
+  // The same retrieval per descriptor size (Table I's models), the first of each kind from above.
+  std::map<int, std::map<std::string, double>> auc_by_size;
+  auc_by_size[models[0].net->descriptor_size()]["segmap"] = named[0].roc.auc;
+  if (const Named* n = find("ae")) auc_by_size[aes[0].net->descriptor_size()]["ae"] = n->roc.auc;
+  for (auto [kind, list] : {std::pair{"segmap", &models}, std::pair{"ae", &aes}})
+    for (size_t k = 1; k < list->size(); ++k) {
+      const auto roc = eval::roc(data, eval::describe(*(*list)[k].net, kernels::Precision::kFp32, inputs_grid));
+      auc_by_size[(*list)[k].net->descriptor_size()][kind] = roc.auc;
+      std::fprintf(stderr, "segmap eval: AUC %s %d %.4f\n", kind, (*list)[k].net->descriptor_size(), roc.auc);
+    }
 
   // 2. Neighbours needed vs completeness.
   std::vector<std::pair<std::string, std::vector<Quartiles>>> ranks;
@@ -231,6 +242,13 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   const double eigen_auc = find("eigen")->roc.auc;
   j.key("auc_gain_over_eigen").value((named[0].roc.auc - eigen_auc) / eigen_auc);
   if (const Named* q = find("segmap_int8")) j.key("int8_auc_difference").value(q->roc.auc - named[0].roc.auc);
+  j.key("auc_by_size").begin_object();
+  for (const auto& [size, by] : auc_by_size) {
+    j.key(std::to_string(size)).begin_object();
+    for (const auto& [k, v] : by) j.key(k).value(v);
+    j.end_object();
+  }
+  j.end_object();
   j.key("reconstruction").begin_object();
   for (const auto& [size, by] : reconstruction) {
     j.key(std::to_string(size)).begin_object();
