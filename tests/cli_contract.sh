@@ -84,8 +84,13 @@ assert 0 <= d['auc']['segmap'] <= 1 and 0 <= d['auc']['eigen'] <= 1, d['auc']
 assert d['auc_by_size']['32']['segmap'] == d['auc']['segmap'] and d['auc_by_size']['16']['ae'] == d['auc']['ae']
 assert d['auc_by_size']['16']['segmap'] == d['auc']['ae'], d['auc_by_size']  # one file as SegMap-16 and as AE-16
 assert set(d['reconstruction']) == {'16', '32'} and d['reconstruction']['16']['segmap'] == d['reconstruction']['16']['ae']
-assert 'semantics_accuracy' in d and d['size']['descriptors_int8_bytes'] > 0
+assert 'semantics_accuracy' in d and d['size']['descriptors_int8_bytes'] > 0 and d['size']['raw_clouds_bytes'] > 0
 " "$tmp/eval.json" || { echo "FAIL: eval JSON"; fail=1; }
+mv "$tmp/sim" "$tmp/sim_moved"
+check 0 "eval of a dataset whose scans are gone" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --json "$tmp/eval2.json"
+echo "$LAST_OUT" | grep -q "robot_0/velodyne is gone: raw cloud size not measured" || { echo "FAIL: gone scans text: $LAST_OUT"; fail=1; }
+grep -q '"raw_clouds_bytes":"not measured: ' "$tmp/eval2.json" || { echo "FAIL: gone scans JSON"; fail=1; }
+mv "$tmp/sim_moved" "$tmp/sim"
 [[ -s $tmp/evalplots/roc.png && -s $tmp/evalplots/neighbours_vs_completeness.png ]] || { echo "FAIL: eval plots"; fail=1; }
 check 1 "eval without correspondences" "$segmap" eval "$tmp/sim/robot_0" --model "$tmp/m.bin"
 echo "$LAST_OUT" | grep -q "no ground-truth correspondences" || { echo "FAIL: eval text: $LAST_OUT"; fail=1; }

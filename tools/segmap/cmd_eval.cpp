@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "core/common/files.hpp"
@@ -69,10 +70,14 @@ std::vector<Quartiles> rank_bins(const std::vector<eval::RankSample>& samples) {
   return out;
 }
 
-uint64_t folder_bytes(const std::string& dir) {
+// The bytes of a robot folder's scans; nullopt when they are gone (a dataset
+// outlives the scans it was built from).
+std::optional<uint64_t> folder_bytes(const std::string& dir) {
   uint64_t n = 0;
   std::error_code ec;
-  for (const auto& e : std::filesystem::directory_iterator(dir + "/velodyne", ec))
+  std::filesystem::directory_iterator it(dir + "/velodyne", ec);
+  if (ec) return std::nullopt;
+  for (const auto& e : it)
     if (e.is_regular_file()) n += e.file_size();
   return n;
 }
@@ -192,7 +197,13 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
 
   // 5. Map size and bandwidth: what a robot would send for the evaluation map.
   uint64_t raw = 0;
-  for (const auto& src : data.sources) raw += folder_bytes(src);
+  std::string raw_missing;  // a source whose scans are gone: no raw size
+  for (const auto& src : data.sources) {
+    const auto bytes = folder_bytes(src);
+    if (!bytes) { raw_missing = src; break; }
+    raw += *bytes;
+  }
+  if (!raw_missing.empty()) std::fprintf(stderr, "segmap eval: %s/velodyne is gone: raw cloud size not measured\n", raw_missing.c_str());
   double duration = 0;
   uint64_t segment_bytes = 0;
   for (const auto& [b, e] : seqs) segment_bytes += data.observations[e - 1].points.size() * 3 * sizeof(float);
@@ -277,13 +288,15 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.key("size").begin_object();
   j.key("duration_s").value(duration);
   j.key("segments").value(static_cast<uint64_t>(seqs.size()));
-  j.key("raw_clouds_bytes").value(raw);
+  j.key("raw_clouds_bytes");
+  if (raw_missing.empty()) j.value(raw);
+  else j.value("not measured: " + raw_missing + "/velodyne is gone");
   j.key("segment_points_bytes").value(segment_bytes);
   j.key("descriptors_fp32_bytes").value(fp32_bytes);
   j.key("descriptors_int8_bytes").value(int8_bytes);
   if (duration > 0) {
     j.key("bandwidth_bytes_per_s").begin_object();
-    j.key("raw_clouds").value(double(raw) / duration);
+    if (raw_missing.empty()) j.key("raw_clouds").value(double(raw) / duration);
     j.key("segment_points").value(double(segment_bytes) / duration);
     j.key("descriptors_fp32").value(double(fp32_bytes) / duration);
     j.key("descriptors_int8").value(double(int8_bytes) / duration);
