@@ -253,20 +253,18 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   const double eigen_auc = find("eigen")->roc.auc;
   j.key("auc_gain_over_eigen").value((named[0].roc.auc - eigen_auc) / eigen_auc);
   if (const Named* q = find("segmap_int8")) j.key("int8_auc_difference").value(q->roc.auc - named[0].roc.auc);
-  j.key("auc_by_size").begin_object();
-  for (const auto& [size, by] : auc_by_size) {
-    j.key(std::to_string(size)).begin_object();
-    for (const auto& [k, v] : by) j.key(k).value(v);
+  // {"16": {"ae": x, "segmap": y}, ...}
+  auto by_size = [&](const char* key, const std::map<int, std::map<std::string, double>>& table) {
+    j.key(key).begin_object();
+    for (const auto& [size, by] : table) {
+      j.key(std::to_string(size)).begin_object();
+      for (const auto& [k, v] : by) j.key(k).value(v);
+      j.end_object();
+    }
     j.end_object();
-  }
-  j.end_object();
-  j.key("reconstruction").begin_object();
-  for (const auto& [size, by] : reconstruction) {
-    j.key(std::to_string(size)).begin_object();
-    for (const auto& [k, v] : by) j.key(k).value(v);
-    j.end_object();
-  }
-  j.end_object();
+  };
+  by_size("auc_by_size", auc_by_size);
+  by_size("reconstruction", reconstruction);
   j.key("reconstruction_views").value(static_cast<uint64_t>(views.size()));
   j.key("semantics_accuracy").value(sem_total ? double(sem_right) / double(sem_total) : 0.0);
   j.key("semantics_confusion").begin_array();  // rows: truth other, vehicle, building
