@@ -2,13 +2,18 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 # Tests on real data read it from ../shared (never copied here) and skip with a
-# visible reason when it is absent.
+# visible reason when it is absent. An optional second argument is the
+# per-test timeout in seconds (default 600).
 function(segmap_test name)
+  set(timeout 600)
+  if(ARGC GREATER 1)
+    set(timeout ${ARGV1})
+  endif()
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE segmap_core GTest::gmock GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}" SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${timeout})
 endfunction()
 
 segmap_test(test_io)
@@ -20,7 +25,8 @@ segmap_test(test_frontend_real)
 segmap_test(test_sim)
 segmap_test(test_kernels)
 segmap_test(test_recognition)
-segmap_test(test_replay)
+# Five robots over the whole KITTI 00 route: 210-460 s on 2 cores beside the other tests.
+segmap_test(test_replay 1200)
 target_link_libraries(test_replay PRIVATE segmap_sim)
 target_link_libraries(test_sim PRIVATE segmap_sim)
 segmap_test(test_dataset)
