@@ -32,6 +32,7 @@ std::vector<std::string> split_list(const std::string& s) {
 struct LoadedModel {
   std::string path;
   std::unique_ptr<kernels::Network> net;
+  eval::Descriptors desc;  // fp32, of every view; the first model of each kind keeps its in the retrieval's list
 };
 
 bool load_models(const std::string& list, std::vector<LoadedModel>* out) {
@@ -39,7 +40,7 @@ bool load_models(const std::string& list, std::vector<LoadedModel>* out) {
     kernels::Model m;
     std::string why;
     if (!kernels::load_model(path, &m, &why)) { std::fprintf(stderr, "segmap eval: %s\n", why.c_str()); return false; }
-    out->push_back({path, std::make_unique<kernels::Network>(std::move(m))});
+    out->push_back({path, std::make_unique<kernels::Network>(std::move(m)), {}});
   }
   return true;
 }
@@ -136,7 +137,8 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   if (const Named* n = find("ae")) auc_by_size[aes[0].net->descriptor_size()]["ae"] = n->roc.auc;
   for (auto [kind, list] : {std::pair{"segmap", &models}, std::pair{"ae", &aes}})
     for (size_t k = 1; k < list->size(); ++k) {
-      const auto roc = eval::roc(data, eval::describe(*(*list)[k].net, kernels::Precision::kFp32, inputs_grid));
+      (*list)[k].desc = eval::describe(*(*list)[k].net, kernels::Precision::kFp32, inputs_grid);
+      const auto roc = eval::roc(data, (*list)[k].desc);
       auc_by_size[(*list)[k].net->descriptor_size()][kind] = roc.auc;
       std::fprintf(stderr, "segmap eval: AUC %s %d %.4f\n", kind, (*list)[k].net->descriptor_size(), roc.auc);
     }
@@ -151,20 +153,16 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   std::vector<size_t> views;
   const size_t step = std::max<size_t>(1, data.observations.size() / max_views);
   for (size_t i = 0; i < data.observations.size(); i += step) views.push_back(i);
-  // `known`: the descriptors of every view when already computed (the retrieval's), else described here.
-  auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors* known) {
+  auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors& desc) {
     kernels::Isa isa = kernels::Isa::kScalar;
     std::string why;
     if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
     kernels::Workspace ws(net, 1);
-    std::vector<float> desc(net.descriptor_size()), prob(kernels::kGridVoxels);
+    std::vector<float> prob(kernels::kGridVoxels);
     std::vector<Eigen::Vector3f> decoded;
     double sum = 0;
     for (size_t i : views) {
-      const float* d = desc.data();
-      if (known) d = known->row(i);
-      else net.describe(isa, kernels::Precision::kFp32, &inputs_grid.grids[i], 1, desc.data(), &ws);
-      net.decode(isa, d, 1, prob.data(), &ws);
+      net.decode(isa, desc.row(i), 1, prob.data(), &ws);
       const Alignment& a = inputs_grid.alignments[i];
       decoded_points(a, prob.data(), 0.75f, &decoded);
       const Eigen::Vector3f voxels(kernels::kGridX - 1, kernels::kGridY - 1, kernels::kGridZ - 1);
@@ -174,9 +172,9 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     return sum / double(views.size());
   };
   for (size_t k = 0; k < models.size(); ++k)
-    reconstruction[models[k].net->descriptor_size()]["segmap"] = reconstruct(*models[k].net, k == 0 ? &named[0].desc : nullptr);
+    reconstruction[models[k].net->descriptor_size()]["segmap"] = reconstruct(*models[k].net, k == 0 ? named[0].desc : models[k].desc);
   for (size_t k = 0; k < aes.size(); ++k)
-    reconstruction[aes[k].net->descriptor_size()]["ae"] = reconstruct(*aes[k].net, k == 0 ? &find("ae")->desc : nullptr);
+    reconstruction[aes[k].net->descriptor_size()]["ae"] = reconstruct(*aes[k].net, k == 0 ? find("ae")->desc : aes[k].desc);
 
   // 4. Semantics on views with a known object.
   size_t confusion[3][3] = {};
