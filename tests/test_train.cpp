@@ -135,6 +135,12 @@ TEST(Train, LearnsAndResumes) {
   ASSERT_EQ(resumed->epochs.size(), 2u);
   EXPECT_EQ(resumed->epochs[0].loss, first->epochs[0].loss);
   EXPECT_EQ(resumed->epochs[0].seconds, first->epochs[0].seconds);
+  p.epochs = 3;
+  p.learning_rate = 1e-3;
+  auto faster = train(data, p, dir + "/resumed", true, {});
+  ASSERT_FALSE(faster.ok());
+  EXPECT_THAT(faster.error(), ::testing::HasSubstr("checkpoint trained at learning rate 0.000100"));
+  p.learning_rate = 1e-4;
   p.descriptor_size = 32;
   auto other = train(data, p, dir + "/resumed", true, {});
   ASSERT_FALSE(other.ok());

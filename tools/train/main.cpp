@@ -25,7 +25,7 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
   train::TrainParams p;
   if (!number(opt, "--epochs", &p.epochs) || !number(opt, "--descriptor", &p.descriptor_size) ||
       !number(opt, "--batch", &p.batch) || !number(opt, "--threads", &p.threads) || !number(opt, "--seed", &p.seed) ||
-      !number(opt, "--semantics-epochs", &p.semantics_epochs))
+      !number(opt, "--semantics-epochs", &p.semantics_epochs) || !number(opt, "--learning-rate", &p.learning_rate))
     return cli::usage_error("train", "a numeric option has a value that is not a number");
   p.autoencoder = opt.count("--autoencoder") > 0;
   std::string why;

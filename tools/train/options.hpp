@@ -8,7 +8,8 @@
 namespace segmap::train {
 
 inline const char* kTrainSynopsis =
-    "train DATASET --out DIR [--epochs N] [--descriptor D] [--autoencoder] [--resume] [--threads T] [--seed S]";
+    "train DATASET --out DIR [--epochs N] [--descriptor D] [--autoencoder] [--resume] [--threads T] [--seed S]\n"
+    "      [--learning-rate R]";
 inline const char* kTrainSummary =
     "Train the SegMap descriptor (L = Lc + 200 Lr, Adam 1e-4, augmentation) on a 'segmap dataset' file, then\n"
     "its semantics head; writes DIR/checkpoint.pt every epoch (--resume continues), DIR/train.json and\n"
@@ -23,7 +24,8 @@ inline std::vector<cli::OptionSpec> train_options() {
           {"--resume", false, "continue from DIR/checkpoint.pt"},
           {"--threads", true, "CPU threads (default 2)"},
           {"--seed", true, "seed (default 1)"},
-          {"--semantics-epochs", true, "epochs of the semantics head (default 60)"}};
+          {"--semantics-epochs", true, "epochs of the semantics head (default 60)"},
+          {"--learning-rate", true, "Adam's learning rate (default 1e-4, the reference's)"}};
 }
 
 }  // namespace segmap::train

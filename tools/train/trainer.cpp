@@ -64,6 +64,7 @@ std::string log_json(const TrainReport& r, const TrainParams& p) {
   j.key("validation_observations").value(static_cast<uint64_t>(r.validation_observations));
   j.key("batch").value(p.batch);
   j.key("threads").value(p.threads);
+  j.key("learning_rate").value(p.learning_rate);
   j.key("epochs").begin_array();
   for (const auto& e : r.epochs) {
     j.begin_object();
@@ -98,6 +99,7 @@ void save_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Adam
   for (const auto& e : r.epochs)
     logs.insert(logs.end(), {double(e.epoch), e.seconds, e.loss, e.lc, e.lr, e.accuracy, e.val_lc, e.val_lr, e.val_accuracy});
   ar.write("log", torch::tensor(logs, torch::kFloat64));
+  ar.write("learning_rate", torch::tensor(p.learning_rate, torch::kFloat64));
   const std::string tmp = path + ".tmp";
   ar.save_to(tmp);
   std::filesystem::rename(tmp, path);
@@ -123,6 +125,14 @@ Status load_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Ad
     ar.read("optimizer", opt_ar);
     net->load(net_ar);
     opt.load(opt_ar);
+    // libtorch's optimiser state does not bring its learning rate back; a run
+    // that asks for another one would silently change the rate half-way.
+    // Checkpoints older than the option were all trained at the reference's.
+    torch::Tensor rate;
+    const double saved_rate = ar.try_read("learning_rate", rate) ? rate.item<double>() : 1e-4;
+    if (std::abs(saved_rate - p.learning_rate) > 1e-9 * p.learning_rate)
+      return Error{path + ": checkpoint trained at learning rate " + std::to_string(saved_rate) + "; this run asks for " +
+                   std::to_string(p.learning_rate)};
     const auto l = log.accessor<double, 1>();
     for (int64_t i = 0; i + 9 <= l.size(0); i += 9)
       r->epochs.push_back({int(l[i]), l[i + 1], l[i + 2], l[i + 3], l[i + 4], l[i + 5], l[i + 6], l[i + 7], l[i + 8]});
