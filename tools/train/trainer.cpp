@@ -121,10 +121,6 @@ Status load_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Ad
                    " classes, " + std::to_string(s[3]) + " training observations; this run: " +
                    std::to_string(p.descriptor_size) + ", " + std::to_string(r->classes) + ", " +
                    std::to_string(r->train_observations) + ")"};
-    ar.read("net", net_ar);
-    ar.read("optimizer", opt_ar);
-    net->load(net_ar);
-    opt.load(opt_ar);
     // libtorch's optimiser state does not bring its learning rate back; a run
     // that asks for another one would silently change the rate half-way.
     // Checkpoints older than the option were all trained at the reference's.
@@ -133,6 +129,10 @@ Status load_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Ad
     if (std::abs(saved_rate - p.learning_rate) > 1e-9 * p.learning_rate)
       return Error{path + ": checkpoint trained at learning rate " + std::to_string(saved_rate) + "; this run asks for " +
                    std::to_string(p.learning_rate)};
+    ar.read("net", net_ar);
+    ar.read("optimizer", opt_ar);
+    net->load(net_ar);
+    opt.load(opt_ar);
     const auto l = log.accessor<double, 1>();
     for (int64_t i = 0; i + 9 <= l.size(0); i += 9)
       r->epochs.push_back({int(l[i]), l[i + 1], l[i + 2], l[i + 3], l[i + 4], l[i + 5], l[i + 6], l[i + 7], l[i + 8]});
