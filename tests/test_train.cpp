@@ -145,6 +145,49 @@ TEST(Train, LearnsAndResumes) {
   auto other = train(data, p, dir + "/resumed", true, {});
   ASSERT_FALSE(other.ok());
   EXPECT_THAT(other.error(), ::testing::HasSubstr("checkpoint of another run"));
+  p.descriptor_size = 64;
+  p.schedule = TrainParams::Schedule::cosine;
+  auto cosine_on_constant = train(data, p, dir + "/resumed", true, {});
+  ASSERT_FALSE(cosine_on_constant.ok());
+  EXPECT_THAT(cosine_on_constant.error(), ::testing::HasSubstr("constant rate schedule; this run asks for cosine"));
+
+  // A cosine run is drawn over its epochs: lengthening it on resume is refused.
+  p.epochs = 1;
+  auto cosine = train(data, p, dir + "/cosine", false, {});
+  ASSERT_TRUE(cosine.ok()) << cosine.error();
+  p.epochs = 2;
+  auto longer = train(data, p, dir + "/cosine", true, {});
+  ASSERT_FALSE(longer.ok());
+  EXPECT_THAT(longer.error(), ::testing::HasSubstr("spans 1 epochs"));
+}
+
+TEST(Train, CosineScheduleFallsFromTheRateToItsFloor) {
+  std::mt19937_64 rng(5);
+  for (int trial = 0; trial < 50; ++trial) {
+    TrainParams p;
+    p.learning_rate = std::uniform_real_distribution<double>(1e-5, 1e-2)(rng);
+    p.epochs = std::uniform_int_distribution<int>(1, 40)(rng);
+    p.final_rate_fraction = std::uniform_real_distribution<double>(1e-3, 0.5)(rng);
+    const size_t steps = std::uniform_int_distribution<size_t>(1, 200)(rng);
+    EXPECT_EQ(learning_rate_at(p, p.epochs - 1, steps - 1, steps), p.learning_rate) << "constant is the default";
+    p.schedule = TrainParams::Schedule::cosine;
+    EXPECT_DOUBLE_EQ(learning_rate_at(p, 0, 0, steps), p.learning_rate);
+    double previous = p.learning_rate;
+    for (int e = 0; e < p.epochs; ++e)
+      for (size_t s = 0; s < steps; ++s) {
+        const double r = learning_rate_at(p, e, s, steps);
+        ASSERT_LE(r, previous) << "epoch " << e << " step " << s;
+        ASSERT_GE(r, p.learning_rate * p.final_rate_fraction);
+        previous = r;
+      }
+    // Halfway it is the mean of the two ends; the last step is within one step of the floor.
+    if (p.epochs % 2 == 0) {
+      EXPECT_NEAR(learning_rate_at(p, p.epochs / 2, 0, steps), p.learning_rate * (1 + p.final_rate_fraction) / 2,
+                  1e-12);
+    }
+    const double floor = p.learning_rate * p.final_rate_fraction;
+    EXPECT_LT(previous - floor, p.learning_rate * 5.0 / double(p.epochs * steps) + 1e-15);
+  }
 }
 
 }  // namespace

@@ -25,7 +25,8 @@ inline std::vector<cli::OptionSpec> train_options() {
           {"--threads", true, "CPU threads (default 2)"},
           {"--seed", true, "seed (default 1)"},
           {"--semantics-epochs", true, "epochs of the semantics head (default 60)"},
-          {"--learning-rate", true, "Adam's learning rate (default 1e-4, the reference's)"}};
+          {"--learning-rate", true, "Adam's learning rate (default 1e-4, the reference's)"},
+          {"--schedule", true, "constant (default, the reference) or cosine: from the rate down to 1 % of it over the epochs"}};
 }
 
 }  // namespace segmap::train

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <numbers>
 #include <numeric>
 #include <random>
 
@@ -65,10 +66,13 @@ std::string log_json(const TrainReport& r, const TrainParams& p) {
   j.key("batch").value(p.batch);
   j.key("threads").value(p.threads);
   j.key("learning_rate").value(p.learning_rate);
+  j.key("schedule").value(schedule_name(p.schedule));
+  if (p.schedule != TrainParams::Schedule::constant) j.key("final_rate_fraction").value(p.final_rate_fraction);
   j.key("epochs").begin_array();
   for (const auto& e : r.epochs) {
     j.begin_object();
     j.key("epoch").value(e.epoch).key("seconds").value(e.seconds).key("loss").value(e.loss);
+    j.key("rate").value(learning_rate_at(p, e.epoch - 1, 0, 1));  // at the epoch's start
     j.key("lc").value(e.lc).key("lr").value(e.lr).key("accuracy").value(e.accuracy);
     j.key("val_lc").value(e.val_lc).key("val_lr").value(e.val_lr).key("val_accuracy").value(e.val_accuracy);
     j.end_object();
@@ -100,6 +104,8 @@ void save_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Adam
     logs.insert(logs.end(), {double(e.epoch), e.seconds, e.loss, e.lc, e.lr, e.accuracy, e.val_lc, e.val_lr, e.val_accuracy});
   ar.write("log", torch::tensor(logs, torch::kFloat64));
   ar.write("learning_rate", torch::tensor(p.learning_rate, torch::kFloat64));
+  ar.write("schedule", torch::tensor({static_cast<double>(p.schedule), static_cast<double>(p.epochs), p.final_rate_fraction},
+                                     torch::kFloat64));
   const std::string tmp = path + ".tmp";
   ar.save_to(tmp);
   std::filesystem::rename(tmp, path);
@@ -129,6 +135,21 @@ Status load_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Ad
     if (std::abs(saved_rate - p.learning_rate) > 1e-9 * p.learning_rate)
       return Error{path + ": checkpoint trained at learning rate " + std::to_string(saved_rate) + "; this run asks for " +
                    std::to_string(p.learning_rate)};
+    // A cosine is drawn over the whole run: another length or floor would
+    // jump the rate at the resumed epoch. Older checkpoints kept the rate.
+    torch::Tensor schedule;
+    const bool has_schedule = ar.try_read("schedule", schedule);
+    const auto saved = has_schedule ? static_cast<TrainParams::Schedule>(static_cast<int>(schedule[0].item<double>()))
+                                    : TrainParams::Schedule::constant;
+    if (saved != p.schedule)
+      return Error{path + ": checkpoint trained with the " + schedule_name(saved) + " rate schedule; this run asks for " +
+                   schedule_name(p.schedule)};
+    if (saved != TrainParams::Schedule::constant &&
+        (schedule[1].item<double>() != p.epochs || schedule[2].item<double>() != p.final_rate_fraction))
+      return Error{path + ": checkpoint's " + schedule_name(saved) + " rate schedule spans " +
+                   std::to_string(static_cast<int>(schedule[1].item<double>())) + " epochs down to " +
+                   std::to_string(schedule[2].item<double>()) + " of the rate; this run asks for " +
+                   std::to_string(p.epochs) + " epochs down to " + std::to_string(p.final_rate_fraction)};
     ar.read("net", net_ar);
     ar.read("optimizer", opt_ar);
     net->load(net_ar);
@@ -202,11 +223,30 @@ void train_semantics(const Dataset& d, SegMapNet& net, SemanticsNet& sem, const 
 
 }  // namespace
 
+const char* schedule_name(TrainParams::Schedule s) {
+  switch (s) {
+    case TrainParams::Schedule::constant: return "constant";
+    case TrainParams::Schedule::cosine: return "cosine";
+  }
+  return "unknown";
+}
+
+double learning_rate_at(const TrainParams& p, int epoch, size_t step, size_t steps) {
+  if (p.schedule == TrainParams::Schedule::constant) return p.learning_rate;
+  const double t = (double(epoch) + double(step) / double(std::max<size_t>(1, steps))) / double(p.epochs);
+  const double m = p.final_rate_fraction;
+  return p.learning_rate * (m + (1 - m) * 0.5 * (1 + std::cos(std::numbers::pi * std::clamp(t, 0.0, 1.0))));
+}
+
 bool TrainParams::IsValid(std::string* error) const {
   if (descriptor_size < 1 || descriptor_size > 1024) { *error = "descriptor_size must be in 1..1024"; return false; }
   if (epochs < 1) { *error = "epochs must be at least 1"; return false; }
   if (batch < 2) { *error = "batch must be at least 2 (batch norm)"; return false; }
   if (!(learning_rate > 0)) { *error = "learning_rate must be positive"; return false; }
+  if (!(final_rate_fraction > 0 && final_rate_fraction <= 1)) {
+    *error = "final_rate_fraction must be in (0, 1]";
+    return false;
+  }
   if (!(alpha >= 0)) { *error = "alpha must be >= 0"; return false; }
   if (!(gamma > 0 && gamma < 1)) { *error = "gamma must be in (0, 1)"; return false; }
   if (!(validation_fraction >= 0 && validation_fraction < 1)) { *error = "validation_fraction must be in [0, 1)"; return false; }
@@ -261,6 +301,10 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
     double correct = 0;
     for (size_t s = 0; s < steps; ++s) {
       Batch b = make_batch(data, order, s * p.batch, (s + 1) * p.batch, classes.of_observation, p.augment, &rng, device);
+      if (p.schedule != TrainParams::Schedule::constant) {
+        const double rate = learning_rate_at(p, epoch, s, steps);
+        for (auto& group : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(rate);
+      }
       opt.zero_grad();
       auto desc = net->encode(b.grids, b.scales);
       auto lr = weighted_bce(net->decode_logits(desc), b.grids.reshape({b.grids.size(0), -1}), p.gamma);

@@ -20,6 +20,12 @@ struct TrainParams {
   int epochs = 30;
   int batch = 64;                   // reference: 64
   double learning_rate = 1e-4;      // Adam (reference)
+  // How the rate moves over the run: kept (the reference), or a cosine from
+  // learning_rate down to learning_rate * final_rate_fraction over all steps
+  // of all epochs (so a cosine run's length is part of its shape).
+  enum class Schedule { constant, cosine };
+  Schedule schedule = Schedule::constant;
+  double final_rate_fraction = 0.01;
   double alpha = 200.0;             // weight of Lr (reference)
   double gamma = 0.9;               // weight of occupied voxels in Lr (reference)
   double validation_fraction = 0.3; // sequences (not the largest of a class) to validation
@@ -32,6 +38,10 @@ struct TrainParams {
   dataset::AugmentParams augment;
   bool IsValid(std::string* error) const;
 };
+
+// The rate of step `step` of `steps` per epoch in epoch `epoch` (from 0).
+double learning_rate_at(const TrainParams& p, int epoch, size_t step, size_t steps);
+const char* schedule_name(TrainParams::Schedule s);
 
 struct EpochLog {
   int epoch = 0;
