@@ -6,6 +6,7 @@
 #include <sys/un.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <chrono>
 #include <fstream>
 #include <map>
@@ -238,6 +239,7 @@ TEST(DaemonConfig, BadKeysTypesCpusAndFilesAreRefusedWithFileAndLine) {
 struct World {
   std::vector<std::string> dirs;
   std::vector<std::vector<Eigen::Isometry3d>> poses;
+  std::vector<std::vector<double>> times;
 };
 
 World simulate(const std::string& route_spec, uint64_t seed, int robots, const std::string& name) {
@@ -249,6 +251,7 @@ World simulate(const std::string& route_spec, uint64_t seed, int robots, const s
     auto seq = io::open_kitti_sequence(d);
     EXPECT_TRUE(seq.ok());
     w.poses.push_back(seq->poses);
+    w.times.push_back(seq->times);
   }
   return w;
 }
@@ -304,10 +307,20 @@ DaemonRun run_daemon(const std::string& toml, const std::function<bool(const Dae
   return run;
 }
 
-bool is_true(const Localization& l, const World& w, int first_robot = 0) {
-  const auto& pa = w.poses[static_cast<size_t>(l.a.robot - first_robot)];
-  const auto& pb = w.poses[static_cast<size_t>(l.b.robot - first_robot)];
-  const Eigen::Isometry3d truth = pa[l.a.index].inverse() * pb[l.b.index];
+// The recorded pose of a keyframe, found by its time: the localizer numbers a
+// robot's keyframes by the batches it received, so after a dropped batch the
+// keyframe index is no longer the scan index.
+const Eigen::Isometry3d& truth_of(const NodeId& n, const World& w, const PoseGraph& graph) {
+  const auto& times = w.times[static_cast<size_t>(n.robot)];
+  const double t = graph.time(n);
+  const auto it = std::lower_bound(times.begin(), times.end(), t - 1e-6);
+  EXPECT_TRUE(it != times.end() && std::abs(*it - t) < 1e-6) << "robot " << n.robot << " keyframe at " << t << " s";
+  const size_t i = std::min(static_cast<size_t>(it - times.begin()), times.size() - 1);
+  return w.poses[static_cast<size_t>(n.robot)][i];
+}
+
+bool is_true(const Localization& l, const World& w, const PoseGraph& graph) {
+  const Eigen::Isometry3d truth = truth_of(l.a, w, graph).inverse() * truth_of(l.b, w, graph);
   const Eigen::Isometry3d err = l.a_T_b.inverse() * truth;
   return err.translation().norm() < 1.0 && Eigen::AngleAxisd(err.linear()).angle() * 180 / M_PI < 2.0;
 }
@@ -325,11 +338,16 @@ TEST(Daemon, FiveRobotsAtTenHertzAreLinkedWithTrueLocalizationsAndNoDrops) {
   const std::string state = test::temp_dir("daemon_five_state");
   const DaemonRun run = run_daemon(std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nrate = \"recorded\"\n" +
                              robots_toml(w));
+  // The final snapshot holds the map and the keyframes' times.
+  daemon::SnapshotStore store(state, 3);
+  Localizer loc{LocalizerParams{}};
+  ASSERT_TRUE(store.load_newest(&loc).found);
+  EXPECT_EQ(loc.map().size(), run.report.map_segments);
   size_t good = 0;
   std::map<int, int> parent;
   std::function<int(int)> find = [&](int x) { return parent.count(x) && parent[x] != x ? find(parent[x]) : x; };
   for (const auto& l : run.localizations) {
-    good += is_true(l, w);
+    good += is_true(l, w, loc.graph());
     parent[find(l.a.robot)] = find(l.b.robot);
   }
   std::set<int> components;
@@ -360,11 +378,6 @@ TEST(Daemon, FiveRobotsAtTenHertzAreLinkedWithTrueLocalizationsAndNoDrops) {
   EXPECT_THAT(prom, testing::HasSubstr("segmap_stage_latency_seconds_count{stage=\"describe\",robot=\"4\"} 120"));
   EXPECT_THAT(prom, testing::HasSubstr("segmap_dropped_total{robot=\"robot_2\",queue=\"localization\"} 0"));
   EXPECT_THAT(Daemon::report_json(run.report), testing::HasSubstr("\"end_to_end\":{\"count\":600"));
-  // The final snapshot holds the map.
-  daemon::SnapshotStore store(state, 3);
-  Localizer loc{LocalizerParams{}};
-  ASSERT_TRUE(store.load_newest(&loc).found);
-  EXPECT_EQ(loc.map().size(), run.report.map_segments);
 }
 
 // The fast replay is the deterministic twin of `segmap replay`: same order,
