@@ -28,12 +28,8 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
       !number(opt, "--semantics-epochs", &p.semantics_epochs) || !number(opt, "--learning-rate", &p.learning_rate))
     return cli::usage_error("train", "a numeric option has a value that is not a number");
   p.autoencoder = opt.count("--autoencoder") > 0;
-  if (opt.count("--schedule")) {
-    const std::string& s = opt.at("--schedule");
-    if (s == "constant") p.schedule = train::TrainParams::Schedule::constant;
-    else if (s == "cosine") p.schedule = train::TrainParams::Schedule::cosine;
-    else return cli::usage_error("train", "--schedule must be constant or cosine, not '" + s + "'");
-  }
+  if (opt.count("--schedule") && !train::parse_schedule(opt.at("--schedule"), &p.schedule))
+    return cli::usage_error("train", "--schedule must be constant or cosine, not '" + opt.at("--schedule") + "'");
   std::string why;
   if (!p.IsValid(&why)) return cli::usage_error("train", why);
   auto data = dataset::load_dataset(args[0]);

@@ -231,6 +231,12 @@ const char* schedule_name(TrainParams::Schedule s) {
   return "unknown";
 }
 
+bool parse_schedule(const std::string& name, TrainParams::Schedule* s) {
+  for (auto c : {TrainParams::Schedule::constant, TrainParams::Schedule::cosine})
+    if (name == schedule_name(c)) { *s = c; return true; }
+  return false;
+}
+
 double learning_rate_at(const TrainParams& p, int epoch, size_t step, size_t steps) {
   if (p.schedule == TrainParams::Schedule::constant) return p.learning_rate;
   const double t = (double(epoch) + double(step) / double(std::max<size_t>(1, steps))) / double(p.epochs);
@@ -301,10 +307,8 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
     double correct = 0;
     for (size_t s = 0; s < steps; ++s) {
       Batch b = make_batch(data, order, s * p.batch, (s + 1) * p.batch, classes.of_observation, p.augment, &rng, device);
-      if (p.schedule != TrainParams::Schedule::constant) {
-        const double rate = learning_rate_at(p, epoch, s, steps);
-        for (auto& group : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(rate);
-      }
+      const double rate = learning_rate_at(p, epoch, s, steps);
+      for (auto& group : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(rate);
       opt.zero_grad();
       auto desc = net->encode(b.grids, b.scales);
       auto lr = weighted_bce(net->decode_logits(desc), b.grids.reshape({b.grids.size(0), -1}), p.gamma);

@@ -42,6 +42,7 @@ struct TrainParams {
 // The rate of step `step` of `steps` per epoch in epoch `epoch` (from 0).
 double learning_rate_at(const TrainParams& p, int epoch, size_t step, size_t steps);
 const char* schedule_name(TrainParams::Schedule s);
+bool parse_schedule(const std::string& name, TrainParams::Schedule* s);  // false: not a schedule's name
 
 struct EpochLog {
   int epoch = 0;
