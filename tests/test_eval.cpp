@@ -108,6 +108,19 @@ TEST(Eval, ReconstructionScoreAndDecodingGeometry) {
     for (auto& p : far) p.x() += 100;
     EXPECT_DOUBLE_EQ(reconstruction_score(pts, far, 0.1f), 0.0);
     EXPECT_DOUBLE_EQ(reconstruction_score(pts, {}, 0.1f), 0.0);
+    // The two directions apart: a decoder that gives back half of the
+    // segment misses half of it and invents nothing; one that adds the
+    // segment again far away invents half and misses nothing.
+    const std::vector<Eigen::Vector3f> half(pts.begin(), pts.begin() + pts.size() / 2);
+    const ReconstructionMatch missing = reconstruction_match(pts, half, 1e-6f);
+    EXPECT_DOUBLE_EQ(missing.decoded_supported, 1.0);
+    EXPECT_NEAR(missing.original_covered, 0.5, 0.01) << "trial " << trial;
+    std::vector<Eigen::Vector3f> doubled = pts;
+    doubled.insert(doubled.end(), far.begin(), far.end());
+    const ReconstructionMatch invented = reconstruction_match(pts, doubled, 0.1f);
+    EXPECT_DOUBLE_EQ(invented.original_covered, 1.0);
+    EXPECT_DOUBLE_EQ(invented.decoded_supported, 0.5);
+    EXPECT_DOUBLE_EQ(invented.score(), 0.75);
     // A perfect decoder (probability = the input occupancy) gives back the
     // segment within a voxel.
     kernels::SegmentGrid grid;

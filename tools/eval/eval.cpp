@@ -169,14 +169,19 @@ std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descr
   return out;
 }
 
-double reconstruction_score(const std::vector<Eigen::Vector3f>& original, const std::vector<Eigen::Vector3f>& decoded,
-                            float radius) {
-  if (original.empty() || decoded.empty()) return 0.0;
+ReconstructionMatch reconstruction_match(const std::vector<Eigen::Vector3f>& original,
+                                         const std::vector<Eigen::Vector3f>& decoded, float radius) {
+  if (original.empty() || decoded.empty()) return {};
   const CellIndex oi(original, radius), di(decoded, radius);
   size_t a = 0, b = 0;
   for (const auto& p : original) a += di.any_within(p, radius);
   for (const auto& p : decoded) b += oi.any_within(p, radius);
-  return 0.5 * (double(a) / double(original.size()) + double(b) / double(decoded.size()));
+  return {double(a) / double(original.size()), double(b) / double(decoded.size())};
+}
+
+double reconstruction_score(const std::vector<Eigen::Vector3f>& original, const std::vector<Eigen::Vector3f>& decoded,
+                            float radius) {
+  return reconstruction_match(original, decoded, radius).score();
 }
 
 dataset::Dataset track_segments(const std::vector<PointCloud>& scans, const FrontEndParams& params, double max_step_m) {

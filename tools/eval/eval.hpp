@@ -62,9 +62,16 @@ struct RankSample {
 };
 std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descriptors& desc);
 
-// Reference §11.2: the mean of (fraction of original points with a decoded
-// point within `radius`) and (fraction of decoded points with an original
-// point within `radius`). Empty decoded clouds score 0.
+// Reference §11.2, its two directions kept apart so that a low score says
+// whether the decoder misses parts of the segment or invents parts.
+struct ReconstructionMatch {
+  double original_covered = 0;   // fraction of original points with a decoded point within the radius
+  double decoded_supported = 0;  // fraction of decoded points with an original point within the radius
+  double score() const { return 0.5 * (original_covered + decoded_supported); }
+};
+ReconstructionMatch reconstruction_match(const std::vector<Eigen::Vector3f>& original,
+                                         const std::vector<Eigen::Vector3f>& decoded, float radius);
+// The paper's score: the mean of the two directions. Empty clouds score 0.
 double reconstruction_score(const std::vector<Eigen::Vector3f>& original, const std::vector<Eigen::Vector3f>& decoded,
                             float radius);
 

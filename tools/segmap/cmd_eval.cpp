@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <optional>
 #include <sstream>
@@ -149,32 +150,46 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     if (n.name != "segmap_int8") ranks.emplace_back(n.name, rank_bins(eval::neighbours_needed(data, n.desc)));
 
   // 3. Reconstruction on evenly spread views, per model and descriptor size.
-  std::map<int, std::map<std::string, double>> reconstruction;
+  // The same score with the input occupancy as the "decoded" grid is the
+  // ceiling that the 32x32x16 grid itself allows (clipped points, one-voxel
+  // radius), so the network's share of a shortfall can be read off.
+  std::map<int, std::map<std::string, eval::ReconstructionMatch>> reconstruction;
   std::vector<size_t> views;
   const size_t step = std::max<size_t>(1, data.observations.size() / max_views);
   for (size_t i = 0; i < data.observations.size(); i += step) views.push_back(i);
+  // Mean over the views of the match of decoder(i)'s grid with view i.
+  auto mean_match = [&](const std::function<void(size_t, float*)>& decoder) {
+    std::vector<float> prob(kernels::kGridVoxels);
+    std::vector<Eigen::Vector3f> decoded;
+    eval::ReconstructionMatch sum;
+    for (size_t i : views) {
+      decoder(i, prob.data());
+      const Alignment& a = inputs_grid.alignments[i];
+      decoded_points(a, prob.data(), 0.75f, &decoded);
+      const Eigen::Vector3f voxels(kernels::kGridX - 1, kernels::kGridY - 1, kernels::kGridZ - 1);
+      const float radius = a.fit.cwiseQuotient(voxels).maxCoeff();  // one voxel
+      const auto m = eval::reconstruction_match(data.observations[i].points, decoded, radius);
+      sum.original_covered += m.original_covered / double(views.size());
+      sum.decoded_supported += m.decoded_supported / double(views.size());
+    }
+    return sum;
+  };
   auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors& desc) {
     kernels::Isa isa = kernels::Isa::kScalar;
     std::string why;
     if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
     kernels::Workspace ws(net, 1);
-    std::vector<float> prob(kernels::kGridVoxels);
-    std::vector<Eigen::Vector3f> decoded;
-    double sum = 0;
-    for (size_t i : views) {
-      net.decode(isa, desc.row(i), 1, prob.data(), &ws);
-      const Alignment& a = inputs_grid.alignments[i];
-      decoded_points(a, prob.data(), 0.75f, &decoded);
-      const Eigen::Vector3f voxels(kernels::kGridX - 1, kernels::kGridY - 1, kernels::kGridZ - 1);
-      const float radius = a.fit.cwiseQuotient(voxels).maxCoeff();  // one voxel
-      sum += eval::reconstruction_score(data.observations[i].points, decoded, radius);
-    }
-    return sum / double(views.size());
+    return mean_match([&](size_t i, float* prob) { net.decode(isa, desc.row(i), 1, prob, &ws); });
   };
+  const eval::ReconstructionMatch ceiling = mean_match([&](size_t i, float* prob) {
+    const auto& occ = inputs_grid.grids[i].occupancy;
+    std::copy(occ.begin(), occ.end(), prob);
+  });
   for (size_t k = 0; k < models.size(); ++k)
     reconstruction[models[k].net->descriptor_size()]["segmap"] = reconstruct(*models[k].net, k == 0 ? named[0].desc : models[k].desc);
   for (size_t k = 0; k < aes.size(); ++k)
     reconstruction[aes[k].net->descriptor_size()]["ae"] = reconstruct(*aes[k].net, k == 0 ? find("ae")->desc : aes[k].desc);
+  std::fprintf(stderr, "segmap eval: reconstruction ceiling (input occupancy decoded) %.4f\n", ceiling.score());
 
   // 4. Semantics on views with a known object.
   size_t confusion[3][3] = {};
@@ -262,7 +277,27 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     j.end_object();
   };
   by_size("auc_by_size", auc_by_size);
-  by_size("reconstruction", reconstruction);
+  std::map<int, std::map<std::string, double>> reconstruction_score;
+  for (const auto& [size, by] : reconstruction)
+    for (const auto& [k, m] : by) reconstruction_score[size][k] = m.score();
+  by_size("reconstruction", reconstruction_score);
+  j.key("reconstruction_parts").begin_object();  // {"64": {"segmap": {"original_covered": a, "decoded_supported": b}}}
+  for (const auto& [size, by] : reconstruction) {
+    j.key(std::to_string(size)).begin_object();
+    for (const auto& [k, m] : by) {
+      j.key(k).begin_object();
+      j.key("original_covered").value(m.original_covered);
+      j.key("decoded_supported").value(m.decoded_supported);
+      j.end_object();
+    }
+    j.end_object();
+  }
+  j.end_object();
+  j.key("reconstruction_ceiling").begin_object();  // the input occupancy decoded: what the grid allows
+  j.key("score").value(ceiling.score());
+  j.key("original_covered").value(ceiling.original_covered);
+  j.key("decoded_supported").value(ceiling.decoded_supported);
+  j.end_object();
   j.key("reconstruction_views").value(static_cast<uint64_t>(views.size()));
   j.key("semantics_accuracy").value(sem_total ? double(sem_right) / double(sem_total) : 0.0);
   j.key("semantics_confusion").begin_array();  // rows: truth other, vehicle, building
