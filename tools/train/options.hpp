@@ -9,7 +9,7 @@ namespace segmap::train {
 
 inline const char* kTrainSynopsis =
     "train DATASET --out DIR [--epochs N] [--descriptor D] [--autoencoder] [--resume] [--threads T] [--seed S]\n"
-    "      [--learning-rate R]";
+    "      [--learning-rate R] [--schedule constant|cosine]";
 inline const char* kTrainSummary =
     "Train the SegMap descriptor (L = Lc + 200 Lr, Adam 1e-4, augmentation) on a 'segmap dataset' file, then\n"
     "its semantics head; writes DIR/checkpoint.pt every epoch (--resume continues), DIR/train.json and\n"

@@ -281,8 +281,11 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
   // glibc hands every buffer over 32 MiB back to the system at once, and
   // touching fresh pages is slow: libtorch's steps ran 5x slower
   // (../shared/docs/performance-notes.md; the same as MALLOC_MMAP_MAX_=0).
+  // Nor may it trim the heap: a 1 GiB threshold still let a two-world
+  // training set's steps give memory back and fault it in again (30 % of
+  // the CPU time in the kernel); -1 turns trimming off (mallopt(3)).
   mallopt(M_MMAP_MAX, 0);
-  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, -1);
   torch::manual_seed(p.seed);
   torch::set_num_threads(p.threads);
   const torch::Device device = torch::cuda::is_available() ? torch::kCUDA : torch::kCPU;
