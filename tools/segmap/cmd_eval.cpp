@@ -159,6 +159,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   for (size_t i = 0; i < data.observations.size(); i += step) views.push_back(i);
   // Mean over the views of the match of decoder(i)'s grid with view i.
   auto mean_match = [&](const std::function<void(size_t, float*)>& decoder) {
+    const Eigen::Vector3f voxels(kernels::kGridX - 1, kernels::kGridY - 1, kernels::kGridZ - 1);
     std::vector<float> prob(kernels::kGridVoxels);
     std::vector<Eigen::Vector3f> decoded;
     eval::ReconstructionMatch sum;
@@ -166,7 +167,6 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
       decoder(i, prob.data());
       const Alignment& a = inputs_grid.alignments[i];
       decoded_points(a, prob.data(), 0.75f, &decoded);
-      const Eigen::Vector3f voxels(kernels::kGridX - 1, kernels::kGridY - 1, kernels::kGridZ - 1);
       const float radius = a.fit.cwiseQuotient(voxels).maxCoeff();  // one voxel
       const auto m = eval::reconstruction_match(data.observations[i].points, decoded, radius);
       sum.original_covered += m.original_covered / double(views.size());
@@ -281,13 +281,16 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   for (const auto& [size, by] : reconstruction)
     for (const auto& [k, m] : by) reconstruction_score[size][k] = m.score();
   by_size("reconstruction", reconstruction_score);
+  auto parts = [&](const eval::ReconstructionMatch& m) {
+    j.key("original_covered").value(m.original_covered);
+    j.key("decoded_supported").value(m.decoded_supported);
+  };
   j.key("reconstruction_parts").begin_object();  // {"64": {"segmap": {"original_covered": a, "decoded_supported": b}}}
   for (const auto& [size, by] : reconstruction) {
     j.key(std::to_string(size)).begin_object();
     for (const auto& [k, m] : by) {
       j.key(k).begin_object();
-      j.key("original_covered").value(m.original_covered);
-      j.key("decoded_supported").value(m.decoded_supported);
+      parts(m);
       j.end_object();
     }
     j.end_object();
@@ -295,8 +298,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.end_object();
   j.key("reconstruction_ceiling").begin_object();  // the input occupancy decoded: what the grid allows
   j.key("score").value(ceiling.score());
-  j.key("original_covered").value(ceiling.original_covered);
-  j.key("decoded_supported").value(ceiling.decoded_supported);
+  parts(ceiling);
   j.end_object();
   j.key("reconstruction_views").value(static_cast<uint64_t>(views.size()));
   j.key("semantics_accuracy").value(sem_total ? double(sem_right) / double(sem_total) : 0.0);
