@@ -130,8 +130,21 @@ TEST(Train, LearnsAndResumes) {
   auto first = train(data, p, dir + "/resumed", false, {});
   ASSERT_TRUE(first.ok()) << first.error();
   p.epochs = 2;
-  auto resumed = train(data, p, dir + "/resumed", true, {});
+  // The resumed run reports only its own steps, with the time they leave.
+  std::vector<Progress> reported;
+  auto resumed = train(data, p, dir + "/resumed", true, [&](const Progress& g) {
+    if (g.phase == "train") reported.push_back(g);
+  });
   ASSERT_TRUE(resumed.ok()) << resumed.error();
+  ASSERT_FALSE(reported.empty());
+  ASSERT_EQ(reported.size(), reported.back().steps);
+  for (const Progress& g : reported) {
+    EXPECT_EQ(g.epoch, 2);
+    if (g.step < g.steps) {
+      EXPECT_GT(g.seconds_left, 0) << "step " << g.step;
+    }
+  }
+  EXPECT_EQ(reported.back().seconds_left, 0);
   ASSERT_EQ(resumed->epochs.size(), 2u);
   EXPECT_EQ(resumed->epochs[0].loss, first->epochs[0].loss);
   EXPECT_EQ(resumed->epochs[0].seconds, first->epochs[0].seconds);

@@ -2,6 +2,7 @@
 #include <unistd.h>
 
 #include <charconv>
+#include <cmath>
 #include <cstdio>
 
 #include "tools/train/options.hpp"
@@ -40,9 +41,10 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
       if (!tty && g.step != g.steps) return;
       const int width = 30;
       const int done = static_cast<int>(width * g.step / std::max<size_t>(1, g.steps));
-      std::fprintf(stderr, "\repoch %d/%d [%s%s] %zu/%zu loss %.4f accuracy %.3f", g.epoch, g.epochs,
-                   std::string(done, '=').c_str(), std::string(width - done, ' ').c_str(), g.step, g.steps, g.loss,
-                   g.accuracy);
+      const long left = std::lround(g.seconds_left / 60);
+      std::fprintf(stderr, "\repoch %d/%d [%s%s] %zu/%zu loss %.4f accuracy %.3f, ~%ld:%02ld h left ", g.epoch,
+                   g.epochs, std::string(done, '=').c_str(), std::string(width - done, ' ').c_str(), g.step, g.steps,
+                   g.loss, g.accuracy, left / 60, left % 60);
       if (g.step == g.steps) std::fprintf(stderr, "\n");
     } else if (g.phase == "semantics" && (g.epoch == g.epochs || tty)) {
       std::fprintf(stderr, "\rsemantics head: epoch %d/%d%s", g.epoch, g.epochs, g.epoch == g.epochs ? "\n" : "");

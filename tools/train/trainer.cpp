@@ -210,7 +210,7 @@ void train_semantics(const Dataset& d, SegMapNet& net, SemanticsNet& sem, const 
       loss.backward();
       opt.step();
     }
-    if (progress) progress({"semantics", e + 1, p.semantics_epochs, 0, 0, 0, 0});
+    if (progress) progress({"semantics", e + 1, p.semantics_epochs, 0, 0, 0, 0, 0});
   }
   torch::NoGradGuard no_grad;
   sem->eval();
@@ -299,6 +299,8 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
   }
 
   const size_t steps = split.train.size() / p.batch;  // the last partial batch is dropped
+  const auto run_start = std::chrono::steady_clock::now();
+  const size_t steps_before = report.epochs.size() * steps;  // run before a resume: not timed here
   for (int epoch = static_cast<int>(report.epochs.size()); epoch < p.epochs; ++epoch) {
     const auto t0 = std::chrono::steady_clock::now();
     std::mt19937_64 rng(p.seed * 1000003 + epoch);  // per epoch: a resumed run draws the same samples
@@ -328,8 +330,12 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
       log.loss += loss.item<double>();
       log.lr += lr.item<double>();
       if (lc.defined()) log.lc += lc.item<double>();
-      if (progress)
-        progress({"train", epoch + 1, p.epochs, s + 1, steps, log.loss / double(s + 1), correct / double((s + 1) * p.batch)});
+      if (progress) {
+        const size_t done = size_t(epoch) * steps + s + 1, left = size_t(p.epochs) * steps - done;
+        const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
+        progress({"train", epoch + 1, p.epochs, s + 1, steps, log.loss / double(s + 1),
+                  correct / double((s + 1) * p.batch), elapsed / double(done - steps_before) * double(left)});
+      }
     }
     log.loss /= double(steps);
     log.lr /= double(steps);
