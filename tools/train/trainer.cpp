@@ -210,7 +210,7 @@ void train_semantics(const Dataset& d, SegMapNet& net, SemanticsNet& sem, const 
       loss.backward();
       opt.step();
     }
-    if (progress) progress({"semantics", e + 1, p.semantics_epochs, 0, 0, 0, 0, 0});
+    if (progress) progress({.phase = "semantics", .epoch = e + 1, .epochs = p.semantics_epochs});
   }
   torch::NoGradGuard no_grad;
   sem->eval();

@@ -65,9 +65,10 @@ struct Progress {
   int epoch = 0, epochs = 0;
   size_t step = 0, steps = 0;
   double loss = 0, accuracy = 0;
-  // Training steps still to run, at this run's pace so far (validation
-  // included once an epoch is done; the semantics head and export not):
-  // the same recipe takes 2.6x longer on one 2-core machine than another.
+  // Seconds the training steps still to run need at this run's pace so far
+  // (validation included once an epoch is done; the semantics head and
+  // export not): the same recipe ran 2.6-3x longer on one 2-core machine
+  // than on another.
   double seconds_left = 0;
 };
 
