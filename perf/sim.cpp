@@ -1,6 +1,8 @@
 // Simulator speed: seconds per rendered scan on one core (goal <= 0.5 s for
 // ~120k returns), and the world generation time, as JSON.
-//   perf_sim [--route loop:N|FILE] [--scans N] [--json out.json]
+//   perf_sim [--route loop:N|FILE] [--scans N] [--max-range M] [--json out.json]
+// --max-range: the sensor's range (default the HDL-64E's 120 m); the tests
+// render replays at the front end's 50 m crop plus a margin (tests/sim_dataset.hpp).
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -17,12 +19,17 @@ using namespace segmap;
 int main(int argc, char** argv) {
   std::string route_spec = "loop:2000", json_out;
   int scans = 20;
+  sim::LidarParams lidar;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--route" && i + 1 < argc) route_spec = argv[++i];
     else if (a == "--scans" && i + 1 < argc) scans = std::max(1, std::atoi(argv[++i]));
     else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
-    else { std::fprintf(stderr, "usage: perf_sim [--route loop:N|FILE] [--scans N] [--json out.json]\n"); return 2; }
+    else if (a == "--max-range" && i + 1 < argc) lidar.max_range_m = std::atof(argv[++i]);
+    else {
+      std::fprintf(stderr, "usage: perf_sim [--route loop:N|FILE] [--scans N] [--max-range M] [--json out.json]\n");
+      return 2;
+    }
   }
   auto route = sim::load_route(route_spec);
   if (!route) { std::fprintf(stderr, "perf_sim: %s\n", route.error().c_str()); return 1; }
@@ -32,7 +39,8 @@ int main(int argc, char** argv) {
   if (!world) { std::fprintf(stderr, "perf_sim: %s\n", world.error().c_str()); return 1; }
   const sim::Scene scene(*world);
   const double world_s = std::chrono::duration<double>(clock::now() - t0).count();
-  sim::LidarParams lidar;
+  std::string why;
+  if (!lidar.IsValid(&why)) { std::fprintf(stderr, "perf_sim: %s\n", why.c_str()); return 2; }
   std::vector<double> ms;
   size_t points = 0;
   PointCloud scan;
@@ -48,11 +56,12 @@ int main(int argc, char** argv) {
   std::sort(ms.begin(), ms.end());
   const double median = ms[ms.size() / 2], p99 = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
   const auto cpu = kernels::detect_cpu_features();
-  std::printf("sim on %s, one thread, %s: world %.2f s (%zu objects); scan median %.1f ms, p99 %.1f ms, %.0f returns\n",
-              route_spec.c_str(), cpu.brand.c_str(), world_s, world->objects.size(), median, p99,
+  std::printf("sim on %s, %.0f m range, one thread, %s: world %.2f s (%zu objects); scan median %.1f ms, p99 %.1f ms, "
+              "%.0f returns\n",
+              route_spec.c_str(), lidar.max_range_m, cpu.brand.c_str(), world_s, world->objects.size(), median, p99,
               static_cast<double>(points) / scans);
   JsonWriter j;
-  j.begin_object().key("route").value(route_spec).key("cpu").value(cpu.brand).key("world_s").value(world_s)
+  j.begin_object().key("route").value(route_spec).key("max_range_m").value(lidar.max_range_m).key("cpu").value(cpu.brand).key("world_s").value(world_s)
       .key("objects").value(static_cast<uint64_t>(world->objects.size()))
       .key("scan").begin_object().key("median_ms").value(median).key("p99_ms").value(p99)
       .key("returns").value(static_cast<double>(points) / scans).end_object()

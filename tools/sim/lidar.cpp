@@ -84,6 +84,7 @@ void render_scan(const Scene& scene, const LidarParams& lidar, const Eigen::Isom
     cos_e[b] = std::cos(elev[b] * static_cast<float>(M_PI) / 180.f);
   }
   const Terrain& terrain = scene.world().terrain;
+  const float ground_at_o = terrain.height(o.x(), o.y());
   uint32_t ray_id = 0;
   // Column by column, beams top to bottom: the ring order of a real spinning sensor.
   for (int a = 0; a < lidar.azimuth_steps; ++a) {
@@ -99,7 +100,7 @@ void render_scan(const Scene& scene, const LidarParams& lidar, const Eigen::Isom
       float best = t_max;
       bool any = false;
       float tg;
-      if (intersect_terrain(terrain, o, d, t_max, &tg)) {
+      if (intersect_terrain(terrain, o, ground_at_o, d, t_max, &tg)) {
         const Eigen::Vector3f g = o + tg * d;
         best = tg;
         any = true;

@@ -9,6 +9,8 @@ namespace segmap::sim {
 
 PrimitiveGrid::PrimitiveGrid(std::vector<Primitive> prims, float cell) : prims_(std::move(prims)), cell_(cell) {
   if (prims_.empty()) return;
+  turn_.reserve(prims_.size());
+  for (const auto& p : prims_) turn_.emplace_back(std::cos(-p.yaw), std::sin(-p.yaw));
   Eigen::Vector2f lo = Eigen::Vector2f::Constant(INFINITY), hi = -lo;
   for (const auto& p : prims_) {
     const float r = p.bound_radius();
@@ -63,12 +65,10 @@ bool slab(const Eigen::Vector3f& o, const Eigen::Vector3f& d, const Eigen::Vecto
   return lo <= hi;
 }
 
-}  // namespace
-
-bool intersect(const Primitive& p, const Eigen::Vector3f& o, const Eigen::Vector3f& d, float t_max, uint64_t ray_key,
-               float* t, float* cos_incidence) {
+// `c`, `s`: cos and sin of -p.yaw.
+bool intersect_turned(const Primitive& p, float c, float s, const Eigen::Vector3f& o, const Eigen::Vector3f& d,
+                      float t_max, uint64_t ray_key, float* t, float* cos_incidence) {
   // Into the primitive's frame (turned by -yaw about z).
-  const float c = std::cos(-p.yaw), s = std::sin(-p.yaw);
   const Eigen::Vector3f rel = o - p.centre;
   const Eigen::Vector3f lo(c * rel.x() - s * rel.y(), s * rel.x() + c * rel.y(), rel.z());
   const Eigen::Vector3f ld(c * d.x() - s * d.y(), s * d.x() + c * d.y(), d.z());
@@ -140,6 +140,13 @@ bool intersect(const Primitive& p, const Eigen::Vector3f& o, const Eigen::Vector
   return true;
 }
 
+}  // namespace
+
+bool intersect(const Primitive& p, const Eigen::Vector3f& o, const Eigen::Vector3f& d, float t_max, uint64_t ray_key,
+               float* t, float* cos_incidence) {
+  return intersect_turned(p, std::cos(-p.yaw), std::sin(-p.yaw), o, d, t_max, ray_key, t, cos_incidence);
+}
+
 bool PrimitiveGrid::cast(const Eigen::Vector3f& o, const Eigen::Vector3f& d, float t_max, uint64_t ray_key,
                          std::vector<uint32_t>* stamp, uint32_t ray_id, Hit* hit) const {
   if (prims_.empty()) return false;
@@ -163,7 +170,7 @@ bool PrimitiveGrid::cast(const Eigen::Vector3f& o, const Eigen::Vector3f& d, flo
         if ((*stamp)[i] == ray_id) continue;
         (*stamp)[i] = ray_id;
         float t, cosi;
-        if (intersect(prims_[i], o, d, best, ray_key, &t, &cosi)) {
+        if (intersect_turned(prims_[i], turn_[i].x(), turn_[i].y(), o, d, best, ray_key, &t, &cosi)) {
           best = t;
           found = true;
           hit->t = t;
@@ -183,17 +190,17 @@ bool PrimitiveGrid::cast(const Eigen::Vector3f& o, const Eigen::Vector3f& d, flo
   return found;
 }
 
-bool intersect_terrain(const Terrain& terrain, const Eigen::Vector3f& o, const Eigen::Vector3f& d, float t_max,
-                       float* t) {
+bool intersect_terrain(const Terrain& terrain, const Eigen::Vector3f& o, float ground_at_o, const Eigen::Vector3f& d,
+                       float t_max, float* t) {
   if (d.z() > -1e-3f) return false;  // the gentle terrain never rises into a level ray within range
   auto f = [&](float s) {
     const Eigen::Vector3f q = o + s * d;
     return q.z() - terrain.height(q.x(), q.y());
   };
   // Bracket: above ground at the sensor, below at the local plane's crossing (or the range).
-  float a = 0, fa = f(0);
+  float a = 0, fa = o.z() - ground_at_o;  // f(0)
   if (fa <= 0) return false;
-  float b = std::min(t_max, (terrain.height(o.x(), o.y()) - 0.5f - o.z()) / d.z());
+  float b = std::min(t_max, (ground_at_o - 0.5f - o.z()) / d.z());
   float fb = f(b);
   while (fb > 0 && b < t_max) {
     a = b; fa = fb;

@@ -28,6 +28,7 @@ class PrimitiveGrid {
 
  private:
   std::vector<Primitive> prims_;
+  std::vector<Eigen::Vector2f> turn_;  // (cos, sin) of each primitive's -yaw: most of a cast's trigonometry
   float cell_ = 4.f;
   Eigen::Vector2f origin_ = Eigen::Vector2f::Zero();
   int nx_ = 0, ny_ = 0;
@@ -39,7 +40,9 @@ bool intersect(const Primitive& p, const Eigen::Vector3f& o, const Eigen::Vector
                float* t, float* cos_incidence);
 
 // First crossing of the terrain along a downward ray within t_max.
-bool intersect_terrain(const Terrain& terrain, const Eigen::Vector3f& o, const Eigen::Vector3f& d, float t_max,
-                       float* t);
+// `ground_at_o`: terrain.height(o.x(), o.y()), the same for every ray of a
+// scan (a fifth of a ray's terrain evaluations when computed per ray).
+bool intersect_terrain(const Terrain& terrain, const Eigen::Vector3f& o, float ground_at_o, const Eigen::Vector3f& d,
+                       float t_max, float* t);
 
 }  // namespace segmap::sim

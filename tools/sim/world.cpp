@@ -121,9 +121,10 @@ Terrain::Terrain(const Road& road, const WorldParams& params) : params_(params) 
   const double margin = 140.0;
   origin_ = (road.bounds().min() - Eigen::Vector2d::Constant(margin)).cast<float>();
   const Eigen::Vector2d size = road.bounds().sizes() + Eigen::Vector2d::Constant(2 * margin);
-  nx_ = static_cast<int>(size.x() / res_) + 1;
-  ny_ = static_cast<int>(size.y() / res_) + 1;
-  distance_.assign(static_cast<size_t>(nx_) * ny_, 255);
+  nx_ = static_cast<int>(size.x() / kRes) + 1;
+  ny_ = static_cast<int>(size.y() / kRes) + 1;
+  tiles_x_ = (nx_ + kTile - 1) / kTile;
+  distance_.assign(static_cast<size_t>(tiles_x_) * ((ny_ + kTile - 1) / kTile) * kTile * kTile, 255);
   const auto& pts = road.points();
   const float reach = kFar;
   for (size_t i = 0; i + 1 < pts.size(); ++i) {
@@ -131,28 +132,31 @@ Terrain::Terrain(const Road& road, const WorldParams& params) : params_(params) 
     const Eigen::Vector2f d = b - a;
     const float len2 = std::max(1e-9f, d.squaredNorm());
     const Eigen::Vector2f lo = a.cwiseMin(b) - Eigen::Vector2f::Constant(reach), hi = a.cwiseMax(b) + Eigen::Vector2f::Constant(reach);
-    const int x0 = std::max(0, static_cast<int>((lo.x() - origin_.x()) / res_));
-    const int x1 = std::min(nx_ - 1, static_cast<int>((hi.x() - origin_.x()) / res_) + 1);
-    const int y0 = std::max(0, static_cast<int>((lo.y() - origin_.y()) / res_));
-    const int y1 = std::min(ny_ - 1, static_cast<int>((hi.y() - origin_.y()) / res_) + 1);
+    const int x0 = std::max(0, static_cast<int>((lo.x() - origin_.x()) / kRes));
+    const int x1 = std::min(nx_ - 1, static_cast<int>((hi.x() - origin_.x()) / kRes) + 1);
+    const int y0 = std::max(0, static_cast<int>((lo.y() - origin_.y()) / kRes));
+    const int y1 = std::min(ny_ - 1, static_cast<int>((hi.y() - origin_.y()) / kRes) + 1);
     for (int y = y0; y <= y1; ++y)
       for (int x = x0; x <= x1; ++x) {
-        const Eigen::Vector2f p = origin_ + Eigen::Vector2f(x * res_, y * res_);
+        const Eigen::Vector2f p = origin_ + Eigen::Vector2f(x * kRes, y * kRes);
         const float u = std::clamp((p - a).dot(d) / len2, 0.f, 1.f);
         const float dist = (p - a - u * d).norm();
         const auto q = static_cast<uint8_t>(std::min(255.f, std::round(dist / 0.05f)));
-        uint8_t& cell = distance_[static_cast<size_t>(y) * nx_ + x];
-        cell = std::min(cell, q);
+        uint8_t& c = distance_[cell(x, y)];
+        c = std::min(c, q);
       }
   }
 }
 
 float Terrain::road_distance(float x, float y) const {
-  const float fx = (x - origin_.x()) / res_, fy = (y - origin_.y()) / res_;
-  const int ix = static_cast<int>(std::floor(fx)), iy = static_cast<int>(std::floor(fy));
-  if (ix < 0 || iy < 0 || ix + 1 >= nx_ || iy + 1 >= ny_) return kFar;
+  const float fx = (x - origin_.x()) / kRes, fy = (y - origin_.y()) / kRes;
+  // Off the raster (or NaN) before truncating, so that truncation is floor:
+  // std::floor is a call on baseline x86-64, and this runs ~10 times a ray.
+  if (!(fx >= 0.f) || !(fy >= 0.f)) return kFar;
+  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
+  if (ix + 1 >= nx_ || iy + 1 >= ny_) return kFar;
   const float u = fx - ix, v = fy - iy;
-  auto at = [&](int a, int b) { return 0.05f * distance_[static_cast<size_t>(b) * nx_ + a]; };
+  auto at = [&](int a, int b) { return 0.05f * distance_[cell(a, b)]; };
   return (1 - v) * ((1 - u) * at(ix, iy) + u * at(ix + 1, iy)) + v * ((1 - u) * at(ix, iy + 1) + u * at(ix + 1, iy + 1));
 }
 

@@ -112,12 +112,21 @@ class Terrain {
 
  private:
   float smooth_height(float x, float y) const;
+  // The raster is stored in 16 x 16 tiles (256 bytes, 4 cache lines): a scan
+  // reads it ~10 times per ray all around the sensor, and row-major rows of a
+  // kilometre-wide route lie pages apart.
+  static constexpr int kTile = 16;
+  size_t cell(int x, int y) const {
+    return (static_cast<size_t>(y / kTile) * tiles_x_ + static_cast<size_t>(x / kTile)) * (kTile * kTile) +
+           static_cast<size_t>(y % kTile) * kTile + static_cast<size_t>(x % kTile);
+  }
   WorldParams params_;
   std::array<float, 3> amp_{}, kx_{}, ky_{}, phase_{};
   Eigen::Vector2f origin_;
-  float res_ = 0.25f;
-  int nx_ = 0, ny_ = 0;
-  std::vector<uint8_t> distance_;  // 0.05 m units, 255 = far
+  // A power of two: dividing by it, as the lookups do, is multiplying by 4.
+  static constexpr float kRes = 0.25f;
+  int nx_ = 0, ny_ = 0, tiles_x_ = 0;
+  std::vector<uint8_t> distance_;  // 0.05 m units, 255 = far; tiled (cell())
 };
 
 struct World {
