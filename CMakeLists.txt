@@ -5,7 +5,8 @@ set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
-if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+# (The fuzzing build, SEGMAP_FUZZ below, sets its own optimisation flags.)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES AND NOT SEGMAP_FUZZ)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
@@ -43,12 +44,15 @@ if(SEGMAP_BUILD_TRAINER)
   endif()
 endif()
 
-# Fuzzing build (clang; scripts/build makes it in build-fuzz when clang++ is
+# Fuzzing build (clang; scripts/run-fuzz makes it in build-fuzz when clang++ is
 # there): every parser's code instrumented, under ASan and UBSan, and only the
 # libFuzzer targets (tests/fuzz) built.
 option(SEGMAP_FUZZ "Build only the libFuzzer targets (clang)" OFF)
 if(SEGMAP_FUZZ)
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
+  # -O1 and line tables, as libFuzzer's documentation suggests (quicker to
+  # build than -O2 -g, and the reports still name file and line).
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer
+                      -O1 -gline-tables-only)
   add_link_options(-fsanitize=address,undefined)
   add_subdirectory(kernels)
   add_subdirectory(core)

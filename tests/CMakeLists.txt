@@ -1,19 +1,39 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# The run's render cache (tests/sim_dataset.hpp): simulated worlds that
+# several tests use are rendered once per ctest run, in this folder, which
+# the test_worlds fixture empties before the first test and after the last.
+set(SEGMAP_TEST_WORLDS ${CMAKE_CURRENT_BINARY_DIR}/test-worlds)
+add_test(NAME test_worlds_reset COMMAND ${CMAKE_COMMAND} -E rm -rf ${SEGMAP_TEST_WORLDS})
+add_test(NAME test_worlds_remove COMMAND ${CMAKE_COMMAND} -E rm -rf ${SEGMAP_TEST_WORLDS})
+set_tests_properties(test_worlds_reset PROPERTIES FIXTURES_SETUP test_worlds)
+set_tests_properties(test_worlds_remove PROPERTIES FIXTURES_CLEANUP test_worlds)
+
 # Tests on real data read it from ../shared (never copied here) and skip with a
-# visible reason when it is absent. An optional second argument is the
-# per-test timeout in seconds (default 600).
+# visible reason when it is absent. Each test has 600 s; LONG names (a gtest
+# filter) the executable's tests that take minutes: they get 1200 s and start
+# first (ctest's COST), so that they do not end the run alone on one core.
+# OUTSIDE names tests built into the executable but left out of ctest: the
+# paper's full-scale runs, too long for every test run on 2 cores.
 function(segmap_test name)
-  set(timeout 600)
-  if(ARGC GREATER 1)
-    set(timeout ${ARGV1})
-  endif()
+  cmake_parse_arguments(arg "" "LONG;OUTSIDE" "" ${ARGN})
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE segmap_core GTest::gmock GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}" SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${timeout})
+  set(common FIXTURES_REQUIRED test_worlds ENVIRONMENT SEGMAP_TEST_WORLDS=${SEGMAP_TEST_WORLDS})
+  set(rest "-${arg_LONG}")
+  if(arg_OUTSIDE)
+    set(rest "${rest}:${arg_OUTSIDE}")
+  endif()
+  if(arg_LONG)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "${arg_LONG}"
+                         PROPERTIES TIMEOUT 1200 COST 10000 ${common})
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "${rest}" PROPERTIES TIMEOUT 600 ${common})
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ${common})
+  endif()
 endfunction()
 
 segmap_test(test_io)
@@ -25,8 +45,10 @@ segmap_test(test_frontend_real)
 segmap_test(test_sim)
 segmap_test(test_kernels)
 segmap_test(test_recognition)
-# Five robots over the whole KITTI 00 route: 210-460 s on 2 cores beside the other tests.
-segmap_test(test_replay 1200)
+# Five robots on the KITTI 00 route's revisits: minutes on 2 cores. The whole
+# route split five ways (15 CPU-minutes here) is run by hand (test_replay.cpp).
+segmap_test(test_replay LONG "Replay.FiveRobotsOnTheKittiRevisitsAreLinked"
+            OUTSIDE "Replay.KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected")
 target_link_libraries(test_replay PRIVATE segmap_sim)
 target_link_libraries(test_sim PRIVATE segmap_sim)
 segmap_test(test_dataset)
@@ -45,7 +67,7 @@ target_link_libraries(test_eval PRIVATE segmap_eval)
 segmap_test(test_model)
 target_link_libraries(test_model PRIVATE segmap_eval segmap_sim)
 if(SEGMAP_HAVE_TORCH)
-  segmap_test(test_train)
+  segmap_test(test_train LONG "Train.LearnsAndResumes")
   target_link_libraries(test_train PRIVATE segmap_train segmap_sim)
 endif()
 
@@ -53,10 +75,9 @@ add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $
          ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})
 add_test(NAME daemon_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_cli.sh $<TARGET_FILE:segmapd> $<TARGET_FILE:segmap>
          ${PROJECT_SOURCE_DIR})
-# The fuzz targets live in their own clang build (build-fuzz, scripts/build).
-add_test(NAME fuzz_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_smoke.sh ${PROJECT_SOURCE_DIR}/build-fuzz
-         ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR} $<TARGET_FILE:segmap>)
-set_tests_properties(fuzz_smoke PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+# The fuzz targets live in their own clang build, run by scripts/run-fuzz
+# (tests/fuzz_smoke.sh), not here: that second, instrumented build of the core
+# is more than a 2-core machine's test run can spare.
 if(SEGMAP_BUILD_PERF)
   add_test(NAME perf_frontend_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/perf_smoke.sh $<TARGET_FILE:perf_frontend>
            ${SEGMAP_SHARED_DIR})

@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
-# A short libFuzzer run of every parser's target (built by scripts/build into
+# A libFuzzer run of every parser's target (built by scripts/run-fuzz into
 # build-fuzz with clang, ASan and UBSan). Seeds: the project's configs, real
 # scan and model headers, a small simulated scan folder and map. A crash, a
-# sanitizer report, a leak or a hang fails the test. `--seconds N` sets the time per target.
+# sanitizer report, a leak or a hang fails the run. SECONDS: the time per target.
+#   tests/fuzz_smoke.sh BUILD_FUZZ SRC SHARED SEGMAP [SECONDS]
 set -u
 fuzzdir=$1; src=$2; shared=$3; segmap=$4; seconds=${5:-8}
 if [[ ! -x $fuzzdir/tests/fuzz/fuzz_pcd ]]; then
-  if command -v clang++ > /dev/null; then echo "FAIL: clang++ is here but $fuzzdir has no fuzz targets (scripts/build)"; exit 1; fi
-  echo "SKIP: no clang++: the fuzz targets are not built"; exit 77
+  echo "FAIL: $fuzzdir has no fuzz targets (scripts/run-fuzz builds them)"; exit 1
 fi
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT

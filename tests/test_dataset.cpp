@@ -16,9 +16,10 @@
 namespace segmap::dataset {
 namespace {
 
-// loop:160 drives 128 m: a few hundred views of ~80 objects.
+// loop:160 drives 128 m: a few hundred views of ~80 objects. Every test runs
+// in its own process under ctest; the render is made once (sim_dataset.hpp).
 const test::SimulatedDataset& simulated() {
-  static const auto* s = new test::SimulatedDataset(test::simulate_dataset(160, 5, "dataset_sim"));
+  static const auto* s = new test::SimulatedDataset(test::simulate_dataset(160, 5, "dataset_sim", test::Render::kShared));
   return *s;
 }
 

@@ -21,17 +21,6 @@ std::vector<PointCloud> real_scans() {
   return scans.ok() ? std::move(*scans) : std::vector<PointCloud>{};
 }
 
-// A simulated sequence (exact ground truth) of one robot: truth poses and scans.
-io::KittiSequence simulate_one(const std::string& route_spec, size_t first, size_t last, uint64_t seed,
-                               const std::string& name) {
-  auto route = sim::load_route(route_spec);
-  EXPECT_TRUE(route.ok()) << route.error();
-  const auto dirs = test::simulate_robots(*route, seed, 1, name, first, last);
-  auto seq = io::open_kitti_sequence(dirs.empty() ? std::string() : dirs[0]);
-  EXPECT_TRUE(seq.ok());
-  return seq.ok() ? std::move(*seq) : io::KittiSequence{};
-}
-
 // The goal, on the KITTI metric: <= 1 % and <= 0.005 deg/m over 100 m.
 // Also a regression test: the constant-velocity prediction amplified rounding
 // in the rotation ~2.4x per scan; after 60 scans the "rotation" scaled points
@@ -58,14 +47,28 @@ void expect_sim_drift_within_goal(const io::KittiSequence& seq, const std::strin
 }
 
 TEST(IcpOdometry, SimulatedLoopDriftsLessThanOnePercent) {
-  expect_sim_drift_within_goal(simulate_one("loop:300", 0, 300, 3, "icp_loop"), "loop:300 seed 3");
+  // The first half of loop:600 (240 m, two corners): robot 0 of the world
+  // that the replay and daemon tests share, rendered once per ctest run.
+  const auto dirs = test::simulate_robots(sim::loop_route(600), 7, 2, "icp_loop", 0, 0, test::Render::kShared);
+  auto seq = io::open_kitti_sequence(dirs.empty() ? std::string() : dirs[0]);
+  ASSERT_TRUE(seq.ok()) << seq.error();
+  expect_sim_drift_within_goal(*seq, "loop:600 seed 7, frames 0:300");
 }
 
 TEST(IcpOdometry, SimulatedKittiRouteDriftsLessThanOnePercent) {
   SEGMAP_REQUIRE_SHARED("data/kitti00_gt_poses/KITTI_00_gt.txt");
-  expect_sim_drift_within_goal(simulate_one(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"), 0, 300, 5,
-                                            "icp_kitti"),
-                               "KITTI 00 frames 0:300 seed 5");
+  auto route = sim::load_route(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"));
+  ASSERT_TRUE(route.ok()) << route.error();
+  // The first 300 of the 500 scans robot 0 of the KITTI replay test drives
+  // (seed 7, rendered once per ctest run; ICP reads only scans and truth).
+  const auto dirs = test::kitti_revisit_robots(*route, 0);
+  ASSERT_EQ(dirs.size(), 1u);
+  auto seq = io::open_kitti_sequence(dirs[0]);
+  ASSERT_TRUE(seq.ok()) << seq.error();
+  ASSERT_GE(seq->scan_files.size(), 300u);
+  seq->scan_files.resize(300);
+  seq->poses.resize(300);
+  expect_sim_drift_within_goal(*seq, "KITTI 00 frames 0:300 seed 7");
 }
 
 TEST(IcpOdometry, BadScansAreSkippedAndDoNotCorruptThePose) {

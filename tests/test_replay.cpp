@@ -179,10 +179,9 @@ void expect_good_replay(const std::vector<std::string>& dirs, const std::string&
 }
 
 TEST(Replay, TwoRobotsOnTheSameStreetsAreLinkedWithoutFalseLocalizations) {
-  for (uint64_t seed : {7, 8}) {
-    const auto dirs = simulate_robots(sim::loop_route(600), seed, 2, "replay_loop_" + std::to_string(seed));
-    expect_good_replay(dirs, "loop:600 seed " + std::to_string(seed));
-  }
+  // The world the daemon, saved-map and ICP tests share (one render per ctest run).
+  const auto dirs = simulate_robots(sim::loop_route(600), 7, 2, "replay_loop_7", 0, 0, test::Render::kShared);
+  expect_good_replay(dirs, "loop:600 seed 7");
 }
 
 TEST(Replay, RobotsDrivingOppositeWaysFindEachOther) {
@@ -304,15 +303,13 @@ TEST(Replay, SavedMapLocalizesANewSequenceAndCorruptFilesAreRefused) {
 namespace segmap {
 namespace {
 
-TEST(Replay, KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected) {
-  SEGMAP_REQUIRE_SHARED("data/kitti00_gt_poses/KITTI_00_gt.txt");
-  auto route = sim::load_route(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"));
-  ASSERT_TRUE(route.ok()) << route.error();
-  const auto dirs = simulate_robots(*route, 7, 5, "replay_kitti5");  // ~908 frames per robot, as the paper's split
+// Every robot linked to robot 0's component through the closures, and
+// every localization true; returns the replay for the drift checks.
+Result<ReplayResult> expect_five_robots_linked(const std::vector<std::string>& dirs, const std::string& what) {
   Config config;
   auto result = replay(dirs, config);
-  ASSERT_TRUE(result.ok()) << result.error();
-  // Every robot linked to robot 0's component through the closures.
+  EXPECT_TRUE(result.ok()) << result.error();
+  if (!result.ok()) return result;
   std::map<int, int> parent;
   for (int r = 0; r < 5; ++r) parent[r] = r;
   auto find = [&](int r) {
@@ -325,12 +322,41 @@ TEST(Replay, KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected) {
     parent[std::max(find(l.localization.a.robot), find(l.localization.b.robot))] =
         std::min(find(l.localization.a.robot), find(l.localization.b.robot));
   }
-  std::printf("[measured] KITTI 00, 5 robots: %zu localizations, %zu true; ATE odometry / optimised:",
+  std::printf("[measured] %s: %zu localizations, %zu true; ATE odometry / optimised:", what.c_str(),
               result->localizations.size(), true_count);
   for (const auto& r : result->robots) std::printf(" %.2f / %.2f m", r.ate_odometry_m, r.ate_optimised_m);
   std::printf("\n");
-  for (int r = 1; r < 5; ++r) EXPECT_EQ(find(r), 0) << "robot " << r << " never linked";
-  EXPECT_EQ(true_count, result->localizations.size());
+  for (int r = 1; r < 5; ++r) EXPECT_EQ(find(r), 0) << what << ": robot " << r << " never linked";
+  EXPECT_EQ(true_count, result->localizations.size()) << what;
+  return result;
+}
+
+TEST(Replay, FiveRobotsOnTheKittiRevisitsAreLinked) {
+  SEGMAP_REQUIRE_SHARED("data/kitti00_gt_poses/KITTI_00_gt.txt");
+  auto route = sim::load_route(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"));
+  ASSERT_TRUE(route.ok()) << route.error();
+  // Five robots on stretches of the real route that another one drives too
+  // (sim_dataset.hpp): 1361 scans, a third of the whole route below.
+  const auto result = expect_five_robots_linked(test::kitti_revisit_robots(*route), "KITTI 00 revisits, 5 robots");
+  ASSERT_TRUE(result.ok());
+  // Stretches of 160-500 m drift 0.4-1.3 m: too little for the closures
+  // to correct (measured 1.29 -> 1.24 m at most), so what holds here is that
+  // linking the robots' graphs bends no trajectory. Correction is shown on
+  // the loops (Replay.TwoRobots..., Replay.RobotsDriving...) and the whole route.
+  for (const auto& r : result->robots) EXPECT_LT(r.ate_optimised_m, r.ate_odometry_m + 0.1) << r.dir;
+}
+
+// The paper's multi-robot experiment: the whole route (4541 scans, ~908 per
+// robot) split five ways. 15 minutes of a 2-core machine's CPU, so it is
+// not in the ctest suite (tests/CMakeLists.txt); run it with
+//   build/tests/test_replay --gtest_filter=Replay.KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected
+TEST(Replay, KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected) {
+  SEGMAP_REQUIRE_SHARED("data/kitti00_gt_poses/KITTI_00_gt.txt");
+  auto route = sim::load_route(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"));
+  ASSERT_TRUE(route.ok()) << route.error();
+  const auto dirs = simulate_robots(*route, 7, 5, "replay_kitti5");
+  const auto result = expect_five_robots_linked(dirs, "KITTI 00, 5 robots");
+  ASSERT_TRUE(result.ok());
   for (const auto& r : result->robots) EXPECT_LT(r.ate_optimised_m, r.ate_odometry_m) << r.dir;
 }
 

@@ -100,36 +100,18 @@ TEST(Train, LearnsAndResumes) {
   const auto& data = small_dataset();
   ASSERT_GT(data.observations.size(), 200u);
   TrainParams p;
-  p.epochs = 2;
   p.batch = 32;
-  p.semantics_epochs = 20;
   p.calibration_samples = 20;
   const std::string dir = test::temp_dir("train_run");
-  auto full = train(data, p, dir + "/full", false, {});
-  ASSERT_TRUE(full.ok()) << full.error();
-  ASSERT_EQ(full->epochs.size(), 2u);
-  std::cout << "[measured] " << full->classes << " classes, " << full->train_observations << " training views; loss "
-            << full->epochs[0].loss << " -> " << full->epochs[1].loss << ", validation Lr " << full->epochs[0].val_lr
-            << " -> " << full->epochs[1].val_lr << "; semantics " << full->semantics_train_accuracy << "\n";
-  EXPECT_LT(full->epochs[1].loss, full->epochs[0].loss);
-  EXPECT_LT(full->epochs[1].val_lr, full->epochs[0].val_lr);
-  kernels::Model m;
-  std::string why;
-  ASSERT_TRUE(kernels::load_model(dir + "/full/model.segmapnn", &m, &why)) << why;
-  EXPECT_TRUE(m.has_int8);
-  // The semantics head does at least as well as always answering the most common class.
-  size_t count[3] = {0, 0, 0}, labelled = 0;
-  for (const auto& o : data.observations)
-    if (o.object != 0) { ++count[o.semantic]; ++labelled; }
-  const double majority = double(*std::max_element(count, count + 3)) / double(labelled);
-  EXPECT_GE(full->semantics_train_accuracy, majority - 0.02);
-
-  // One epoch, then --resume to two: the first epoch is kept as it was.
+  // One epoch, then --resume to two: the first epoch is kept as it was, and
+  // the second learns on (every epoch costs minutes on 2 cores, so the run
+  // that is resumed is also the one that has to learn).
   p.epochs = 1;
   p.semantics_epochs = 1;
   auto first = train(data, p, dir + "/resumed", false, {});
   ASSERT_TRUE(first.ok()) << first.error();
   p.epochs = 2;
+  p.semantics_epochs = 20;
   // The resumed run reports only its own steps, with the time they leave.
   std::vector<Progress> reported;
   auto resumed = train(data, p, dir + "/resumed", true, [&](const Progress& g) {
@@ -148,6 +130,24 @@ TEST(Train, LearnsAndResumes) {
   ASSERT_EQ(resumed->epochs.size(), 2u);
   EXPECT_EQ(resumed->epochs[0].loss, first->epochs[0].loss);
   EXPECT_EQ(resumed->epochs[0].seconds, first->epochs[0].seconds);
+  std::cout << "[measured] " << resumed->classes << " classes, " << resumed->train_observations
+            << " training views; loss " << resumed->epochs[0].loss << " -> " << resumed->epochs[1].loss
+            << ", validation Lr " << resumed->epochs[0].val_lr << " -> " << resumed->epochs[1].val_lr << "; semantics "
+            << resumed->semantics_train_accuracy << "\n";
+  EXPECT_LT(resumed->epochs[1].loss, resumed->epochs[0].loss);
+  EXPECT_LT(resumed->epochs[1].val_lr, resumed->epochs[0].val_lr);
+  kernels::Model m;
+  std::string why;
+  ASSERT_TRUE(kernels::load_model(dir + "/resumed/model.segmapnn", &m, &why)) << why;
+  EXPECT_TRUE(m.has_int8);
+  // The semantics head does at least as well as always answering the most common class.
+  size_t count[3] = {0, 0, 0}, labelled = 0;
+  for (const auto& o : data.observations)
+    if (o.object != 0) { ++count[o.semantic]; ++labelled; }
+  const double majority = double(*std::max_element(count, count + 3)) / double(labelled);
+  EXPECT_GE(resumed->semantics_train_accuracy, majority - 0.02);
+
+  // Resuming with another shape or schedule is refused before any step.
   p.epochs = 3;
   p.learning_rate = 1e-3;
   auto faster = train(data, p, dir + "/resumed", true, {});
@@ -164,12 +164,20 @@ TEST(Train, LearnsAndResumes) {
   ASSERT_FALSE(cosine_on_constant.ok());
   EXPECT_THAT(cosine_on_constant.error(), ::testing::HasSubstr("constant rate schedule; this run asks for cosine"));
 
-  // A cosine run is drawn over its epochs: lengthening it on resume is refused.
+  // A cosine run is drawn over its epochs: lengthening it on resume is
+  // refused. Any cosine checkpoint shows it: a quarter of the sequences.
+  dataset::Dataset quarter;
+  quarter.sources = data.sources;
+  uint32_t sequences = 0;
+  for (const auto& o : data.observations) sequences = std::max(sequences, o.sequence + 1);
+  for (const auto& o : data.observations)
+    if (o.sequence < sequences / 4) quarter.observations.push_back(o);
   p.epochs = 1;
-  auto cosine = train(data, p, dir + "/cosine", false, {});
+  p.semantics_epochs = 1;
+  auto cosine = train(quarter, p, dir + "/cosine", false, {});
   ASSERT_TRUE(cosine.ok()) << cosine.error();
   p.epochs = 2;
-  auto longer = train(data, p, dir + "/cosine", true, {});
+  auto longer = train(quarter, p, dir + "/cosine", true, {});
   ASSERT_FALSE(longer.ok());
   EXPECT_THAT(longer.error(), ::testing::HasSubstr("spans 1 epochs"));
 }

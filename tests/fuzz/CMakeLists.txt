@@ -1,4 +1,4 @@
-# libFuzzer targets for every parser (clang only: scripts/build makes them in
+# libFuzzer targets for every parser (clang only: scripts/run-fuzz makes them in
 # build-fuzz with -DSEGMAP_FUZZ=ON, everything instrumented and under ASan/UBSan).
 foreach(target pcd kitti config map model frame)
   add_executable(fuzz_${target} fuzz_${target}.cpp)
