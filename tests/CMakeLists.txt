@@ -46,7 +46,7 @@ segmap_test(test_sim)
 segmap_test(test_kernels)
 segmap_test(test_recognition)
 # Five robots on the KITTI 00 route's revisits: minutes on 2 cores. The whole
-# route split five ways (15 CPU-minutes here) is run by hand (test_replay.cpp).
+# route split five ways (13 CPU-minutes here) is run by hand (test_replay.cpp).
 segmap_test(test_replay LONG "Replay.FiveRobotsOnTheKittiRevisitsAreLinked"
             OUTSIDE "Replay.KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected")
 target_link_libraries(test_replay PRIVATE segmap_sim)

@@ -347,7 +347,7 @@ TEST(Replay, FiveRobotsOnTheKittiRevisitsAreLinked) {
 }
 
 // The paper's multi-robot experiment: the whole route (4541 scans, ~908 per
-// robot) split five ways. 15 minutes of a 2-core machine's CPU, so it is
+// robot) split five ways. 13 minutes of a 2-core machine's CPU, so it is
 // not in the ctest suite (tests/CMakeLists.txt); run it with
 //   build/tests/test_replay --gtest_filter=Replay.KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected
 TEST(Replay, KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected) {
