@@ -56,18 +56,22 @@ inline std::string render_key(const sim::Route& route, const sim::SimParams& p) 
   return hex;
 }
 
-// Renders the robots of `p` (frames, robots, sensor, drift; threads and the
-// world's parameters are set here) in `world`; returns each robot's folder.
+// Renders `robots` robots splitting frames [first, last) of the world's
+// route; returns each robot's folder.
 // kOwn: into a temp folder of this process. kShared, under ctest: into the
 // run's render cache (SEGMAP_TEST_WORLDS, emptied before and after the run by
 // the test_worlds fixture), where the first test to ask renders it and the
 // others, in other processes, wait for it and read it: several tests drive
 // the same world, and rendering is most of their time on 2 cores. Shared
 // renders are read only.
-inline std::vector<std::string> render(const sim::World& world, const sim::WorldParams& wp, sim::SimParams p,
-                                       const std::string& name, Render sharing = Render::kOwn) {
+inline std::vector<std::string> render_robots(const sim::World& world, size_t first, size_t last, int robots,
+                                              const std::string& name, Render sharing = Render::kOwn) {
+  sim::SimParams p;
+  p.first_frame = first;
+  p.last_frame = last;
+  p.robots = robots;
   p.threads = 2;
-  p.world = wp;
+  p.world = world.params;
   const char* cache = std::getenv("SEGMAP_TEST_WORLDS");
   std::string dir;
   if (sharing == Render::kShared && cache && *cache) {
@@ -95,17 +99,6 @@ inline std::vector<std::string> render(const sim::World& world, const sim::World
   return dirs;
 }
 
-// `robots` robots splitting frames [first, last) of the world's route.
-inline std::vector<std::string> render_robots(const sim::World& world, const sim::WorldParams& wp, size_t first,
-                                              size_t last, int robots, const std::string& name,
-                                              Render sharing = Render::kOwn) {
-  sim::SimParams p;
-  p.first_frame = first;
-  p.last_frame = last;
-  p.robots = robots;
-  return render(world, wp, p, name, sharing);
-}
-
 // The same in a fresh world of `seed` along `route` (all of it when last is 0).
 inline std::vector<std::string> simulate_robots(const sim::Route& route, uint64_t seed, int robots,
                                                 const std::string& name, size_t first = 0, size_t last = 0,
@@ -115,7 +108,7 @@ inline std::vector<std::string> simulate_robots(const sim::Route& route, uint64_
   auto world = sim::generate_world(route, wp);
   EXPECT_TRUE(world.ok()) << world.error();
   if (!world.ok()) return {};
-  return render_robots(*world, wp, first, last ? last : route.samples.size(), robots, name, sharing);
+  return render_robots(*world, first, last ? last : route.samples.size(), robots, name, sharing);
 }
 
 // Five robots in one world (seed 7) on the real KITTI 00 route, each on a
@@ -133,11 +126,8 @@ inline std::vector<std::string> kitti_revisit_robots(const sim::Route& kitti00, 
   std::vector<std::string> dirs;
   for (int r = 0; r < 5; ++r) {
     if (only_robot >= 0 && r != only_robot) continue;
-    sim::SimParams p;
-    p.first_frame = stretches[r].first;
-    p.last_frame = stretches[r].second;
-    dirs.push_back(render(*world, wp, p, "kitti_revisit_" + std::to_string(r),
-                          r == 0 ? Render::kShared : Render::kOwn)[0]);
+    dirs.push_back(render_robots(*world, stretches[r].first, stretches[r].second, 1,
+                                 "kitti_revisit_" + std::to_string(r), r == 0 ? Render::kShared : Render::kOwn)[0]);
   }
   return dirs;
 }
@@ -149,7 +139,7 @@ inline SimulatedDataset simulate_dataset(size_t frames, uint64_t seed, const std
   wp.seed = seed;
   auto world = sim::generate_world(route, wp);
   EXPECT_TRUE(world.ok()) << world.error();
-  const auto dirs = render_robots(*world, wp, 0, frames, 1, name, sharing);
+  const auto dirs = render_robots(*world, 0, frames, 1, name, sharing);
   SimulatedDataset out{std::move(*world), {}};
   const Status s = dataset::build_from_sequence(dirs[0], 0, 0, dataset::BuildParams{}, &out.data);
   EXPECT_TRUE(s.ok()) << s.error();
