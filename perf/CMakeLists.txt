@@ -31,3 +31,9 @@ target_compile_definitions(perf_icp PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_D
 add_executable(perf_latency latency.cpp)
 target_link_libraries(perf_latency PRIVATE segmap_daemon segmap_sim)
 target_compile_definitions(perf_latency PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}" SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# A training step, the trainer's decoder vs libtorch's ConvTranspose3d (libtorch only).
+if(TARGET segmap_train)
+  add_executable(perf_train_step train_step.cpp)
+  target_link_libraries(perf_train_step PRIVATE segmap_train)
+endif()

@@ -90,6 +90,39 @@ TEST(Train, ExportedModelComputesWhatTheTorchNetworkComputes) {
   EXPECT_GT(nonzero, 6 * 10) << "a descriptor of zeros compares nothing";
 }
 
+// The decoder's transposed convolutions are computed another way than
+// libtorch's ConvTranspose3d (tools/train/net.cpp): on random shapes, inputs
+// and weights, values and both gradients must be what ConvTranspose3d gives.
+TEST(Train, DecoderConvolutionsComputeWhatConvTranspose3dComputes) {
+  namespace F = torch::nn::functional;
+  using torch::indexing::Slice;
+  torch::manual_seed(11);
+  std::mt19937 rng(5);
+  auto pick = [&](int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng); };
+  auto close = [](const torch::Tensor& a, const torch::Tensor& b, const char* what, int trial) {
+    const double scale = std::max(1e-6, b.abs().max().item<double>());
+    EXPECT_LT((a - b).abs().max().item<double>(), 1e-5 * scale) << what << ", trial " << trial;
+  };
+  for (int trial = 0; trial < 24; ++trial) {
+    const bool stride2 = trial % 2 == 0;
+    const int64_t n = pick(1, 3), c_in = pick(1, 9), c_out = stride2 ? pick(1, 7) : 1;
+    const int64_t X = pick(1, 9), Y = pick(1, 9), Z = pick(1, 6);
+    auto x = torch::randn({n, c_in, X, Y, Z}).requires_grad_(true);
+    auto w = torch::randn({c_in, c_out, 3, 3, 3}).requires_grad_(true);
+    auto head = torch::randn(stride2 ? std::vector<int64_t>{n, c_out, 2 * X, 2 * Y, 2 * Z} : std::vector<int64_t>{n, 1, X, Y, Z});
+    torch::Tensor ours = stride2 ? transposed_conv_stride2(x, w) : transposed_conv_to_one(x, w);
+    torch::Tensor ref = stride2 ? F::conv_transpose3d(x, w, F::ConvTranspose3dFuncOptions().stride(2))
+                                      .index({Slice(), Slice(), Slice(0, 2 * X), Slice(0, 2 * Y), Slice(0, 2 * Z)})
+                                : F::conv_transpose3d(x, w, F::ConvTranspose3dFuncOptions().padding(1));
+    ASSERT_EQ(ours.sizes(), ref.sizes()) << "trial " << trial;
+    close(ours, ref, "output", trial);
+    const auto g_ours = torch::autograd::grad({(ours * head).sum()}, {x, w});
+    const auto g_ref = torch::autograd::grad({(ref * head).sum()}, {x, w});
+    close(g_ours[0], g_ref[0], "input gradient", trial);
+    close(g_ours[1], g_ref[1], "weight gradient", trial);
+  }
+}
+
 // A small simulated dataset: loop:120 (96 m), a few hundred views.
 const dataset::Dataset& small_dataset() {
   static const auto* d = new test::SimulatedDataset(test::simulate_dataset(120, sim::WorldParams{}.seed, "train_sim"));

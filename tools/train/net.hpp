@@ -39,6 +39,14 @@ struct SemanticsNetImpl : torch::nn::Module {
 };
 TORCH_MODULE(SemanticsNet);
 
+// The decoder's transposed convolutions, computed with convolutions and GEMMs
+// (libtorch's own are slow on the CPU); w in ConvTranspose3d's layout
+// (in, out, 3, 3, 3). Stride 2, the output cropped to twice the input
+// (TensorFlow's SAME: the first 2n of the 2n + 1 outputs per axis):
+torch::Tensor transposed_conv_stride2(const torch::Tensor& x, const torch::Tensor& w);
+// Stride 1, padding 1, to one output channel (w: C x 1 x 3 x 3 x 3).
+torch::Tensor transposed_conv_to_one(const torch::Tensor& x, const torch::Tensor& w);
+
 // L_r of the reference: -mean(g t log o + (1 - g)(1 - t) log(1 - o)), written
 // on logits (log o = -softplus(-z)) so that it cannot overflow.
 torch::Tensor weighted_bce(const torch::Tensor& logits, const torch::Tensor& target, double gamma);

@@ -1,0 +1,105 @@
+// One training step of the SegMap network in libtorch (what `segmap train`
+// does per batch: encode, decode, classify, L = Lc + 200 Lr, backward, Adam),
+// with the trainer's decoder (tools/train/net.cpp: convolutions and GEMMs)
+// and with libtorch's own ConvTranspose3d layers on the same weights, run in
+// turns in one process: seconds per step (median, min, max) and the ratio.
+//   perf_train_step [--steps N] [--threads T] [--batch B] [--classes C] [--json out.json]
+#include <malloc.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "core/common/files.hpp"
+#include "core/common/json.hpp"
+#include "segmap/kernels/cpu_features.hpp"
+#include "tools/train/net.hpp"
+
+using namespace segmap;
+using segmap::train::SegMapNet;
+
+namespace {
+
+// The decoder as libtorch's modules compute it (the trainer's before it had its own).
+torch::Tensor decode_with_conv_transpose3d(SegMapNet& net, const torch::Tensor& d) {
+  using torch::indexing::Slice;
+  const int64_t n = d.size(0);
+  auto x = torch::relu(net->dec_dense(d)).view({n, 8, 8, 4, 32}).permute({0, 4, 1, 2, 3});
+  x = torch::relu(net->deconv1(x)).index({Slice(), Slice(), Slice(0, 16), Slice(0, 16), Slice(0, 8)});
+  x = torch::relu(net->deconv2(x)).index({Slice(), Slice(), Slice(0, 32), Slice(0, 32), Slice(0, 16)});
+  return net->deconv3(x).reshape({n, 32 * 32 * 16});
+}
+
+struct Times {
+  std::vector<double> s;
+  double median() { std::sort(s.begin(), s.end()); return s[s.size() / 2]; }
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int steps = 7, threads = 2, batch = 64, classes = 876;  // the shipped model's classes
+  std::string json_out;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&] { return std::max(1, std::atoi(argv[++i])); };
+    if (a == "--steps" && i + 1 < argc) steps = next();
+    else if (a == "--threads" && i + 1 < argc) threads = next();
+    else if (a == "--batch" && i + 1 < argc) batch = next();
+    else if (a == "--classes" && i + 1 < argc) classes = next();
+    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
+    else {
+      std::fprintf(stderr, "usage: perf_train_step [--steps N] [--threads T] [--batch B] [--classes C] [--json out.json]\n");
+      return 2;
+    }
+  }
+  // As the trainer does (tools/train/trainer.cpp): no heap given back.
+  mallopt(M_MMAP_MAX, 0);
+  mallopt(M_TRIM_THRESHOLD, -1);
+  torch::set_num_threads(threads);
+  torch::manual_seed(1);
+  SegMapNet net(64, classes);
+  net->train();
+  torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(1e-3));
+  // Occupancy like a segment's: a few per cent of the grid.
+  const auto grids = (torch::rand({batch, 1, 32, 32, 16}) < 0.03).to(torch::kFloat);
+  const auto scales = torch::rand({batch, 3});
+  const auto labels = torch::randint(classes, {batch}, torch::kLong);
+  auto step = [&](bool ours) {
+    const auto t0 = std::chrono::steady_clock::now();
+    opt.zero_grad();
+    const auto desc = net->encode(grids, scales);
+    const auto logits = ours ? net->decode_logits(desc) : decode_with_conv_transpose3d(net, desc);
+    const auto lr = train::weighted_bce(logits, grids.reshape({batch, -1}), 0.9);
+    const auto loss = 200.0 * lr + torch::nn::functional::cross_entropy(net->classify(desc), labels);
+    loss.backward();
+    opt.step();
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  step(true), step(false);  // first touches of every buffer: not timed
+  Times ours, reference;
+  for (int i = 0; i < steps; ++i) ours.s.push_back(step(true)), reference.s.push_back(step(false));
+  const std::string cpu = kernels::detect_cpu_features().brand;
+  const double m_ours = ours.median(), m_ref = reference.median();
+  std::printf("perf_train_step on %s, %d threads, batch %d, %d classes, %d steps each, in turns:\n", cpu.c_str(),
+              threads, batch, classes, steps);
+  std::printf("  trainer's decoder         %.3f s/step (min %.3f, max %.3f)\n", m_ours, ours.s.front(), ours.s.back());
+  std::printf("  libtorch ConvTranspose3d  %.3f s/step (min %.3f, max %.3f)\n", m_ref, reference.s.front(),
+              reference.s.back());
+  std::printf("  ratio %.2fx\n", m_ref / m_ours);
+  if (!json_out.empty()) {
+    JsonWriter j;
+    j.begin_object().key("cpu").value(cpu).key("threads").value(static_cast<uint64_t>(threads));
+    j.key("batch").value(static_cast<uint64_t>(batch)).key("classes").value(static_cast<uint64_t>(classes));
+    j.key("steps").value(static_cast<uint64_t>(steps));
+    j.key("trainer_s_per_step").value(m_ours).key("conv_transpose3d_s_per_step").value(m_ref);
+    j.key("ratio").value(m_ref / m_ours).end_object();
+    if (auto s = write_file_atomically(json_out, j.str() + "\n", false); !s) {
+      std::fprintf(stderr, "perf_train_step: %s\n", s.error().c_str());
+      return 1;
+    }
+  }
+  return 0;
+}
