@@ -1,8 +1,10 @@
 // One training step of the SegMap network in libtorch (what `segmap train`
 // does per batch: encode, decode, classify, L = Lc + 200 Lr, backward, Adam),
-// with the trainer's decoder (tools/train/net.cpp: convolutions and GEMMs)
-// and with libtorch's own ConvTranspose3d layers on the same weights, run in
-// turns in one process: seconds per step (median, min, max) and the ratio.
+// as the trainer computes it (tools/train/net.cpp: the decoder with
+// convolutions and GEMMs, pooling before the rectifier) and as the network is
+// written with libtorch's own layers (ConvTranspose3d; the trainer's code
+// before it had its own), on the same weights, run in turns in one process:
+// seconds per step (median, min, max) and the ratio.
 //   perf_train_step [--steps N] [--threads T] [--batch B] [--classes C] [--json out.json]
 #include <malloc.h>
 
@@ -22,8 +24,18 @@ using segmap::train::SegMapNet;
 
 namespace {
 
-// The decoder as libtorch's modules compute it (the trainer's before it had its own).
-torch::Tensor decode_with_conv_transpose3d(SegMapNet& net, const torch::Tensor& d) {
+// The network as written with libtorch's modules.
+torch::Tensor encode_as_written(SegMapNet& net, const torch::Tensor& grids, const torch::Tensor& scales) {
+  namespace F = torch::nn::functional;
+  auto x = F::max_pool3d(torch::relu(net->conv1(grids)), F::MaxPool3dFuncOptions(2));
+  x = F::max_pool3d(torch::relu(net->conv2(x)), F::MaxPool3dFuncOptions(2));
+  x = torch::relu(net->conv3(x));
+  x = torch::cat({x.permute({0, 2, 3, 4, 1}).reshape({x.size(0), 16384}), scales}, 1);
+  x = net->dropout_dense1(net->bn_dense1(torch::relu(net->dense1(x))));
+  return torch::relu(net->descriptor(x));
+}
+
+torch::Tensor decode_as_written(SegMapNet& net, const torch::Tensor& d) {
   using torch::indexing::Slice;
   const int64_t n = d.size(0);
   auto x = torch::relu(net->dec_dense(d)).view({n, 8, 8, 4, 32}).permute({0, 4, 1, 2, 3});
@@ -70,8 +82,8 @@ int main(int argc, char** argv) {
   auto step = [&](bool ours) {
     const auto t0 = std::chrono::steady_clock::now();
     opt.zero_grad();
-    const auto desc = net->encode(grids, scales);
-    const auto logits = ours ? net->decode_logits(desc) : decode_with_conv_transpose3d(net, desc);
+    const auto desc = ours ? net->encode(grids, scales) : encode_as_written(net, grids, scales);
+    const auto logits = ours ? net->decode_logits(desc) : decode_as_written(net, desc);
     const auto lr = train::weighted_bce(logits, grids.reshape({batch, -1}), 0.9);
     const auto loss = 200.0 * lr + torch::nn::functional::cross_entropy(net->classify(desc), labels);
     loss.backward();
@@ -85,8 +97,8 @@ int main(int argc, char** argv) {
   const double m_ours = ours.median(), m_ref = reference.median();
   std::printf("perf_train_step on %s, %d threads, batch %d, %d classes, %d steps each, in turns:\n", cpu.c_str(),
               threads, batch, classes, steps);
-  std::printf("  trainer's decoder         %.3f s/step (min %.3f, max %.3f)\n", m_ours, ours.s.front(), ours.s.back());
-  std::printf("  libtorch ConvTranspose3d  %.3f s/step (min %.3f, max %.3f)\n", m_ref, reference.s.front(),
+  std::printf("  the trainer's network     %.3f s/step (min %.3f, max %.3f)\n", m_ours, ours.s.front(), ours.s.back());
+  std::printf("  as written with libtorch  %.3f s/step (min %.3f, max %.3f)\n", m_ref, reference.s.front(),
               reference.s.back());
   std::printf("  ratio %.2fx\n", m_ref / m_ours);
   if (!json_out.empty()) {
@@ -94,7 +106,7 @@ int main(int argc, char** argv) {
     j.begin_object().key("cpu").value(cpu).key("threads").value(static_cast<uint64_t>(threads));
     j.key("batch").value(static_cast<uint64_t>(batch)).key("classes").value(static_cast<uint64_t>(classes));
     j.key("steps").value(static_cast<uint64_t>(steps));
-    j.key("trainer_s_per_step").value(m_ours).key("conv_transpose3d_s_per_step").value(m_ref);
+    j.key("trainer_s_per_step").value(m_ours).key("as_written_s_per_step").value(m_ref);
     j.key("ratio").value(m_ref / m_ours).end_object();
     if (auto s = write_file_atomically(json_out, j.str() + "\n", false); !s) {
       std::fprintf(stderr, "perf_train_step: %s\n", s.error().c_str());

@@ -95,6 +95,7 @@ TEST(Train, ExportedModelComputesWhatTheTorchNetworkComputes) {
 // and weights, values and both gradients must be what ConvTranspose3d gives.
 TEST(Train, DecoderConvolutionsComputeWhatConvTranspose3dComputes) {
   namespace F = torch::nn::functional;
+  using torch::indexing::None;
   using torch::indexing::Slice;
   torch::manual_seed(11);
   std::mt19937 rng(5);
@@ -106,11 +107,15 @@ TEST(Train, DecoderConvolutionsComputeWhatConvTranspose3dComputes) {
   for (int trial = 0; trial < 24; ++trial) {
     const bool stride2 = trial % 2 == 0;
     const int64_t n = pick(1, 3), c_in = pick(1, 9), c_out = stride2 ? pick(1, 7) : 1;
-    const int64_t X = pick(1, 9), Y = pick(1, 9), Z = pick(1, 6);
+    // The one-channel layer takes its input as parities: even sizes.
+    const int64_t X = pick(1, 9) * (stride2 ? 1 : 2), Y = pick(1, 9) * (stride2 ? 1 : 2), Z = pick(1, 6) * (stride2 ? 1 : 2);
     auto x = torch::randn({n, c_in, X, Y, Z}).requires_grad_(true);
     auto w = torch::randn({c_in, c_out, 3, 3, 3}).requires_grad_(true);
     auto head = torch::randn(stride2 ? std::vector<int64_t>{n, c_out, 2 * X, 2 * Y, 2 * Z} : std::vector<int64_t>{n, 1, X, Y, Z});
-    torch::Tensor ours = stride2 ? transposed_conv_stride2(x, w) : transposed_conv_to_one(x, w);
+    Parities parities;
+    for (int p = 0; p < 8; ++p)
+      parities[p] = x.index({Slice(), Slice(), Slice((p >> 2) & 1, None, 2), Slice((p >> 1) & 1, None, 2), Slice(p & 1, None, 2)});
+    torch::Tensor ours = stride2 ? transposed_conv_stride2(x, w) : transposed_conv_to_one(parities, w);
     torch::Tensor ref = stride2 ? F::conv_transpose3d(x, w, F::ConvTranspose3dFuncOptions().stride(2))
                                       .index({Slice(), Slice(), Slice(0, 2 * X), Slice(0, 2 * Y), Slice(0, 2 * Z)})
                                 : F::conv_transpose3d(x, w, F::ConvTranspose3dFuncOptions().padding(1));

@@ -26,24 +26,23 @@ nn::BatchNorm1dOptions bn(int n) { return nn::BatchNorm1dOptions(n).momentum(0.0
 // libtorch 1.13 runs transposed 3-D convolutions through its slow reference
 // code on the CPU (no oneDNN path), and a one-channel output is slow on every
 // path it has: the decoder cost more than the encoder in a training step. The
-// two functions below compute the same layers (the module weights, in
+// functions below compute the same layers (the module weights, in
 // ConvTranspose3d's layout, are the parameters) with oneDNN convolutions and
 // GEMMs; tests/test_train.cpp checks values and gradients against
 // ConvTranspose3d.
 
-torch::Tensor transposed_conv_stride2(const torch::Tensor& x, const torch::Tensor& w) {
+Parities transposed_conv_stride2_parities(const torch::Tensor& x, const torch::Tensor& w) {
   // Along an axis, input i with tap k reaches output 2i + k: an even output 2m
   // takes x[m] w[0] + x[m-1] w[2], an odd one x[m] w[1]. So each of the 8
   // output parities is a plain convolution (kernel 2 or 1 per axis) of the
-  // input padded by one in front, and the parities interleave.
-  const int64_t n = x.size(0), c_out = w.size(1), X = x.size(2), Y = x.size(3), Z = x.size(4);
+  // input padded by one in front.
+  const int64_t size[3] = {x.size(2), x.size(3), x.size(4)};
   const auto padded = F::pad(x, F::PadFuncOptions({1, 0, 1, 0, 1, 0}));
   const auto w_conv = w.transpose(0, 1);  // out, in, k, k, k
   const auto even_taps = torch::tensor({2, 0}, torch::TensorOptions().dtype(torch::kLong).device(w.device()));
-  std::vector<torch::Tensor> parities;
+  Parities out;
   for (int parity = 0; parity < 8; ++parity) {
     torch::Tensor in = padded, k = w_conv;
-    const int64_t size[3] = {X, Y, Z};
     for (int axis = 0; axis < 3; ++axis) {
       if ((parity >> (2 - axis)) & 1) {
         in = in.narrow(2 + axis, 1, size[axis]);
@@ -52,63 +51,124 @@ torch::Tensor transposed_conv_stride2(const torch::Tensor& x, const torch::Tenso
         k = k.index_select(2 + axis, even_taps);
       }
     }
-    parities.push_back(F::conv3d(in, k.contiguous()));
+    out[parity] = F::conv3d(in, k.contiguous());
   }
+  return out;
+}
+
+torch::Tensor interleave(const Parities& p) {
+  const int64_t n = p[0].size(0), c = p[0].size(1), X = p[0].size(2), Y = p[0].size(3), Z = p[0].size(4);
   // (px, py, pz, n, c, X, Y, Z) -> (n, c, X, px, Y, py, Z, pz)
-  return torch::stack(parities)
-      .view({2, 2, 2, n, c_out, X, Y, Z})
+  return torch::stack(p)
+      .view({2, 2, 2, n, c, X, Y, Z})
       .permute({3, 4, 5, 0, 6, 1, 7, 2})
-      .reshape({n, c_out, 2 * X, 2 * Y, 2 * Z});
+      .reshape({n, c, 2 * X, 2 * Y, 2 * Z});
+}
+
+torch::Tensor transposed_conv_stride2(const torch::Tensor& x, const torch::Tensor& w) {
+  return interleave(transposed_conv_stride2_parities(x, w));
 }
 
 namespace {
 
-// Along an axis of length len, tap k of a stride-1, padding-1 transposed
-// convolution takes output o from input o + 1 - k: the range of o, the range
-// of the input and their length.
-struct TapRange {
-  int64_t out, in, len;
+// A stride-1, padding-1 transposed convolution takes output o from input
+// o + 1 - k through tap k. On the parities of a grid (fine index 2m + p), the
+// output parity p with tap k reads input parity q at coarse m + s, where
+// p + 1 - k = 2s + q.
+struct TapShift {
+  int parity;     // of the input, 0..7
+  int shift[3];   // coarse, -1..1 per axis
 };
-TapRange tap_range(int k, int64_t len) { return {k == 2 ? 1 : 0, k == 0 ? 1 : 0, k == 1 ? len : len - 1}; }
+TapShift tap_shift(int out_parity, int tap) {
+  TapShift t{0, {0, 0, 0}};
+  for (int a = 0; a < 3; ++a) {
+    const int p = (out_parity >> (2 - a)) & 1, k = a == 0 ? tap / 9 : a == 1 ? tap / 3 % 3 : tap % 3;
+    const int d = p + 1 - k, q = d & 1;
+    t.parity |= q << (2 - a);
+    t.shift[a] = (d - q) / 2;
+  }
+  return t;
+}
 
-torch::Tensor tap_view(const torch::Tensor& t, int tap, int64_t X, int64_t Y, int64_t Z, bool out_side) {
-  const TapRange r[3] = {tap_range(tap / 9, X), tap_range(tap / 3 % 3, Y), tap_range(tap % 3, Z)};
+// The part of a coarse grid (axes 1..3 of t) that a shift reads (in) or
+// writes (out): output m takes input m + shift where both lie in the grid.
+torch::Tensor shifted(const torch::Tensor& t, const TapShift& s, bool in) {
   torch::Tensor v = t;
-  for (int a = 0; a < 3; ++a) v = v.narrow(1 + a, out_side ? r[a].out : r[a].in, r[a].len);
+  for (int a = 0; a < 3; ++a) {
+    const int64_t len = t.size(1 + a), sh = s.shift[a];
+    const int64_t start = sh == 0 ? 0 : (sh > 0) == in ? 1 : 0;
+    v = v.narrow(1 + a, start, len - (sh == 0 ? 0 : 1));
+  }
   return v;
 }
 
-// 3x3x3, stride 1, padding 1, C channels to one: per sample, a GEMM gives the
-// 27 tap maps (tap x channel weights times the channels), and the output sums
-// them shifted. The backward pass is the same two steps the other way round.
+// Output parity p of a fine n x 2X x 2Y x 2Z grid: a strided view.
+torch::Tensor parity_view(const torch::Tensor& fine, int p) {
+  using torch::indexing::None;
+  using torch::indexing::Slice;
+  return fine.index({Slice(), Slice((p >> 2) & 1, None, 2), Slice((p >> 1) & 1, None, 2), Slice(p & 1, None, 2)});
+}
+
+// 3x3x3, stride 1, padding 1, C channels to one, on a grid given as its 8
+// parities (the stride-2 layer's outputs, never interleaved: that copy cost
+// more than the layer). Per sample and parity a GEMM gives the 27 tap maps
+// (tap x channel weights times the channels), and the output sums them
+// shifted. The backward pass is the same two steps the other way round.
 struct TransposedConvToOne : torch::autograd::Function<TransposedConvToOne> {
-  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x, const torch::Tensor& w) {
-    ctx->save_for_backward({x, w});
-    const int64_t n = x.size(0), c = x.size(1), X = x.size(2), Y = x.size(3), Z = x.size(4);
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& p0, const torch::Tensor& p1,
+                               const torch::Tensor& p2, const torch::Tensor& p3, const torch::Tensor& p4,
+                               const torch::Tensor& p5, const torch::Tensor& p6, const torch::Tensor& p7,
+                               const torch::Tensor& w) {
+    const Parities x = {p0.contiguous(), p1.contiguous(), p2.contiguous(), p3.contiguous(),
+                        p4.contiguous(), p5.contiguous(), p6.contiguous(), p7.contiguous()};
+    ctx->save_for_backward({x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], w});
+    const int64_t n = p0.size(0), c = p0.size(1), X = p0.size(2), Y = p0.size(3), Z = p0.size(4);
     const auto taps = w.reshape({c, 27}).t().unsqueeze(0).expand({n, 27, c});
-    const auto maps = torch::bmm(taps, x.reshape({n, c, X * Y * Z})).view({n, 27, X, Y, Z});
-    auto out = torch::zeros({n, X, Y, Z}, x.options());
-    for (int t = 0; t < 27; ++t) tap_view(out, t, X, Y, Z, true).add_(tap_view(maps.select(1, t), t, X, Y, Z, false));
+    std::array<torch::Tensor, 8> maps;
+    for (int q = 0; q < 8; ++q) maps[q] = torch::bmm(taps, x[q].view({n, c, X * Y * Z})).view({n, 27, X, Y, Z});
+    auto out = torch::zeros({n, 2 * X, 2 * Y, 2 * Z}, p0.options());
+    for (int p = 0; p < 8; ++p) {
+      const auto out_p = parity_view(out, p);
+      for (int t = 0; t < 27; ++t) {
+        const TapShift s = tap_shift(p, t);
+        shifted(out_p, s, false).add_(shifted(maps[s.parity].select(1, t), s, true));
+      }
+    }
     return out.unsqueeze(1);
   }
   static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx, torch::autograd::variable_list grad) {
     const auto saved = ctx->get_saved_variables();
-    const auto &x = saved[0], &w = saved[1];
-    const int64_t n = x.size(0), c = x.size(1), X = x.size(2), Y = x.size(3), Z = x.size(4);
+    const auto& w = saved[8];
+    const int64_t n = saved[0].size(0), c = saved[0].size(1), X = saved[0].size(2), Y = saved[0].size(3),
+                  Z = saved[0].size(4);
     const auto g = grad[0].select(1, 0);
-    auto grad_maps = torch::zeros({n, 27, X, Y, Z}, x.options());
-    for (int t = 0; t < 27; ++t) tap_view(grad_maps.select(1, t), t, X, Y, Z, false).copy_(tap_view(g, t, X, Y, Z, true));
-    const auto gm = grad_maps.view({n, 27, X * Y * Z});
-    const auto grad_x = torch::bmm(w.reshape({c, 27}).unsqueeze(0).expand({n, c, 27}), gm).view(x.sizes());
-    const auto grad_w = torch::bmm(x.reshape({n, c, X * Y * Z}), gm.transpose(1, 2)).sum(0).view(w.sizes());
-    return {grad_x, grad_w};
+    std::array<torch::Tensor, 8> grad_maps;
+    for (auto& m : grad_maps) m = torch::zeros({n, 27, X, Y, Z}, g.options());
+    // Each (input parity, tap) is read by exactly one output parity: copies.
+    for (int p = 0; p < 8; ++p) {
+      const auto g_p = parity_view(g, p);
+      for (int t = 0; t < 27; ++t) {
+        const TapShift s = tap_shift(p, t);
+        shifted(grad_maps[s.parity].select(1, t), s, true).copy_(shifted(g_p, s, false));
+      }
+    }
+    const auto w_taps = w.reshape({c, 27}).unsqueeze(0).expand({n, c, 27});
+    torch::autograd::variable_list out(9);
+    torch::Tensor grad_w = torch::zeros({c, 27}, g.options());
+    for (int q = 0; q < 8; ++q) {
+      const auto gm = grad_maps[q].view({n, 27, X * Y * Z});
+      out[q] = torch::bmm(w_taps, gm).view(saved[q].sizes());
+      grad_w += torch::bmm(saved[q].view({n, c, X * Y * Z}), gm.transpose(1, 2)).sum(0);
+    }
+    out[8] = grad_w.view(w.sizes());
+    return out;
   }
 };
 
 }  // namespace
 
-torch::Tensor transposed_conv_to_one(const torch::Tensor& x, const torch::Tensor& w) {
-  return TransposedConvToOne::apply(x.contiguous(), w);
+torch::Tensor transposed_conv_to_one(const Parities& x, const torch::Tensor& w) {
+  return TransposedConvToOne::apply(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], w);
 }
 
 SegMapNetImpl::SegMapNetImpl(int d, int n_classes) : descriptor_size(d), classes(n_classes) {
@@ -136,8 +196,10 @@ SegMapNetImpl::SegMapNetImpl(int d, int n_classes) : descriptor_size(d), classes
 }
 
 torch::Tensor SegMapNetImpl::encode(const torch::Tensor& grids, const torch::Tensor& scales) {
-  auto x = F::max_pool3d(torch::relu(conv1(grids)), F::MaxPool3dFuncOptions(2));
-  x = F::max_pool3d(torch::relu(conv2(x)), F::MaxPool3dFuncOptions(2));
+  // relu(max) = max(relu), and the gradients are the same: pooling first
+  // leaves the rectifier an eighth of the values.
+  auto x = torch::relu(F::max_pool3d(conv1(grids), F::MaxPool3dFuncOptions(2)));
+  x = torch::relu(F::max_pool3d(conv2(x), F::MaxPool3dFuncOptions(2)));
   x = torch::relu(conv3(x));
   x = x.permute({0, 2, 3, 4, 1}).reshape({x.size(0), 16384});
   x = torch::cat({x, scales}, 1);
@@ -153,8 +215,9 @@ torch::Tensor SegMapNetImpl::decode_logits(const torch::Tensor& d) {
   const int64_t n = d.size(0);
   auto x = torch::relu(dec_dense(d)).view({n, 8, 8, 4, 32}).permute({0, 4, 1, 2, 3});
   x = torch::relu(transposed_conv_stride2(x, deconv1->weight));
-  x = torch::relu(transposed_conv_stride2(x, deconv2->weight));
-  return transposed_conv_to_one(x, deconv3->weight).reshape({n, kGridX * kGridY * kGridZ});
+  Parities fine = transposed_conv_stride2_parities(x, deconv2->weight);
+  for (auto& p : fine) p = torch::relu(p);
+  return transposed_conv_to_one(fine, deconv3->weight).reshape({n, kGridX * kGridY * kGridZ});
 }
 
 SemanticsNetImpl::SemanticsNetImpl(int d) {

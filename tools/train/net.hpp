@@ -6,6 +6,8 @@
 // channels-last too.
 #include <torch/torch.h>
 
+#include <array>
+
 namespace segmap::train {
 
 struct SegMapNetImpl : torch::nn::Module {
@@ -41,11 +43,17 @@ TORCH_MODULE(SemanticsNet);
 
 // The decoder's transposed convolutions, computed with convolutions and GEMMs
 // (libtorch's own are slow on the CPU); w in ConvTranspose3d's layout
-// (in, out, 3, 3, 3). Stride 2, the output cropped to twice the input
-// (TensorFlow's SAME: the first 2n of the 2n + 1 outputs per axis):
+// (in, out, 3, 3, 3). A grid can be kept as its 8 parities: index
+// 4 px + 2 py + pz holds the fine voxels (2i + px, 2j + py, 2k + pz).
+using Parities = std::array<torch::Tensor, 8>;
+// Stride 2, the output cropped to twice the input (TensorFlow's SAME: the
+// first 2n of the 2n + 1 outputs per axis), as parities or interleaved.
+Parities transposed_conv_stride2_parities(const torch::Tensor& x, const torch::Tensor& w);
 torch::Tensor transposed_conv_stride2(const torch::Tensor& x, const torch::Tensor& w);
-// Stride 1, padding 1, to one output channel (w: C x 1 x 3 x 3 x 3).
-torch::Tensor transposed_conv_to_one(const torch::Tensor& x, const torch::Tensor& w);
+torch::Tensor interleave(const Parities& parities);
+// Stride 1, padding 1, to one output channel (w: C x 1 x 3 x 3 x 3), on a
+// grid given as parities; the output interleaved (N x 1 x 2X x 2Y x 2Z).
+torch::Tensor transposed_conv_to_one(const Parities& x, const torch::Tensor& w);
 
 // L_r of the reference: -mean(g t log o + (1 - g)(1 - t) log(1 - o)), written
 // on logits (log o = -softplus(-z)) so that it cannot overflow.
