@@ -32,8 +32,10 @@ add_executable(perf_latency latency.cpp)
 target_link_libraries(perf_latency PRIVATE segmap_daemon segmap_sim)
 target_compile_definitions(perf_latency PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}" SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-# A training step, the trainer's decoder vs libtorch's ConvTranspose3d (libtorch only).
+# A training step, the trainer's network vs the same written with libtorch's
+# layers (libtorch only). Not in `all`: one more libtorch compile (~1.5 min)
+# that no test needs; `cmake --build build --target perf_train_step`.
 if(TARGET segmap_train)
-  add_executable(perf_train_step train_step.cpp)
+  add_executable(perf_train_step EXCLUDE_FROM_ALL train_step.cpp)
   target_link_libraries(perf_train_step PRIVATE segmap_train)
 endif()
