@@ -27,9 +27,8 @@ nn::BatchNorm1dOptions bn(int n) { return nn::BatchNorm1dOptions(n).momentum(0.0
 // code on the CPU (no oneDNN path), and a one-channel output is slow on every
 // path it has: the decoder cost more than the encoder in a training step. The
 // functions below compute the same layers (the module weights, in
-// ConvTranspose3d's layout, are the parameters) with oneDNN convolutions and
-// GEMMs; tests/test_train.cpp checks values and gradients against
-// ConvTranspose3d.
+// ConvTranspose3d's layout, are the parameters) with oneDNN convolutions;
+// tests/test_train.cpp checks values and gradients against ConvTranspose3d.
 
 Parities transposed_conv_stride2_parities(const torch::Tensor& x, const torch::Tensor& w) {
   // Along an axis, input i with tap k reaches output 2i + k: an even output 2m
@@ -109,24 +108,19 @@ torch::Tensor parity_view(const torch::Tensor& fine, int p) {
   return fine.index({Slice(), Slice((p >> 2) & 1, None, 2), Slice((p >> 1) & 1, None, 2), Slice(p & 1, None, 2)});
 }
 
-// 3x3x3, stride 1, padding 1, C channels to one, on a grid given as its 8
-// parities (the stride-2 layer's outputs, never interleaved: that copy cost
-// more than the layer). Per sample and parity a GEMM gives the 27 tap maps
-// (tap x channel weights times the channels), and the output sums them
-// shifted. The backward pass is the same two steps the other way round.
-struct TransposedConvToOne : torch::autograd::Function<TransposedConvToOne> {
-  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& p0, const torch::Tensor& p1,
-                               const torch::Tensor& p2, const torch::Tensor& p3, const torch::Tensor& p4,
-                               const torch::Tensor& p5, const torch::Tensor& p6, const torch::Tensor& p7,
-                               const torch::Tensor& w) {
-    const Parities x = {p0.contiguous(), p1.contiguous(), p2.contiguous(), p3.contiguous(),
-                        p4.contiguous(), p5.contiguous(), p6.contiguous(), p7.contiguous()};
-    ctx->save_for_backward({x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], w});
-    const int64_t n = p0.size(0), c = p0.size(1), X = p0.size(2), Y = p0.size(3), Z = p0.size(4);
-    const auto taps = w.reshape({c, 27}).t().unsqueeze(0).expand({n, 27, c});
-    std::array<torch::Tensor, 8> maps;
-    for (int q = 0; q < 8; ++q) maps[q] = torch::bmm(taps, x[q].view({n, c, X * Y * Z})).view({n, 27, X, Y, Z});
-    auto out = torch::zeros({n, 2 * X, 2 * Y, 2 * Z}, p0.options());
+// The sum over taps of a stride-1, padding-1 transposed convolution: the
+// output (one channel, fine grid) from the 27 tap maps of each input parity
+// (n x 27 x X x Y x Z: the channels already weighted per tap). Through
+// autograd, 216 shifted views would each zero-fill a gradient of a whole map;
+// here the backward pass copies each map's part once.
+struct TapSum : torch::autograd::Function<TapSum> {
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& m0, const torch::Tensor& m1,
+                               const torch::Tensor& m2, const torch::Tensor& m3, const torch::Tensor& m4,
+                               const torch::Tensor& m5, const torch::Tensor& m6, const torch::Tensor& m7) {
+    const std::array<torch::Tensor, 8> maps = {m0, m1, m2, m3, m4, m5, m6, m7};
+    const int64_t n = m0.size(0), X = m0.size(2), Y = m0.size(3), Z = m0.size(4);
+    ctx->saved_data["size"] = std::vector<int64_t>{n, X, Y, Z};
+    auto out = torch::zeros({n, 2 * X, 2 * Y, 2 * Z}, m0.options());
     for (int p = 0; p < 8; ++p) {
       const auto out_p = parity_view(out, p);
       for (int t = 0; t < 27; ++t) {
@@ -137,13 +131,10 @@ struct TransposedConvToOne : torch::autograd::Function<TransposedConvToOne> {
     return out.unsqueeze(1);
   }
   static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx, torch::autograd::variable_list grad) {
-    const auto saved = ctx->get_saved_variables();
-    const auto& w = saved[8];
-    const int64_t n = saved[0].size(0), c = saved[0].size(1), X = saved[0].size(2), Y = saved[0].size(3),
-                  Z = saved[0].size(4);
+    const auto size = ctx->saved_data["size"].toIntVector();
     const auto g = grad[0].select(1, 0);
-    std::array<torch::Tensor, 8> grad_maps;
-    for (auto& m : grad_maps) m = torch::zeros({n, 27, X, Y, Z}, g.options());
+    torch::autograd::variable_list grad_maps(8);
+    for (auto& m : grad_maps) m = torch::zeros({size[0], 27, size[1], size[2], size[3]}, g.options());
     // Each (input parity, tap) is read by exactly one output parity: copies.
     for (int p = 0; p < 8; ++p) {
       const auto g_p = parity_view(g, p);
@@ -152,23 +143,23 @@ struct TransposedConvToOne : torch::autograd::Function<TransposedConvToOne> {
         shifted(grad_maps[s.parity].select(1, t), s, true).copy_(shifted(g_p, s, false));
       }
     }
-    const auto w_taps = w.reshape({c, 27}).unsqueeze(0).expand({n, c, 27});
-    torch::autograd::variable_list out(9);
-    torch::Tensor grad_w = torch::zeros({c, 27}, g.options());
-    for (int q = 0; q < 8; ++q) {
-      const auto gm = grad_maps[q].view({n, 27, X * Y * Z});
-      out[q] = torch::bmm(w_taps, gm).view(saved[q].sizes());
-      grad_w += torch::bmm(saved[q].view({n, c, X * Y * Z}), gm.transpose(1, 2)).sum(0);
-    }
-    out[8] = grad_w.view(w.sizes());
-    return out;
+    return grad_maps;
   }
 };
 
 }  // namespace
 
+// 3x3x3, stride 1, padding 1, C channels to one, on a grid given as its 8
+// parities (the stride-2 layer's outputs, never interleaved: that copy cost
+// more than the layer): per parity a 1x1x1 convolution to 27 channels gives
+// the tap maps (oneDNN, batched over the samples: per-sample GEMMs were slow),
+// and the output sums them shifted.
 torch::Tensor transposed_conv_to_one(const Parities& x, const torch::Tensor& w) {
-  return TransposedConvToOne::apply(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], w);
+  const int64_t c = w.size(0);
+  const auto taps = w.reshape({c, 27}).t().reshape({27, c, 1, 1, 1});
+  std::array<torch::Tensor, 8> maps;
+  for (int q = 0; q < 8; ++q) maps[q] = F::conv3d(x[q], taps);
+  return TapSum::apply(maps[0], maps[1], maps[2], maps[3], maps[4], maps[5], maps[6], maps[7]);
 }
 
 SegMapNetImpl::SegMapNetImpl(int d, int n_classes) : descriptor_size(d), classes(n_classes) {

@@ -41,7 +41,7 @@ struct SemanticsNetImpl : torch::nn::Module {
 };
 TORCH_MODULE(SemanticsNet);
 
-// The decoder's transposed convolutions, computed with convolutions and GEMMs
+// The decoder's transposed convolutions, computed with plain convolutions
 // (libtorch's own are slow on the CPU); w in ConvTranspose3d's layout
 // (in, out, 3, 3, 3). A grid can be kept as its 8 parities: index
 // 4 px + 2 py + pz holds the fine voxels (2i + px, 2j + py, 2k + pz).
