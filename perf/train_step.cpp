@@ -44,9 +44,10 @@ torch::Tensor decode_as_written(SegMapNet& net, const torch::Tensor& d) {
   return net->deconv3(x).reshape({n, 32 * 32 * 16});
 }
 
+// Seconds per step, sorted once all are in: median, min (front), max (back).
 struct Times {
   std::vector<double> s;
-  double median() { std::sort(s.begin(), s.end()); return s[s.size() / 2]; }
+  double median() const { return s[s.size() / 2]; }
 };
 
 }  // namespace
@@ -93,6 +94,7 @@ int main(int argc, char** argv) {
   step(true), step(false);  // first touches of every buffer: not timed
   Times ours, reference;
   for (int i = 0; i < steps; ++i) ours.s.push_back(step(true)), reference.s.push_back(step(false));
+  for (Times* t : {&ours, &reference}) std::sort(t->s.begin(), t->s.end());
   const std::string cpu = kernels::detect_cpu_features().brand;
   const double m_ours = ours.median(), m_ref = reference.median();
   std::printf("perf_train_step on %s, %d threads, batch %d, %d classes, %d steps each, in turns:\n", cpu.c_str(),

@@ -114,12 +114,11 @@ torch::Tensor parity_view(const torch::Tensor& fine, int p) {
 // autograd, 216 shifted views would each zero-fill a gradient of a whole map;
 // here the backward pass copies each map's part once.
 struct TapSum : torch::autograd::Function<TapSum> {
-  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& m0, const torch::Tensor& m1,
+  static torch::Tensor forward(torch::autograd::AutogradContext*, const torch::Tensor& m0, const torch::Tensor& m1,
                                const torch::Tensor& m2, const torch::Tensor& m3, const torch::Tensor& m4,
                                const torch::Tensor& m5, const torch::Tensor& m6, const torch::Tensor& m7) {
     const std::array<torch::Tensor, 8> maps = {m0, m1, m2, m3, m4, m5, m6, m7};
     const int64_t n = m0.size(0), X = m0.size(2), Y = m0.size(3), Z = m0.size(4);
-    ctx->saved_data["size"] = std::vector<int64_t>{n, X, Y, Z};
     auto out = torch::zeros({n, 2 * X, 2 * Y, 2 * Z}, m0.options());
     for (int p = 0; p < 8; ++p) {
       const auto out_p = parity_view(out, p);
@@ -130,11 +129,10 @@ struct TapSum : torch::autograd::Function<TapSum> {
     }
     return out.unsqueeze(1);
   }
-  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx, torch::autograd::variable_list grad) {
-    const auto size = ctx->saved_data["size"].toIntVector();
-    const auto g = grad[0].select(1, 0);
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext*, torch::autograd::variable_list grad) {
+    const auto g = grad[0].select(1, 0);  // n x 2X x 2Y x 2Z: the maps' sizes follow
     torch::autograd::variable_list grad_maps(8);
-    for (auto& m : grad_maps) m = torch::zeros({size[0], 27, size[1], size[2], size[3]}, g.options());
+    for (auto& m : grad_maps) m = torch::zeros({g.size(0), 27, g.size(1) / 2, g.size(2) / 2, g.size(3) / 2}, g.options());
     // Each (input parity, tap) is read by exactly one output parity: copies.
     for (int p = 0; p < 8; ++p) {
       const auto g_p = parity_view(g, p);
