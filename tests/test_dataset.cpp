@@ -1,8 +1,11 @@
 // Training data: observation sequences from a simulated world checked against
 // the world's own geometry, the dataset file (round trip, damage refused),
 // segmappy import, class split rules, correspondences and augmentation.
+#include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <map>
+#include <numeric>
 #include <random>
 #include <set>
 
@@ -206,22 +209,125 @@ TEST(Dataset, SplitKeepsEachClassLargestSequenceInTraining) {
   EXPECT_LT(validation, total / 3);
 }
 
-TEST(Dataset, CorrespondencesAreOtherPassesOfTheSameObject) {
-  std::mt19937_64 rng(4);
-  for (int trial = 0; trial < 30; ++trial) {
-    const Dataset d = random_dataset(rng);
-    const auto seqs = sequence_ranges(d);
-    std::set<std::pair<size_t, size_t>> got;
-    for (auto p : correspondences(d, 60.0)) got.insert(p);
-    for (size_t a = 0; a < seqs.size(); ++a)
-      for (size_t b = a + 1; b < seqs.size(); ++b) {
-        const auto &fa = d.observations[seqs[a].first], &la = d.observations[seqs[a].second - 1];
-        const auto &fb = d.observations[seqs[b].first], &lb = d.observations[seqs[b].second - 1];
-        const bool same = la.object != 0 && la.object == lb.object;
-        const bool apart = fa.run != fb.run || la.time + 60 < fb.time || lb.time + 60 < fa.time;
-        EXPECT_EQ(got.count({a, b}), size_t(same && apart));
+// Sequences of objects 40 m apart; each sequence views its object's part at
+// the object's place or at another up to 6 m off (another facade), its views
+// growing out of points in a 2 m box, some off that box (clutter).
+Dataset random_placed_dataset(std::mt19937_64& rng) {
+  Dataset d = random_dataset(rng);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  std::bernoulli_distribution same_part(0.5), clutter(0.2);
+  for (auto [b, e] : sequence_ranges(d)) {
+    const uint32_t obj = d.observations[b].object;
+    Eigen::Vector3f at(40.f * float(obj), 0.f, 0.f);
+    if (!same_part(rng)) at += 3.f * Eigen::Vector3f(u(rng), u(rng), 0.3f * u(rng));
+    std::vector<Eigen::Vector3f> pts;
+    for (size_t i = b; i < e; ++i) {
+      while (pts.size() < d.observations[i].points.size()) {
+        const float spread = clutter(rng) ? 4.f : 1.f;
+        pts.push_back(at + spread * Eigen::Vector3f(u(rng), u(rng), u(rng)));
       }
+      d.observations[i].points = pts;
+      d.observations[i].centroid = Eigen::Vector3f::Zero();
+      for (const auto& p : pts) d.observations[i].centroid += p / float(pts.size());
+    }
   }
+  return d;
+}
+
+// Brute force: the fraction of a's points with a point of b within r.
+double covered(const std::vector<Eigen::Vector3f>& a, const std::vector<Eigen::Vector3f>& b, float r) {
+  size_t n = 0;
+  for (const auto& p : a)
+    n += std::any_of(b.begin(), b.end(), [&](const Eigen::Vector3f& q) { return (p - q).squaredNorm() <= r * r; });
+  return double(n) / double(a.size());
+}
+
+// The oracle of CorrespondenceParams: one object, last views near and overlapping.
+bool overlapping(const Observation& la, const Observation& lb, const CorrespondenceParams& p) {
+  if (la.object == 0 || la.object != lb.object) return false;
+  if ((la.centroid - lb.centroid).norm() > p.max_centroid_distance_m) return false;
+  const float r = float(p.overlap_radius_m);
+  return p.min_overlap == 0 ||
+         (covered(la.points, lb.points, r) >= p.min_overlap && covered(lb.points, la.points, r) >= p.min_overlap);
+}
+
+TEST(Dataset, CorrespondencesAreOtherPassesOfTheSameObjectWhereItLies) {
+  std::mt19937_64 rng(4);
+  size_t geometric = 0, same_object = 0;
+  for (int trial = 0; trial < 30; ++trial) {
+    const Dataset d = random_placed_dataset(rng);
+    const auto seqs = sequence_ranges(d);
+    for (const CorrespondenceParams& params : {CorrespondenceParams{}, same_object_correspondence()}) {
+      std::set<std::pair<size_t, size_t>> got;
+      for (auto p : correspondences(d, params)) got.insert(p);
+      for (size_t a = 0; a < seqs.size(); ++a)
+        for (size_t b = a + 1; b < seqs.size(); ++b) {
+          const auto &fa = d.observations[seqs[a].first], &la = d.observations[seqs[a].second - 1];
+          const auto &fb = d.observations[seqs[b].first], &lb = d.observations[seqs[b].second - 1];
+          const bool apart = fa.run != fb.run || la.time + 60 < fb.time || lb.time + 60 < fa.time;
+          EXPECT_EQ(got.count({a, b}), size_t(apart && overlapping(la, lb, params)));
+        }
+      (params.min_overlap > 0 ? geometric : same_object) += got.size();
+    }
+  }
+  // The geometric test removes some pairs of one object, not all.
+  EXPECT_GT(geometric, same_object / 5);
+  EXPECT_LT(geometric, same_object * 4 / 5);
+}
+
+TEST(Dataset, SegmentClassesJoinOverlappingSegmentsOfAnyPass) {
+  std::mt19937_64 rng(6);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Dataset d = random_placed_dataset(rng);
+    const auto seqs = sequence_ranges(d);
+    const Classes c = assign_classes(d, 2, ClassBy::segment);
+    // Oracle: components of the overlap graph over sequences (any pass).
+    std::vector<size_t> comp(seqs.size());
+    std::iota(comp.begin(), comp.end(), size_t{0});
+    for (bool changed = true; changed;) {
+      changed = false;
+      for (size_t a = 0; a < seqs.size(); ++a)
+        for (size_t b = a + 1; b < seqs.size(); ++b)
+          if (comp[a] != comp[b] && overlapping(d.observations[seqs[a].second - 1], d.observations[seqs[b].second - 1], {})) {
+            comp[a] = comp[b] = std::min(comp[a], comp[b]);
+            changed = true;
+          }
+    }
+    std::map<size_t, size_t> views;
+    for (size_t s = 0; s < seqs.size(); ++s) views[comp[s]] += seqs[s].second - seqs[s].first;
+    std::map<size_t, int> class_of_comp;
+    for (size_t s = 0; s < seqs.size(); ++s)
+      for (size_t i = seqs[s].first; i < seqs[s].second; ++i) {
+        if (views[comp[s]] < 2) { EXPECT_EQ(c.of_observation[i], -1); continue; }
+        ASSERT_GE(c.of_observation[i], 0) << "a view of a segment of 2+ views, object 0 too";
+        auto [it, fresh] = class_of_comp.try_emplace(comp[s], c.of_observation[i]);
+        EXPECT_EQ(it->second, c.of_observation[i]) << "one component, two classes";
+      }
+    std::set<int> distinct;
+    for (auto [k, cls] : class_of_comp) distinct.insert(cls);
+    EXPECT_EQ(distinct.size(), class_of_comp.size()) << "two components, one class";
+    EXPECT_EQ(c.count, int(class_of_comp.size()));
+  }
+}
+
+TEST(Dataset, CorrespondenceParamsRejectNonsense) {
+  std::string why;
+  EXPECT_TRUE(CorrespondenceParams{}.IsValid(&why)) << why;
+  EXPECT_TRUE(same_object_correspondence().IsValid(&why)) << why;
+  CorrespondenceParams p;
+  p.min_overlap = 1.5;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_NE(why.find("min_overlap"), std::string::npos);
+  p = {};
+  p.overlap_radius_m = 0;
+  EXPECT_FALSE(p.IsValid(&why));
+  p = {};
+  p.max_centroid_distance_m = std::nan("");
+  EXPECT_FALSE(p.IsValid(&why));
+  ClassBy by;
+  EXPECT_TRUE(parse_class_by("segment", &by));
+  EXPECT_EQ(by, ClassBy::segment);
+  EXPECT_FALSE(parse_class_by("objects", &by));
 }
 
 std::vector<Eigen::Vector3f> random_cloud(std::mt19937_64& rng) {

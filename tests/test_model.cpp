@@ -24,7 +24,7 @@ TEST(ShippedModel, RetrievesObjectsOfAnUnseenWorldBetterThanEigenFeatures) {
 
   const eval::Inputs in = eval::network_inputs(data);
   eval::RocParams rp;
-  rp.min_pass_gap_s = 20.0;
+  rp.correspondence.min_gap_s = 20.0;
   rp.negatives_per_positive = 200;
   const eval::Roc segmap = eval::roc(data, eval::describe(net, kernels::Precision::kFp32, in), rp);
   const eval::Roc int8 = eval::roc(data, eval::describe(net, kernels::Precision::kInt8, in), rp);

@@ -197,6 +197,11 @@ TEST(Train, LearnsAndResumes) {
   ASSERT_FALSE(other.ok());
   EXPECT_THAT(other.error(), ::testing::HasSubstr("checkpoint of another run"));
   p.descriptor_size = 64;
+  p.class_by = dataset::ClassBy::segment;
+  auto segments = train(data, p, dir + "/resumed", true, {});
+  ASSERT_FALSE(segments.ok());
+  EXPECT_THAT(segments.error(), ::testing::HasSubstr("classes by object; this run asks for classes by segment"));
+  p.class_by = dataset::ClassBy::object;
   p.schedule = TrainParams::Schedule::cosine;
   auto cosine_on_constant = train(data, p, dir + "/resumed", true, {});
   ASSERT_FALSE(cosine_on_constant.ok());

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <charconv>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <numeric>
 #include <random>
@@ -12,6 +13,7 @@
 #include "core/common/files.hpp"
 #include "core/common/flat_hash_map.hpp"
 #include "core/io/kitti.hpp"
+#include "tools/dataset/point_index.hpp"
 #include "segmap/kernels/model.hpp"
 
 namespace segmap::dataset {
@@ -389,17 +391,100 @@ void append(Dataset* a, Dataset b) {
   for (auto& s : b.sources) a->sources.push_back(std::move(s));
 }
 
-Classes assign_classes(const Dataset& d, size_t min_class_size) {
-  std::map<uint32_t, size_t> size;
-  for (const auto& o : d.observations)
-    if (o.object != 0) ++size[o.object];
+bool CorrespondenceParams::IsValid(std::string* error) const {
+  if (!(min_gap_s >= 0)) { *error = "min_gap_s must be >= 0"; return false; }
+  if (!(max_centroid_distance_m > 0)) { *error = "max_centroid_distance_m must be > 0"; return false; }
+  if (!(min_overlap >= 0 && min_overlap <= 1)) { *error = "min_overlap must be in [0, 1]"; return false; }
+  if (min_overlap > 0 && !(overlap_radius_m > 0 && overlap_radius_m < 100)) {
+    *error = "overlap_radius_m must be in (0, 100) m";
+    return false;
+  }
+  return true;
+}
+
+CorrespondenceParams same_object_correspondence() {
+  CorrespondenceParams p;
+  p.max_centroid_distance_m = std::numeric_limits<double>::infinity();
+  p.min_overlap = 0;
+  return p;
+}
+
+bool parse_class_by(const std::string& name, ClassBy* by) {
+  if (name == "object") *by = ClassBy::object;
+  else if (name == "segment") *by = ClassBy::segment;
+  else return false;
+  return true;
+}
+
+const char* class_by_name(ClassBy by) { return by == ClassBy::object ? "object" : "segment"; }
+
+namespace {
+
+// Pairs of sequences (a < b) of one object whose last views correspond
+// geometrically; across passes only, or also within one.
+std::vector<std::pair<size_t, size_t>> linked_sequences(const Dataset& d, const CorrespondenceParams& params,
+                                                        bool other_pass_only) {
+  const auto seqs = sequence_ranges(d);
+  std::map<uint32_t, std::vector<size_t>> by_object;
+  for (size_t s = 0; s < seqs.size(); ++s) {
+    const uint32_t obj = d.observations[seqs[s].second - 1].object;
+    if (obj != 0) by_object[obj].push_back(s);
+  }
+  const float r = static_cast<float>(params.overlap_radius_m);
+  std::vector<std::pair<size_t, size_t>> out;
+  for (const auto& [obj, list] : by_object) {
+    for (size_t i = 0; i < list.size(); ++i)
+      for (size_t j = i + 1; j < list.size(); ++j) {
+        const auto& a = seqs[list[i]];
+        const auto& b = seqs[list[j]];
+        const Observation &a0 = d.observations[a.first], &b0 = d.observations[b.first];
+        const Observation &al = d.observations[a.second - 1], &bl = d.observations[b.second - 1];
+        const bool apart = a0.run != b0.run || al.time + params.min_gap_s < b0.time || bl.time + params.min_gap_s < a0.time;
+        if (other_pass_only && !apart) continue;
+        if (!((al.centroid - bl.centroid).norm() <= params.max_centroid_distance_m)) continue;
+        if (params.min_overlap > 0) {
+          const PointIndex ia(al.points, r), ib(bl.points, r);
+          if (ib.fraction_within(al.points, r) < params.min_overlap ||
+              ia.fraction_within(bl.points, r) < params.min_overlap)
+            continue;
+        }
+        out.emplace_back(list[i], list[j]);
+      }
+  }
+  return out;
+}
+
+size_t root(std::vector<size_t>& parent, size_t x) {
+  while (parent[x] != x) x = parent[x] = parent[parent[x]];
+  return x;
+}
+
+}  // namespace
+
+Classes assign_classes(const Dataset& d, size_t min_class_size, ClassBy by) {
+  // A group key per observation (UINT64_MAX: none): the object, or the root
+  // sequence of the segment's linked group.
+  std::vector<uint64_t> group(d.observations.size(), UINT64_MAX);
+  if (by == ClassBy::object) {
+    for (size_t i = 0; i < d.observations.size(); ++i)
+      if (d.observations[i].object != 0) group[i] = d.observations[i].object;
+  } else {
+    const auto seqs = sequence_ranges(d);
+    std::vector<size_t> parent(seqs.size());
+    std::iota(parent.begin(), parent.end(), size_t{0});
+    for (auto [a, b] : linked_sequences(d, CorrespondenceParams{}, false)) parent[root(parent, a)] = root(parent, b);
+    for (size_t s = 0; s < seqs.size(); ++s)
+      for (size_t i = seqs[s].first; i < seqs[s].second; ++i) group[i] = root(parent, s);
+  }
+  std::map<uint64_t, size_t> size;
+  for (uint64_t g : group)
+    if (g != UINT64_MAX) ++size[g];
   Classes c;
-  std::map<uint32_t, int> number;
+  std::map<uint64_t, int> number;
   c.of_observation.assign(d.observations.size(), -1);
   for (size_t i = 0; i < d.observations.size(); ++i) {
-    const uint32_t obj = d.observations[i].object;
-    if (obj == 0 || size[obj] < min_class_size) continue;
-    auto [it, fresh] = number.try_emplace(obj, c.count);
+    if (group[i] == UINT64_MAX || size[group[i]] < min_class_size) continue;
+    auto [it, fresh] = number.try_emplace(group[i], c.count);
     if (fresh) ++c.count;
     c.of_observation[i] = it->second;
   }
@@ -440,27 +525,8 @@ Split split_by_sequence(const Dataset& d, const Classes& c, double fraction, uin
   return split;
 }
 
-std::vector<std::pair<size_t, size_t>> correspondences(const Dataset& d, double min_gap_s) {
-  const auto seqs = sequence_ranges(d);
-  std::map<uint32_t, std::vector<size_t>> by_object;
-  for (size_t s = 0; s < seqs.size(); ++s) {
-    const uint32_t obj = d.observations[seqs[s].second - 1].object;
-    if (obj != 0) by_object[obj].push_back(s);
-  }
-  std::vector<std::pair<size_t, size_t>> out;
-  for (const auto& [obj, list] : by_object) {
-    for (size_t i = 0; i < list.size(); ++i)
-      for (size_t j = i + 1; j < list.size(); ++j) {
-        const auto& a = seqs[list[i]];
-        const auto& b = seqs[list[j]];
-        const Observation& a0 = d.observations[a.first];
-        const Observation& b0 = d.observations[b.first];
-        const double a_end = d.observations[a.second - 1].time, b_end = d.observations[b.second - 1].time;
-        const bool apart = a0.run != b0.run || a_end + min_gap_s < b0.time || b_end + min_gap_s < a0.time;
-        if (apart) out.emplace_back(list[i], list[j]);
-      }
-  }
-  return out;
+std::vector<std::pair<size_t, size_t>> correspondences(const Dataset& d, const CorrespondenceParams& params) {
+  return linked_sequences(d, params, true);
 }
 
 }  // namespace segmap::dataset

@@ -81,13 +81,43 @@ Result<Dataset> import_segmappy(const std::string& folder);
 // Appends b's runs and observations to a, renumbering sequences and runs.
 void append(Dataset* a, Dataset b);
 
-// Class of every observation (-1: dropped): objects with >= min_class_size
-// observations, numbered 0..count-1 in order of first appearance.
+// Ground-truth correspondence of two sequences (reference §12.2): views of the
+// same object whose last views lie where the other's do. The paper keeps pairs
+// of segments with centroids <= 3 m apart whose convex hulls overlap by >= 0.3
+// of their union; the hulls of the near-planar facade segments that most
+// building views are (a few centimetres thick) make that volume test noise, so
+// the overlap is measured on the points, as the reference script's test of
+// both hulls: each last view has at least `min_overlap` of its points within
+// `overlap_radius_m` of the other's. Without the geometric test, two segments
+// of one building (another facade, another wing) counted as the same: on the
+// evaluation world 557 of 673 pairs were buildings', 95 of all pairs overlap.
+struct CorrespondenceParams {
+  double min_gap_s = 60.0;              // what makes two sequences of one run different passes (reference: 60 s)
+  double max_centroid_distance_m = 3.0; // between the last views' centroids (paper)
+  double min_overlap = 0.33;            // of each last view's points (reference script: 0.33 of each hull)
+  double overlap_radius_m = 0.3;        // three local-map voxels: two passes sample a surface at other places
+  bool IsValid(std::string* error) const;
+};
+// Only the object and the passes: two sequences of one object, wherever they lie.
+CorrespondenceParams same_object_correspondence();
+
+// Which observations form one class (-1: dropped).
+enum class ClassBy {
+  object,   // all views of a ground-truth object (every pass, every part of a building)
+  segment,  // reference §12.4: a segment's views, joined with the segments its last view
+            // overlaps (the same object on another pass, or split from it on this one)
+};
+bool parse_class_by(const std::string& name, ClassBy* by);  // false: not a name
+const char* class_by_name(ClassBy by);
+
+// Class of every observation (-1: dropped): groups with >= min_class_size
+// observations, numbered 0..count-1 in order of first appearance. By object,
+// views without an object (0) are dropped; by segment, every view counts.
 struct Classes {
   std::vector<int> of_observation;
   int count = 0;
 };
-Classes assign_classes(const Dataset& d, size_t min_class_size = 2);
+Classes assign_classes(const Dataset& d, size_t min_class_size = 2, ClassBy by = ClassBy::object);
 
 // Reference §12.4 step 9: per class, the sequence with the largest last view
 // trains; every other sequence goes to validation with probability `fraction`.
@@ -99,9 +129,9 @@ Split split_by_sequence(const Dataset& d, const Classes& c, double fraction, uin
 // Per sequence: [begin, end) into observations.
 std::vector<std::pair<size_t, size_t>> sequence_ranges(const Dataset& d);
 
-// Two sequences observed the same object on different passes: different runs,
-// or the same run more than `min_gap_s` apart (reference: 60 s of one robot).
+// Two sequences observed the same object on different passes (different runs,
+// or the same run more than `min_gap_s` apart) and correspond as `params` says.
 // Pairs (a, b) of sequence indices into sequence_ranges, a < b.
-std::vector<std::pair<size_t, size_t>> correspondences(const Dataset& d, double min_gap_s = 60.0);
+std::vector<std::pair<size_t, size_t>> correspondences(const Dataset& d, const CorrespondenceParams& params = {});
 
 }  // namespace segmap::dataset

@@ -8,6 +8,7 @@
 
 #include "core/description/eigen_features.hpp"
 #include "core/description/preprocess.hpp"
+#include "tools/dataset/point_index.hpp"
 
 namespace segmap::eval {
 namespace {
@@ -20,39 +21,6 @@ float l2(const float* a, const float* b, int n) {
   }
   return std::sqrt(s);
 }
-
-// A uniform grid over x-y for radius queries on one cloud.
-class CellIndex {
- public:
-  CellIndex(const std::vector<Eigen::Vector3f>& pts, float cell) : pts_(pts), cell_(cell) {
-    for (uint32_t i = 0; i < pts.size(); ++i) cells_[key(pts[i])].push_back(i);
-  }
-  bool any_within(const Eigen::Vector3f& p, float r) const {
-    const int cx = static_cast<int>(std::floor(p.x() / cell_)), cy = static_cast<int>(std::floor(p.y() / cell_));
-    const int cz = static_cast<int>(std::floor(p.z() / cell_));
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          auto it = cells_.find(pack(cx + dx, cy + dy, cz + dz));
-          if (it == cells_.end()) continue;
-          for (uint32_t i : it->second)
-            if ((pts_[i] - p).squaredNorm() <= r * r) return true;
-        }
-    return false;
-  }
-
- private:
-  static int64_t pack(int x, int y, int z) {
-    return (int64_t(x) & 0x1FFFFF) | ((int64_t(y) & 0x1FFFFF) << 21) | ((int64_t(z) & 0x1FFFFF) << 42);
-  }
-  int64_t key(const Eigen::Vector3f& p) const {
-    return pack(static_cast<int>(std::floor(p.x() / cell_)), static_cast<int>(std::floor(p.y() / cell_)),
-                static_cast<int>(std::floor(p.z() / cell_)));
-  }
-  const std::vector<Eigen::Vector3f>& pts_;
-  float cell_;
-  std::map<int64_t, std::vector<uint32_t>> cells_;
-};
 
 }  // namespace
 
@@ -102,7 +70,7 @@ double auc_of(std::vector<float> pos, const std::vector<float>& neg) {
 Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& params) {
   const auto seqs = dataset::sequence_ranges(d);
   std::vector<float> pos;
-  for (auto [a, b] : dataset::correspondences(d, params.min_pass_gap_s))
+  for (auto [a, b] : dataset::correspondences(d, params.correspondence))
     for (size_t i = seqs[a].first; i < seqs[a].second; ++i)
       for (size_t j = seqs[b].first; j < seqs[b].second; ++j) pos.push_back(l2(desc.row(i), desc.row(j), desc.dim));
   Roc r;
@@ -143,10 +111,11 @@ Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& par
   return r;
 }
 
-std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descriptors& desc) {
+std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descriptors& desc,
+                                          const dataset::CorrespondenceParams& correspondence) {
   const auto seqs = dataset::sequence_ranges(d);
   std::map<size_t, std::vector<size_t>> partners;
-  for (auto [a, b] : dataset::correspondences(d)) {
+  for (auto [a, b] : dataset::correspondences(d, correspondence)) {
     partners[a].push_back(b);
     partners[b].push_back(a);
   }
@@ -172,11 +141,8 @@ std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descr
 ReconstructionMatch reconstruction_match(const std::vector<Eigen::Vector3f>& original,
                                          const std::vector<Eigen::Vector3f>& decoded, float radius) {
   if (original.empty() || decoded.empty()) return {};
-  const CellIndex oi(original, radius), di(decoded, radius);
-  size_t a = 0, b = 0;
-  for (const auto& p : original) a += di.any_within(p, radius);
-  for (const auto& p : decoded) b += oi.any_within(p, radius);
-  return {double(a) / double(original.size()), double(b) / double(decoded.size())};
+  const dataset::PointIndex oi(original, radius), di(decoded, radius);
+  return {di.fraction_within(original, radius), oi.fraction_within(decoded, radius)};
 }
 
 double reconstruction_score(const std::vector<Eigen::Vector3f>& original, const std::vector<Eigen::Vector3f>& decoded,

@@ -33,7 +33,7 @@ Descriptors describe(const kernels::Network& net, kernels::Precision precision, 
 Descriptors eigen_descriptors(const dataset::Dataset& d);
 
 // Positives: every pair of views of two corresponding sequences (the same
-// object on different passes). Negatives: `negatives_per_positive` random view
+// object on different passes, overlapping: dataset::CorrespondenceParams). Negatives: `negatives_per_positive` random view
 // pairs whose centroids are more than `min_negative_distance_m` apart, drawn
 // from `seed` (the same pairs for every descriptor).
 struct RocParams {
@@ -41,7 +41,7 @@ struct RocParams {
   double min_negative_distance_m = 20.0;
   uint64_t seed = 54321;
   int curve_points = 200;
-  double min_pass_gap_s = 60.0;  // what makes two sequences of one run different passes
+  dataset::CorrespondenceParams correspondence;  // which sequence pairs give the positives
 };
 struct Roc {
   double auc = 0;
@@ -60,7 +60,8 @@ struct RankSample {
   double completeness = 0;
   size_t rank = 0;
 };
-std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descriptors& desc);
+std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descriptors& desc,
+                                          const dataset::CorrespondenceParams& correspondence = {});
 
 // Reference §11.2, its two directions kept apart so that a low score says
 // whether the decoder misses parts of the segment or invents parts.

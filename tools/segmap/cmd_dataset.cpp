@@ -22,9 +22,10 @@ void print_info(const std::string& name, const dataset::Dataset& d) {
     ++semantic[o.semantic];
   }
   std::printf("%s: %zu runs, %zu sequences, %zu observations (%zu with an object; other %zu, vehicle %zu, building %zu), "
-              "%d classes of 2+ views, %zu correspondences between passes, %.1f points per view\n",
+              "%d classes of 2+ views, %zu correspondences between passes (%zu pairs of one object), %.1f points per view\n",
               name.c_str(), d.sources.size(), seqs.size(), d.observations.size(), labelled, semantic[0], semantic[1],
               semantic[2], classes.count, dataset::correspondences(d).size(),
+              dataset::correspondences(d, dataset::same_object_correspondence()).size(),
               d.observations.empty() ? 0.0 : double(points) / double(d.observations.size()));
 }
 

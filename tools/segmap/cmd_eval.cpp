@@ -106,26 +106,33 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     std::fprintf(stderr, "segmap eval: no ground-truth correspondences between passes in the evaluation data\n");
     return 1;
   }
-  std::fprintf(stderr, "segmap eval: %zu views, %zu sequences, %zu correspondences\n", data.observations.size(),
-               seqs.size(), corr.size());
+  // Also the pairs of views of one object on two passes wherever they lie (the
+  // positives before session 14, kept so that older figures compare): another
+  // facade of a building counted as the same segment.
+  eval::RocParams same_object;
+  same_object.correspondence = dataset::same_object_correspondence();
+  const size_t corr_same_object = dataset::correspondences(data, same_object.correspondence).size();
+  std::fprintf(stderr, "segmap eval: %zu views, %zu sequences, %zu correspondences (%zu pairs of one object)\n",
+               data.observations.size(), seqs.size(), corr.size(), corr_same_object);
   const eval::Inputs inputs_grid = eval::network_inputs(data);
 
   // 1, 6. Retrieval.
   struct Named {
     std::string name;
     eval::Descriptors desc;
-    eval::Roc roc;
+    eval::Roc roc, roc_same_object;
   };
   std::vector<Named> named;
-  named.push_back({"segmap", eval::describe(*models[0].net, kernels::Precision::kFp32, inputs_grid), {}});
+  named.push_back({"segmap", eval::describe(*models[0].net, kernels::Precision::kFp32, inputs_grid), {}, {}});
   if (models[0].net->has_int8())
-    named.push_back({"segmap_int8", eval::describe(*models[0].net, kernels::Precision::kInt8, inputs_grid), {}});
-  named.push_back({"eigen", eval::eigen_descriptors(data), {}});
-  if (!aes.empty()) named.push_back({"ae", eval::describe(*aes[0].net, kernels::Precision::kFp32, inputs_grid), {}});
+    named.push_back({"segmap_int8", eval::describe(*models[0].net, kernels::Precision::kInt8, inputs_grid), {}, {}});
+  named.push_back({"eigen", eval::eigen_descriptors(data), {}, {}});
+  if (!aes.empty()) named.push_back({"ae", eval::describe(*aes[0].net, kernels::Precision::kFp32, inputs_grid), {}, {}});
   for (auto& n : named) {
     n.roc = eval::roc(data, n.desc);
-    std::fprintf(stderr, "segmap eval: AUC %s %.4f (%zu positives, %zu negatives)\n", n.name.c_str(), n.roc.auc,
-                 n.roc.positives, n.roc.negatives);
+    n.roc_same_object = eval::roc(data, n.desc, same_object);
+    std::fprintf(stderr, "segmap eval: AUC %s %.4f (%zu positives, %zu negatives); one object anywhere %.4f\n",
+                 n.name.c_str(), n.roc.auc, n.roc.positives, n.roc.negatives, n.roc_same_object.auc);
   }
   auto find = [&](const std::string& name) -> const Named* {
     for (const auto& n : named)
@@ -250,6 +257,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.key("views").value(static_cast<uint64_t>(data.observations.size()));
   j.key("sequences").value(static_cast<uint64_t>(seqs.size()));
   j.key("correspondences").value(static_cast<uint64_t>(corr.size()));
+  j.key("correspondences_same_object").value(static_cast<uint64_t>(corr_same_object));
   j.key("sources").array(data.sources.begin(), data.sources.end());
   j.end_object();
   j.key("auc").begin_object();
@@ -265,6 +273,12 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.end_object();
   const double eigen_auc = find("eigen")->roc.auc;
   j.key("auc_gain_over_eigen").value((named[0].roc.auc - eigen_auc) / eigen_auc);
+  j.key("auc_same_object").begin_object();  // positives: one object on two passes, wherever its views lie
+  for (const auto& n : named) j.key(n.name).value(n.roc_same_object.auc);
+  j.key("positives").value(static_cast<uint64_t>(named[0].roc_same_object.positives));
+  j.key("gain_over_eigen").value((named[0].roc_same_object.auc - find("eigen")->roc_same_object.auc) /
+                                 find("eigen")->roc_same_object.auc);
+  j.end_object();
   if (const Named* q = find("segmap_int8")) j.key("int8_auc_difference").value(q->roc.auc - named[0].roc.auc);
   // {"16": {"ae": x, "segmap": y}, ...}
   auto by_size = [&](const char* key, const std::map<int, std::map<std::string, double>>& table) {

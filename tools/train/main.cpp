@@ -31,6 +31,8 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
   p.autoencoder = opt.count("--autoencoder") > 0;
   if (opt.count("--schedule") && !train::parse_schedule(opt.at("--schedule"), &p.schedule))
     return cli::usage_error("train", "--schedule must be constant or cosine, not '" + opt.at("--schedule") + "'");
+  if (opt.count("--classes") && !dataset::parse_class_by(opt.at("--classes"), &p.class_by))
+    return cli::usage_error("train", "--classes must be object or segment, not '" + opt.at("--classes") + "'");
   std::string why;
   if (!p.IsValid(&why)) return cli::usage_error("train", why);
   auto data = dataset::load_dataset(args[0]);

@@ -9,7 +9,7 @@ namespace segmap::train {
 
 inline const char* kTrainSynopsis =
     "train DATASET --out DIR [--epochs N] [--descriptor D] [--autoencoder] [--resume] [--threads T] [--seed S]\n"
-    "      [--learning-rate R] [--schedule constant|cosine]";
+    "      [--learning-rate R] [--schedule constant|cosine] [--classes object|segment]";
 inline const char* kTrainSummary =
     "Train the SegMap descriptor (L = Lc + 200 Lr, Adam 1e-4, augmentation) on a 'segmap dataset' file, then\n"
     "its semantics head; writes DIR/checkpoint.pt every epoch (--resume continues), DIR/train.json and\n"
@@ -26,6 +26,7 @@ inline std::vector<cli::OptionSpec> train_options() {
           {"--seed", true, "seed (default 1)"},
           {"--semantics-epochs", true, "epochs of the semantics head (default 60)"},
           {"--learning-rate", true, "Adam's learning rate (default 1e-4, the reference's)"},
+          {"--classes", true, "object (default: a ground-truth object, all passes and parts) or segment (the reference's: a segment and those it overlaps)"},
           {"--schedule", true, "constant (default, the reference) or cosine: from the rate down to 1 % of it over the epochs"}};
 }
 

@@ -61,6 +61,7 @@ std::string log_json(const TrainReport& r, const TrainParams& p) {
   j.key("descriptor_size").value(p.descriptor_size);
   j.key("autoencoder").value(p.autoencoder);
   j.key("classes").value(r.classes);
+  if (!p.autoencoder) j.key("classes_by").value(dataset::class_by_name(p.class_by));
   j.key("train_observations").value(static_cast<uint64_t>(r.train_observations));
   j.key("validation_observations").value(static_cast<uint64_t>(r.validation_observations));
   j.key("batch").value(p.batch);
@@ -106,6 +107,7 @@ void save_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Adam
   ar.write("learning_rate", torch::tensor(p.learning_rate, torch::kFloat64));
   ar.write("schedule", torch::tensor({static_cast<double>(p.schedule), static_cast<double>(p.epochs), p.final_rate_fraction},
                                      torch::kFloat64));
+  ar.write("class_by", torch::tensor(static_cast<int64_t>(p.class_by)));
   const std::string tmp = path + ".tmp";
   ar.save_to(tmp);
   std::filesystem::rename(tmp, path);
@@ -120,6 +122,14 @@ Status load_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Ad
     ar.read("shape", shape);
     ar.read("log", log);
     ar.read("epoch", epoch);
+    // Before the shape: other classes are another class count too. Checkpoints
+    // older than the option trained on object classes.
+    torch::Tensor class_by;
+    const auto saved_by = ar.try_read("class_by", class_by) ? static_cast<dataset::ClassBy>(class_by.item<int64_t>())
+                                                            : dataset::ClassBy::object;
+    if (saved_by != p.class_by)
+      return Error{path + ": checkpoint trained on classes by " + dataset::class_by_name(saved_by) +
+                   "; this run asks for classes by " + dataset::class_by_name(p.class_by)};
     const auto s = shape.accessor<int64_t, 1>();
     if (s[0] != p.descriptor_size || s[1] != r->classes || s[2] != int64_t(p.autoencoder) ||
         s[3] != int64_t(r->train_observations))
@@ -268,7 +278,7 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
   std::filesystem::create_directories(out_dir, ec);
   if (ec) return Error{out_dir + ": " + ec.message()};
 
-  const Classes classes = dataset::assign_classes(data, p.min_class_size);
+  const Classes classes = dataset::assign_classes(data, p.min_class_size, p.class_by);
   const dataset::Split split = dataset::split_by_sequence(data, classes, p.validation_fraction, p.seed);
   TrainReport report;
   report.classes = p.autoencoder ? 0 : classes.count;

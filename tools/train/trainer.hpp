@@ -30,6 +30,10 @@ struct TrainParams {
   double gamma = 0.9;               // weight of occupied voxels in Lr (reference)
   double validation_fraction = 0.3; // sequences (not the largest of a class) to validation
   size_t min_class_size = 2;
+  // What one class of Lc is: a ground-truth object (every pass; all of a
+  // building's facades), or the reference's segment joined with the segments
+  // it overlaps (dataset::ClassBy).
+  dataset::ClassBy class_by = dataset::ClassBy::object;
   int semantics_epochs = 60;
   int semantics_batch = 16;
   int calibration_samples = 200;    // int8 calibration grids (training observations)
