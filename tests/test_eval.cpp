@@ -71,6 +71,17 @@ TEST(Eval, PerfectDescriptorsScoreOneAndRandomOnesAHalf) {
   EXPECT_EQ(good.negatives, good.positives * 100);
   EXPECT_GT(good.auc, 0.999);
   EXPECT_NEAR(bad.auc, 0.5, 0.05);
+  // By the less complete view: views 1..4 of 4 are a quarter, half, ... of the last.
+  ASSERT_EQ(good.quarter_positives.size(), 4u);
+  size_t in_quarters = 0;
+  for (size_t q = 0; q < 4; ++q) {
+    // Pairs whose less complete view is view q: (4 - q)^2 - (3 - q)^2 per correspondence.
+    EXPECT_EQ(good.quarter_positives[q], 20u * size_t((4 - q) * (4 - q) - (3 - q) * (3 - q))) << q;
+    EXPECT_GT(good.quarter_auc[q], 0.999);
+    EXPECT_NEAR(bad.quarter_auc[q], 0.5, 0.08);
+    in_quarters += good.quarter_positives[q];
+  }
+  EXPECT_EQ(in_quarters, good.positives);
   for (size_t i = 1; i < good.fpr.size(); ++i) {
     EXPECT_GE(good.fpr[i], good.fpr[i - 1]);
     EXPECT_GE(good.tpr[i], good.tpr[i - 1]);

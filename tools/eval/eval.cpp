@@ -70,11 +70,20 @@ double auc_of(std::vector<float> pos, const std::vector<float>& neg) {
 Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& params) {
   const auto seqs = dataset::sequence_ranges(d);
   std::vector<float> pos;
+  std::vector<std::vector<float>> quarter(4);
+  const auto completeness = [&](size_t s, size_t i) {
+    return double(d.observations[i].points.size()) / double(d.observations[seqs[s].second - 1].points.size());
+  };
   for (auto [a, b] : dataset::correspondences(d, params.correspondence))
     for (size_t i = seqs[a].first; i < seqs[a].second; ++i)
-      for (size_t j = seqs[b].first; j < seqs[b].second; ++j) pos.push_back(l2(desc.row(i), desc.row(j), desc.dim));
+      for (size_t j = seqs[b].first; j < seqs[b].second; ++j) {
+        pos.push_back(l2(desc.row(i), desc.row(j), desc.dim));
+        const double c = std::min(completeness(a, i), completeness(b, j));
+        quarter[std::clamp(static_cast<int>(std::ceil(4 * c)) - 1, 0, 3)].push_back(pos.back());
+      }
   Roc r;
   r.positives = pos.size();
+  for (const auto& q : quarter) r.quarter_positives.push_back(q.size());
   if (pos.empty() || d.observations.size() < 2) return r;
   // Negatives streamed (there are 1000 per positive), drawn the same way for every descriptor.
   std::mt19937_64 rng(params.seed);
@@ -90,6 +99,7 @@ Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& par
   }
   r.negatives = neg.size();
   r.auc = auc_of(pos, neg);
+  for (const auto& q : quarter) r.quarter_auc.push_back(auc_of(q, neg));
   // The curve on thresholds at quantiles of both samples.
   std::sort(pos.begin(), pos.end());
   std::sort(neg.begin(), neg.end());

@@ -47,6 +47,11 @@ struct Roc {
   double auc = 0;
   size_t positives = 0, negatives = 0;
   std::vector<double> fpr, tpr;  // on thresholds of the L2 distance
+  // The positives by the completeness (points / its sequence's last view's) of
+  // the less complete view of the pair, in quarters (upper edges 0.25 ... 1),
+  // each against all negatives: which views hold the AUC down.
+  std::vector<size_t> quarter_positives;
+  std::vector<double> quarter_auc;
 };
 Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& params = {});
 // AUC from the two distance samples: P(d_pos < d_neg) + P(equal) / 2.

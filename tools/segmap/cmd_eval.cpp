@@ -273,6 +273,20 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.end_object();
   const double eigen_auc = find("eigen")->roc.auc;
   j.key("auc_gain_over_eigen").value((named[0].roc.auc - eigen_auc) / eigen_auc);
+  // {"segmap": [{"completeness_upper": 0.25, "positives": n, "auc": a}, ...], ...}
+  j.key("auc_by_completeness").begin_object();
+  for (const auto& n : named) {
+    j.key(n.name).begin_array();
+    for (size_t q = 0; q < n.roc.quarter_auc.size(); ++q) {
+      j.begin_object();
+      j.key("completeness_upper").value(0.25 * double(q + 1));
+      j.key("positives").value(static_cast<uint64_t>(n.roc.quarter_positives[q]));
+      j.key("auc").value(n.roc.quarter_auc[q]);
+      j.end_object();
+    }
+    j.end_array();
+  }
+  j.end_object();
   j.key("auc_same_object").begin_object();  // positives: one object on two passes, wherever its views lie
   for (const auto& n : named) j.key(n.name).value(n.roc_same_object.auc);
   j.key("positives").value(static_cast<uint64_t>(named[0].roc_same_object.positives));
