@@ -66,7 +66,8 @@ TEST(Eval, PerfectDescriptorsScoreOneAndRandomOnesAHalf) {
     }
   RocParams p;
   p.negatives_per_positive = 100;
-  const Roc good = roc(d, perfect, p), bad = roc(d, noise, p);
+  const auto corr = dataset::correspondences(d);
+  const Roc good = roc(d, perfect, corr, p), bad = roc(d, noise, corr, p);
   EXPECT_EQ(good.positives, 20u * 4 * 4);
   EXPECT_EQ(good.negatives, good.positives * 100);
   EXPECT_GT(good.auc, 0.999);
@@ -86,8 +87,8 @@ TEST(Eval, PerfectDescriptorsScoreOneAndRandomOnesAHalf) {
     EXPECT_GE(good.fpr[i], good.fpr[i - 1]);
     EXPECT_GE(good.tpr[i], good.tpr[i - 1]);
   }
-  for (const auto& s : neighbours_needed(d, perfect)) EXPECT_EQ(s.rank, 1u);
-  const auto random_ranks = neighbours_needed(d, noise);
+  for (const auto& s : neighbours_needed(d, perfect, corr)) EXPECT_EQ(s.rank, 1u);
+  const auto random_ranks = neighbours_needed(d, noise, corr);
   ASSERT_EQ(random_ranks.size(), 2u * 20 * 4);
   double mean = 0;
   for (const auto& s : random_ranks) {

@@ -23,12 +23,14 @@ TEST(ShippedModel, RetrievesObjectsOfAnUnseenWorldBetterThanEigenFeatures) {
   const dataset::Dataset data = test::simulate_dataset(500, 77, "shipped_model").data;
 
   const eval::Inputs in = eval::network_inputs(data);
+  dataset::CorrespondenceParams cp;
+  cp.min_gap_s = 20.0;
+  const auto corr = dataset::correspondences(data, cp);
   eval::RocParams rp;
-  rp.correspondence.min_gap_s = 20.0;
   rp.negatives_per_positive = 200;
-  const eval::Roc segmap = eval::roc(data, eval::describe(net, kernels::Precision::kFp32, in), rp);
-  const eval::Roc int8 = eval::roc(data, eval::describe(net, kernels::Precision::kInt8, in), rp);
-  const eval::Roc eigen = eval::roc(data, eval::eigen_descriptors(data), rp);
+  const eval::Roc segmap = eval::roc(data, eval::describe(net, kernels::Precision::kFp32, in), corr, rp);
+  const eval::Roc int8 = eval::roc(data, eval::describe(net, kernels::Precision::kInt8, in), corr, rp);
+  const eval::Roc eigen = eval::roc(data, eval::eigen_descriptors(data), corr, rp);
   std::printf("[measured] unseen world: %zu views, %zu positive pairs; AUC segmap %.4f, int8 %.4f, eigen %.4f\n",
               data.observations.size(), segmap.positives, segmap.auc, int8.auc, eigen.auc);
   ASSERT_GT(segmap.positives, 100u);

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <limits>
 #include <map>
+#include <memory>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -422,8 +423,7 @@ namespace {
 
 // Pairs of sequences (a < b) of one object whose last views correspond
 // geometrically; across passes only, or also within one.
-std::vector<std::pair<size_t, size_t>> linked_sequences(const Dataset& d, const CorrespondenceParams& params,
-                                                        bool other_pass_only) {
+SequencePairs linked_sequences(const Dataset& d, const CorrespondenceParams& params, bool other_pass_only) {
   const auto seqs = sequence_ranges(d);
   std::map<uint32_t, std::vector<size_t>> by_object;
   for (size_t s = 0; s < seqs.size(); ++s) {
@@ -431,7 +431,14 @@ std::vector<std::pair<size_t, size_t>> linked_sequences(const Dataset& d, const 
     if (obj != 0) by_object[obj].push_back(s);
   }
   const float r = static_cast<float>(params.overlap_radius_m);
-  std::vector<std::pair<size_t, size_t>> out;
+  // The last view's index of a sequence, made when it is first compared and
+  // kept: a sequence meets every other of its object.
+  std::vector<std::unique_ptr<PointIndex>> index(seqs.size());
+  const auto last_index = [&](size_t s) -> const PointIndex& {
+    if (!index[s]) index[s] = std::make_unique<PointIndex>(d.observations[seqs[s].second - 1].points, r);
+    return *index[s];
+  };
+  SequencePairs out;
   for (const auto& [obj, list] : by_object) {
     for (size_t i = 0; i < list.size(); ++i)
       for (size_t j = i + 1; j < list.size(); ++j) {
@@ -443,9 +450,8 @@ std::vector<std::pair<size_t, size_t>> linked_sequences(const Dataset& d, const 
         if (other_pass_only && !apart) continue;
         if (!((al.centroid - bl.centroid).norm() <= params.max_centroid_distance_m)) continue;
         if (params.min_overlap > 0) {
-          const PointIndex ia(al.points, r), ib(bl.points, r);
-          if (ib.fraction_within(al.points, r) < params.min_overlap ||
-              ia.fraction_within(bl.points, r) < params.min_overlap)
+          if (last_index(list[j]).fraction_within(al.points, r) < params.min_overlap ||
+              last_index(list[i]).fraction_within(bl.points, r) < params.min_overlap)
             continue;
         }
         out.emplace_back(list[i], list[j]);
@@ -525,7 +531,7 @@ Split split_by_sequence(const Dataset& d, const Classes& c, double fraction, uin
   return split;
 }
 
-std::vector<std::pair<size_t, size_t>> correspondences(const Dataset& d, const CorrespondenceParams& params) {
+SequencePairs correspondences(const Dataset& d, const CorrespondenceParams& params) {
   return linked_sequences(d, params, true);
 }
 

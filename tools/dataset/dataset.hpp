@@ -129,9 +129,11 @@ Split split_by_sequence(const Dataset& d, const Classes& c, double fraction, uin
 // Per sequence: [begin, end) into observations.
 std::vector<std::pair<size_t, size_t>> sequence_ranges(const Dataset& d);
 
+// Pairs (a, b) of sequence indices into sequence_ranges, a < b.
+using SequencePairs = std::vector<std::pair<size_t, size_t>>;
+
 // Two sequences observed the same object on different passes (different runs,
 // or the same run more than `min_gap_s` apart) and correspond as `params` says.
-// Pairs (a, b) of sequence indices into sequence_ranges, a < b.
-std::vector<std::pair<size_t, size_t>> correspondences(const Dataset& d, const CorrespondenceParams& params = {});
+SequencePairs correspondences(const Dataset& d, const CorrespondenceParams& params = {});
 
 }  // namespace segmap::dataset

@@ -67,14 +67,15 @@ double auc_of(std::vector<float> pos, const std::vector<float>& neg) {
   return sum / (double(pos.size()) * double(neg.size()));
 }
 
-Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& params) {
+Roc roc(const dataset::Dataset& d, const Descriptors& desc, const dataset::SequencePairs& correspondences,
+        const RocParams& params) {
   const auto seqs = dataset::sequence_ranges(d);
   std::vector<float> pos;
   std::vector<std::vector<float>> quarter(4);
   const auto completeness = [&](size_t s, size_t i) {
     return double(d.observations[i].points.size()) / double(d.observations[seqs[s].second - 1].points.size());
   };
-  for (auto [a, b] : dataset::correspondences(d, params.correspondence))
+  for (auto [a, b] : correspondences)
     for (size_t i = seqs[a].first; i < seqs[a].second; ++i)
       for (size_t j = seqs[b].first; j < seqs[b].second; ++j) {
         pos.push_back(l2(desc.row(i), desc.row(j), desc.dim));
@@ -122,10 +123,10 @@ Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& par
 }
 
 std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descriptors& desc,
-                                          const dataset::CorrespondenceParams& correspondence) {
+                                          const dataset::SequencePairs& correspondences) {
   const auto seqs = dataset::sequence_ranges(d);
   std::map<size_t, std::vector<size_t>> partners;
-  for (auto [a, b] : dataset::correspondences(d, correspondence)) {
+  for (auto [a, b] : correspondences) {
     partners[a].push_back(b);
     partners[b].push_back(a);
   }

@@ -32,16 +32,17 @@ Inputs network_inputs(const dataset::Dataset& d);
 Descriptors describe(const kernels::Network& net, kernels::Precision precision, const Inputs& in);
 Descriptors eigen_descriptors(const dataset::Dataset& d);
 
-// Positives: every pair of views of two corresponding sequences (the same
-// object on different passes, overlapping: dataset::CorrespondenceParams). Negatives: `negatives_per_positive` random view
-// pairs whose centroids are more than `min_negative_distance_m` apart, drawn
-// from `seed` (the same pairs for every descriptor).
+// Positives: every pair of views of two corresponding sequences
+// (dataset::correspondences: the same object on different passes,
+// overlapping), computed once by the caller and shared by every descriptor.
+// Negatives: `negatives_per_positive` random view pairs whose centroids are
+// more than `min_negative_distance_m` apart, drawn from `seed` (the same pairs
+// for every descriptor).
 struct RocParams {
   size_t negatives_per_positive = 1000;
   double min_negative_distance_m = 20.0;
   uint64_t seed = 54321;
   int curve_points = 200;
-  dataset::CorrespondenceParams correspondence;  // which sequence pairs give the positives
 };
 struct Roc {
   double auc = 0;
@@ -53,12 +54,13 @@ struct Roc {
   std::vector<size_t> quarter_positives;
   std::vector<double> quarter_auc;
 };
-Roc roc(const dataset::Dataset& d, const Descriptors& desc, const RocParams& params = {});
+Roc roc(const dataset::Dataset& d, const Descriptors& desc, const dataset::SequencePairs& correspondences,
+        const RocParams& params = {});
 // AUC from the two distance samples: P(d_pos < d_neg) + P(equal) / 2.
 double auc_of(std::vector<float> positive, const std::vector<float>& negative);
 
 // Reference §12.5: references are the last views of all sequences; for every
-// view of a sequence with correspondences, the rank (1 = nearest) of the first
+// view of a sequence in `correspondences`, the rank (1 = nearest) of the first
 // reference that belongs to a corresponding sequence, the view's own
 // sequence not counted; completeness = points / points of its sequence's last view.
 struct RankSample {
@@ -66,7 +68,7 @@ struct RankSample {
   size_t rank = 0;
 };
 std::vector<RankSample> neighbours_needed(const dataset::Dataset& d, const Descriptors& desc,
-                                          const dataset::CorrespondenceParams& correspondence = {});
+                                          const dataset::SequencePairs& correspondences);
 
 // Reference §11.2, its two directions kept apart so that a low score says
 // whether the decoder misses parts of the segment or invents parts.

@@ -109,11 +109,9 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   // Also the pairs of views of one object on two passes wherever they lie (the
   // positives before session 14, kept so that older figures compare): another
   // facade of a building counted as the same segment.
-  eval::RocParams same_object;
-  same_object.correspondence = dataset::same_object_correspondence();
-  const size_t corr_same_object = dataset::correspondences(data, same_object.correspondence).size();
+  const auto corr_same_object = dataset::correspondences(data, dataset::same_object_correspondence());
   std::fprintf(stderr, "segmap eval: %zu views, %zu sequences, %zu correspondences (%zu pairs of one object)\n",
-               data.observations.size(), seqs.size(), corr.size(), corr_same_object);
+               data.observations.size(), seqs.size(), corr.size(), corr_same_object.size());
   const eval::Inputs inputs_grid = eval::network_inputs(data);
 
   // 1, 6. Retrieval.
@@ -129,8 +127,8 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   named.push_back({"eigen", eval::eigen_descriptors(data), {}, {}});
   if (!aes.empty()) named.push_back({"ae", eval::describe(*aes[0].net, kernels::Precision::kFp32, inputs_grid), {}, {}});
   for (auto& n : named) {
-    n.roc = eval::roc(data, n.desc);
-    n.roc_same_object = eval::roc(data, n.desc, same_object);
+    n.roc = eval::roc(data, n.desc, corr);
+    n.roc_same_object = eval::roc(data, n.desc, corr_same_object);
     std::fprintf(stderr, "segmap eval: AUC %s %.4f (%zu positives, %zu negatives); one object anywhere %.4f\n",
                  n.name.c_str(), n.roc.auc, n.roc.positives, n.roc.negatives, n.roc_same_object.auc);
   }
@@ -146,7 +144,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   for (auto [kind, list] : {std::pair{"segmap", &models}, std::pair{"ae", &aes}})
     for (size_t k = 1; k < list->size(); ++k) {
       (*list)[k].desc = eval::describe(*(*list)[k].net, kernels::Precision::kFp32, inputs_grid);
-      const auto roc = eval::roc(data, (*list)[k].desc);
+      const auto roc = eval::roc(data, (*list)[k].desc, corr);
       auc_by_size[(*list)[k].net->descriptor_size()][kind] = roc.auc;
       std::fprintf(stderr, "segmap eval: AUC %s %d %.4f\n", kind, (*list)[k].net->descriptor_size(), roc.auc);
     }
@@ -154,7 +152,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   // 2. Neighbours needed vs completeness.
   std::vector<std::pair<std::string, std::vector<Quartiles>>> ranks;
   for (const auto& n : named)
-    if (n.name != "segmap_int8") ranks.emplace_back(n.name, rank_bins(eval::neighbours_needed(data, n.desc)));
+    if (n.name != "segmap_int8") ranks.emplace_back(n.name, rank_bins(eval::neighbours_needed(data, n.desc, corr)));
 
   // 3. Reconstruction on evenly spread views, per model and descriptor size.
   // The same score with the input occupancy as the "decoded" grid is the
@@ -257,7 +255,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.key("views").value(static_cast<uint64_t>(data.observations.size()));
   j.key("sequences").value(static_cast<uint64_t>(seqs.size()));
   j.key("correspondences").value(static_cast<uint64_t>(corr.size()));
-  j.key("correspondences_same_object").value(static_cast<uint64_t>(corr_same_object));
+  j.key("correspondences_same_object").value(static_cast<uint64_t>(corr_same_object.size()));
   j.key("sources").array(data.sources.begin(), data.sources.end());
   j.end_object();
   j.key("auc").begin_object();
