@@ -61,7 +61,8 @@ std::string log_json(const TrainReport& r, const TrainParams& p) {
   j.key("descriptor_size").value(p.descriptor_size);
   j.key("autoencoder").value(p.autoencoder);
   j.key("classes").value(r.classes);
-  if (!p.autoencoder) j.key("classes_by").value(dataset::class_by_name(p.class_by));
+  // The autoencoder too: its views and their split come from the classes.
+  j.key("classes_by").value(dataset::class_by_name(p.class_by));
   j.key("train_observations").value(static_cast<uint64_t>(r.train_observations));
   j.key("validation_observations").value(static_cast<uint64_t>(r.validation_observations));
   j.key("batch").value(p.batch);
