@@ -4,6 +4,7 @@ add_library(segmap_kernels STATIC
   src/model.cpp
   src/network.cpp
   src/reference.cpp
+  src/standardize.cpp
   src/path_generic.cpp
   src/path_avx2.cpp
   src/path_avxvnni.cpp

@@ -73,6 +73,12 @@ echo "$LAST_OUT" | grep -q "sim.ds: 2 runs" || { echo "FAIL: dataset info: $LAST
 head -c 200 "$tmp/sim.ds" > "$tmp/cut.ds"
 check 1 "truncated dataset" "$segmap" dataset info "$tmp/cut.ds"
 echo "$LAST_OUT" | grep -q "cut.ds: checksum mismatch" || { echo "FAIL: truncated dataset text: $LAST_OUT"; fail=1; }
+check 2 "standardize without a dataset" "$segmap" model standardize "$tmp/m.bin" --out "$tmp/ms.bin"
+check 1 "standardize on a truncated dataset" "$segmap" model standardize "$tmp/m.bin" --on "$tmp/cut.ds" --out "$tmp/ms.bin"
+echo "$LAST_OUT" | grep -q "cut.ds: checksum mismatch" || { echo "FAIL: standardize on a truncated dataset: $LAST_OUT"; fail=1; }
+check 0 "standardize a model" "$segmap" model standardize "$tmp/m.bin" --on "$tmp/sim.ds" --out "$tmp/ms.bin"
+check 0 "standardised model info" "$segmap" model info "$tmp/ms.bin"
+echo "$LAST_OUT" | grep -q "int8 encoder layers: yes, standardised descriptor: yes" || { echo "FAIL: standardised model info: $LAST_OUT"; fail=1; }
 check 2 "eval without a model" "$segmap" eval "$tmp/sim.ds"
 check 0 "random model of 16 values" "$segmap" model random --out "$tmp/m16.bin" --descriptor 16
 check 0 "eval on the two robots' dataset" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin,$tmp/m16.bin" \

@@ -2,6 +2,7 @@
 // brute-force count, ROC and neighbour ranks with perfect and random
 // descriptors, the reconstruction score, decoding geometry, and segments
 // tracked across the real scans.
+#include <cmath>
 #include <random>
 
 #include "core/description/preprocess.hpp"
@@ -109,6 +110,31 @@ std::vector<Eigen::Vector3f> surface_segment(std::mt19937_64& rng) {
     pts.emplace_back(10 + w * a, 5 + (i % 3 == 0 ? 2 * b : 0.f), h * (i % 3 == 0 ? u(rng) : b));
   }
   return pts;
+}
+
+TEST(Eval, StandardisedDescriptorsHaveMeanZeroAndSpreadOneValueByValue) {
+  std::mt19937_64 rng(3);
+  for (int trial = 0; trial < 20; ++trial) {
+    Descriptors d;
+    d.dim = 1 + static_cast<int>(rng() % 8);
+    const size_t n = 2 + rng() % 50;
+    std::vector<float> centre(d.dim), size(d.dim);
+    for (int k = 0; k < d.dim; ++k) {
+      centre[k] = std::uniform_real_distribution<float>(-100.f, 100.f)(rng);
+      size[k] = k == 0 ? 0.f : std::uniform_real_distribution<float>(0.01f, 50.f)(rng);  // value 0 never moves
+    }
+    for (size_t i = 0; i < n; ++i)
+      for (int k = 0; k < d.dim; ++k) d.values.push_back(centre[k] + size[k] * std::normal_distribution<float>()(rng));
+    const Descriptors s = standardized(d);
+    ASSERT_EQ(s.values.size(), d.values.size());
+    for (int k = 0; k < d.dim; ++k) {
+      double mean = 0, square = 0;
+      for (size_t i = 0; i < n; ++i) mean += s.values[i * d.dim + k] / double(n);
+      for (size_t i = 0; i < n; ++i) square += std::pow(s.values[i * d.dim + k] - mean, 2) / double(n);
+      EXPECT_NEAR(mean, 0.0, 1e-4) << "trial " << trial << " value " << k;
+      EXPECT_NEAR(std::sqrt(square), k == 0 ? 0.0 : 1.0, 1e-3) << "trial " << trial << " value " << k;
+    }
+  }
 }
 
 TEST(Eval, ReconstructionScoreAndDecodingGeometry) {

@@ -1,5 +1,6 @@
 // Inference kernels: the model file, and every path against the dense
 // reference on random weights, random grids and grids made from real scans.
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -334,6 +335,149 @@ TEST(KernelIsa, EnvironmentForcesAPathOrSaysWhy) {
   ::unsetenv("SEGMAP_ISA");
   ASSERT_TRUE(select_isa(&isa, &error));
   EXPECT_EQ(isa, supported_isas().back());
+}
+
+// Per value of n descriptors: mean and spread (population).
+void moments(const std::vector<float>& d, int D, std::vector<double>* mean, std::vector<double>* spread) {
+  const size_t n = d.size() / D;
+  mean->assign(D, 0.0);
+  spread->assign(D, 0.0);
+  for (size_t i = 0; i < n; ++i)
+    for (int k = 0; k < D; ++k) (*mean)[k] += d[i * D + k] / double(n);
+  for (size_t i = 0; i < n; ++i)
+    for (int k = 0; k < D; ++k) (*spread)[k] += std::pow(d[i * D + k] - (*mean)[k], 2) / double(n);
+  for (auto& v : *spread) v = std::sqrt(v);
+}
+
+std::vector<float> reference_descriptors(const Model& m, const std::vector<SegmentGrid>& grids) {
+  std::vector<float> d(grids.size() * m.descriptor_size);
+  for (size_t i = 0; i < grids.size(); ++i) reference_describe(m, grids[i], d.data() + i * m.descriptor_size);
+  return d;
+}
+
+std::vector<float> unstandardized(const Model& m, std::vector<float> d) {
+  for (size_t i = 0; i < d.size(); ++i) {
+    const size_t k = i % static_cast<size_t>(m.descriptor_size);
+    d[i] = d[i] * m.descriptor_scale[k] + m.descriptor_mean[k];
+  }
+  return d;
+}
+
+TEST(KernelsStandardized, DescriptorsStandardisedOnTheViewsAndHeadsUnchangedOnRandomModels) {
+  for (auto [seed, D] : {std::pair{5, 16}, {6, 32}, {7, 64}}) {
+    SCOPED_TRACE("seed " + std::to_string(seed) + ", descriptor " + std::to_string(D));
+    std::mt19937 rng(seed);
+    std::vector<SegmentGrid> views, unseen;
+    for (int i = 0; i < 24; ++i) views.push_back(random_grid(rng, 0.002 * (i % 8)));
+    for (int i = 0; i < 4; ++i) unseen.push_back(random_grid(rng, 0.01 * i));
+    Model raw = random_model(seed, D);
+    quantize_model(&raw, views);
+    Model m = raw;
+    std::string error;
+    ASSERT_TRUE(standardize_descriptor(&m, views, &error)) << error;
+    ASSERT_EQ(m.descriptor_mean.size(), static_cast<size_t>(D));
+
+    // On its own views: mean 0, spread 1 for every value that moves (a
+    // value that does not keeps its floor: spread 0 stays 0).
+    const std::vector<float> raw_views = reference_descriptors(raw, views), views_d = reference_descriptors(m, views);
+    std::vector<double> raw_mean, raw_spread, mean, spread;
+    moments(raw_views, D, &raw_mean, &raw_spread);
+    moments(views_d, D, &mean, &spread);
+    double typical = 0;
+    for (double v : raw_spread) typical += v / D;
+    int moving = 0;
+    for (int k = 0; k < D; ++k) {
+      EXPECT_NEAR(mean[k], 0.0, 1e-3 * std::max(1.0, spread[k])) << "value " << k;
+      if (raw_spread[k] >= 1e-2 * typical) {
+        EXPECT_NEAR(spread[k], 1.0, 1e-3) << "value " << k;
+        ++moving;
+      }
+    }
+    EXPECT_GT(moving, D / 2);
+
+    // Every path (fp32 and int8) computes what the references do, and the
+    // semantics head and the decoder answer the standardised descriptor as
+    // they answered the raw one.
+    const Network net(m);
+    std::vector<SegmentGrid> all = views;
+    all.insert(all.end(), unseen.begin(), unseen.end());
+    const std::vector<float> truth = reference_descriptors(m, all), raw_all = reference_descriptors(raw, all);
+    std::vector<float> truth8(truth.size());
+    for (size_t i = 0; i < all.size(); ++i) reference_describe_int8(m, all[i], truth8.data() + i * D);
+    for (Isa isa : supported_isas()) {
+      Workspace ws(net, 8);
+      std::vector<float> got(truth.size()), got8(truth.size());
+      net.describe(isa, Precision::kFp32, all.data(), static_cast<int>(all.size()), got.data(), &ws);
+      net.describe(isa, Precision::kInt8, all.data(), static_cast<int>(all.size()), got8.data(), &ws);
+      // Compared in the raw descriptor's units: standardising magnifies the
+      // paths' rounding in a value of small spread by design.
+      expect_close(unstandardized(m, got).data(), unstandardized(m, truth).data(), got.size(), 1e-4f,
+                   std::string("fp32 ") + isa_name(isa));
+      expect_close(unstandardized(m, got8).data(), unstandardized(m, truth8).data(), got8.size(), 1e-4f,
+                   std::string("int8 ") + isa_name(isa));
+    }
+    for (size_t i = 0; i < all.size(); ++i) {
+      float want[kSemanticClasses], got[kSemanticClasses];
+      reference_classify(raw, raw_all.data() + i * D, want);
+      reference_classify(m, truth.data() + i * D, got);
+      expect_close(got, want, kSemanticClasses, 1e-4f, "classify " + std::to_string(i));
+    }
+    std::vector<float> want(kGridVoxels), got(kGridVoxels);
+    for (size_t i : {size_t{0}, all.size() - 1}) {
+      reference_decode(raw, raw_all.data() + i * D, want.data());
+      reference_decode(m, truth.data() + i * D, got.data());
+      expect_close(got.data(), want.data(), kGridVoxels, 1e-4f, "decode " + std::to_string(i));
+    }
+
+    // Standardised again on the same views it composes to (almost) itself.
+    Model twice = m;
+    ASSERT_TRUE(standardize_descriptor(&twice, views, &error)) << error;
+    const std::vector<float> again = reference_descriptors(twice, all);
+    expect_close(again.data(), truth.data(), again.size(), 1e-3f, "standardised twice");
+    reference_decode(twice, again.data() + (all.size() - 1) * D, got.data());
+    expect_close(got.data(), want.data(), kGridVoxels, 1e-3f, "decode after twice");
+  }
+}
+
+TEST(KernelsStandardized, FileKeepsItAndRefusesABrokenOne) {
+  const auto dir = test::temp_dir("model_std");
+  std::mt19937 rng(11);
+  std::vector<SegmentGrid> views;
+  for (int i = 0; i < 6; ++i) views.push_back(random_grid(rng, 0.01 * i));
+  Model m = random_model(12, 16);
+  std::string error;
+  EXPECT_FALSE(standardize_descriptor(&m, {views[0]}, &error));
+  EXPECT_THAT(error, HasSubstr("at least 2 views, got 1"));
+  EXPECT_TRUE(m.descriptor_mean.empty());
+  ASSERT_TRUE(standardize_descriptor(&m, views, &error)) << error;
+  ASSERT_TRUE(save_model(m, dir + "/s.bin", &error)) << error;
+  Model back;
+  ASSERT_TRUE(load_model(dir + "/s.bin", &back, &error)) << error;
+  EXPECT_EQ(back.descriptor_mean, m.descriptor_mean);
+  EXPECT_EQ(back.descriptor_scale, m.descriptor_scale);
+  EXPECT_EQ(back.sem1.w, m.sem1.w);
+  Model bad = m;
+  bad.descriptor_scale[3] = 0.f;
+  EXPECT_FALSE(save_model(bad, dir + "/bad.bin", &error));
+  EXPECT_THAT(error, HasSubstr("enc.descriptor.scale: every scale must be positive and finite"));
+  bad = m;
+  bad.descriptor_mean.pop_back();
+  EXPECT_FALSE(save_model(bad, dir + "/bad.bin", &error));
+  EXPECT_THAT(error, HasSubstr("enc.descriptor.mean: 15 values where the descriptor has 16"));
+  // A file with one of the two tensors renamed: the other is named missing.
+  std::string bytes;
+  {
+    std::ifstream in(dir + "/s.bin", std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const size_t at = bytes.find("enc.descriptor.mean");
+  ASSERT_NE(at, std::string::npos);
+  bytes[at + 4] = 'D';
+  const uint32_t c = crc32(bytes.data(), bytes.size() - 4);
+  std::memcpy(bytes.data() + bytes.size() - 4, &c, 4);
+  Model x;
+  EXPECT_FALSE(parse_model(bytes, "s.bin", &x, &error));
+  EXPECT_THAT(error, HasSubstr("s.bin: missing tensor enc.descriptor.mean"));
 }
 
 TEST(ModelFile, RoundTripAndEveryKindOfDamage) {

@@ -1,6 +1,7 @@
 // The trainer (built with libtorch only): the exported model file computes
 // what the libtorch network computes (through the kernels' reference and
 // optimised paths), training lowers the loss, and --resume continues a run.
+#include <cmath>
 #include <random>
 
 #include "core/description/preprocess.hpp"
@@ -178,6 +179,25 @@ TEST(Train, LearnsAndResumes) {
   std::string why;
   ASSERT_TRUE(kernels::load_model(dir + "/resumed/model.segmapnn", &m, &why)) << why;
   EXPECT_TRUE(m.has_int8);
+  // Exported with its descriptor standardised on the training views: mean 0
+  // and spread 1 there, value by value (those that move at all).
+  {
+    const auto views = dataset::spread_grids(data, static_cast<size_t>(p.standardization_views));
+    ASSERT_EQ(m.descriptor_mean.size(), 64u);
+    const kernels::Network net(m);
+    kernels::Workspace ws(net, 32);
+    std::vector<float> d(views.size() * 64);
+    net.describe(kernels::Isa::kScalar, kernels::Precision::kFp32, views.data(), static_cast<int>(views.size()), d.data(), &ws);
+    int standardised = 0;
+    for (int k = 0; k < 64; ++k) {
+      double mean = 0, square = 0;
+      for (size_t i = 0; i < views.size(); ++i) mean += d[i * 64 + k] / double(views.size());
+      for (size_t i = 0; i < views.size(); ++i) square += std::pow(d[i * 64 + k] - mean, 2) / double(views.size());
+      EXPECT_NEAR(mean, 0.0, 1e-3) << "value " << k;
+      standardised += std::abs(std::sqrt(square) - 1.0) < 1e-3;
+    }
+    EXPECT_GT(standardised, 32);
+  }
   // The semantics head does at least as well as always answering the most common class.
   size_t count[3] = {0, 0, 0}, labelled = 0;
   for (const auto& o : data.observations)

@@ -46,6 +46,11 @@ ScaleRefs int8_scales_of(Model& m) {
   return r;
 }
 
+std::vector<std::pair<std::string, std::vector<float>*>> standardization_of(Model& m) {
+  if (m.descriptor_mean.empty() && m.descriptor_scale.empty()) return {};
+  return {{"enc.descriptor.mean", &m.descriptor_mean}, {"enc.descriptor.scale", &m.descriptor_scale}};
+}
+
 std::vector<std::pair<std::string, std::vector<float>*>> tensors_of(Model& m) {
   std::vector<std::pair<std::string, std::vector<float>*>> t;
   auto conv = [&](const char* n, ConvLayer& l, bool bias) {
@@ -83,6 +88,7 @@ std::vector<uint32_t> expected_dims(const std::string& name, uint32_t D) {
   if (name == "enc.dense1.b") return {512};
   if (name == "enc.dense2.w") return {512, D};
   if (name == "enc.dense2.b") return {D};
+  if (name == "enc.descriptor.mean" || name == "enc.descriptor.scale") return {D};
   if (name == "sem.dense1.w") return {D, 64};
   if (name == "sem.dense1.b") return {64};
   if (name == "sem.dense2.w") return {64, kSemanticClasses};
@@ -195,7 +201,29 @@ bool validate(const Model& m, std::string* error) {
     if (data->size() != product(expected_dims(name, 0))) { *error = name + ": wrong size"; return false; }
   for (const auto& [name, v] : scales.scalars)
     if (!(*v > 0) || !std::isfinite(*v)) { *error = name + ": must be a positive finite scale"; return false; }
+  for (const auto& [name, data] : standardization_of(mm)) {
+    if (data->size() != static_cast<size_t>(m.descriptor_size)) {
+      *error = name + ": " + std::to_string(data->size()) + " values where the descriptor has " +
+               std::to_string(m.descriptor_size);
+      return false;
+    }
+    const bool scale = name == "enc.descriptor.scale";
+    for (float v : *data)
+      if (!std::isfinite(v) || (scale && !(v > 0))) {
+        *error = name + (scale ? ": every scale must be positive and finite" : ": non-finite value");
+        return false;
+      }
+  }
   return true;
+}
+
+void standardize(const Model& m, float* descriptors, int n) {
+  if (m.descriptor_mean.empty()) return;
+  const int D = m.descriptor_size;
+  for (int i = 0; i < n; ++i) {
+    float* d = descriptors + static_cast<size_t>(i) * D;
+    for (int k = 0; k < D; ++k) d[k] = (d[k] - m.descriptor_mean[k]) / m.descriptor_scale[k];
+  }
 }
 
 bool save_model(const Model& model, const std::string& path, std::string* error) {
@@ -216,6 +244,8 @@ bool save_model(const Model& model, const std::string& path, std::string* error)
   for (const auto& [name, data] : scales.vectors)
     outs.push_back({name, kF32, reinterpret_cast<const char*>(data->data()), data->size() * 4});
   for (const auto& [name, v] : scales.scalars) outs.push_back({name, kF32, reinterpret_cast<const char*>(v), 4});
+  for (const auto& [name, data] : standardization_of(m))
+    outs.push_back({name, kF32, reinterpret_cast<const char*>(data->data()), data->size() * 4});
   std::string head(kMagic, 8);
   put(head, kVersion);
   put(head, static_cast<uint32_t>(outs.size()));
@@ -335,6 +365,11 @@ bool parse_model(const std::string& bytes, const std::string& name, Model* out, 
   m.descriptor_size = static_cast<int>(d2->second.dims[0]);
   m.has_int8 = table.count("q.conv2.w") > 0;
   set_shapes(m);
+  // Either tensor present asks for both (take() names the one missing).
+  if (table.count("enc.descriptor.mean") || table.count("enc.descriptor.scale")) {
+    m.descriptor_mean.resize(1);
+    m.descriptor_scale.resize(1);
+  }
   // Takes one tensor out of the table into `dst` after checking shape and type.
   auto take = [&](const std::string& tname, uint8_t dtype, auto&& dst) -> bool {
     auto it = table.find(tname);
@@ -351,28 +386,25 @@ bool parse_model(const std::string& bytes, const std::string& name, Model* out, 
     table.erase(it);
     return true;
   };
+  // A tensor's bytes into a vector of its element type.
+  auto copy_to = [](auto* d) {
+    return [d](size_t n, const char* src, size_t nb) {
+      d->resize(n);
+      std::memcpy(d->data(), src, nb);
+    };
+  };
   for (auto& [tname, data] : tensors_of(m))
-    if (!take(tname, kF32, [&, d = data](size_t n, const char* src, size_t nb) {
-          d->resize(n);
-          std::memcpy(d->data(), src, nb);
-        }))
-      return false;
+    if (!take(tname, kF32, copy_to(data))) return false;
   for (auto& [tname, data] : int8_tensors_of(m))
-    if (!take(tname, kI8, [&, d = data](size_t n, const char* src, size_t nb) {
-          d->resize(n);
-          std::memcpy(d->data(), src, nb);
-        }))
-      return false;
+    if (!take(tname, kI8, copy_to(data))) return false;
   const ScaleRefs scales = int8_scales_of(m);
   for (auto& [tname, data] : scales.vectors)
-    if (!take(tname, kF32, [&, d = data](size_t n, const char* src, size_t nb) {
-          d->resize(n);
-          std::memcpy(d->data(), src, nb);
-        }))
-      return false;
+    if (!take(tname, kF32, copy_to(data))) return false;
   for (auto& [tname, v] : scales.scalars)
     if (!take(tname, kF32, [&, p = v](size_t, const char* src, size_t) { std::memcpy(p, src, 4); }))
       return false;
+  for (auto& [tname, data] : standardization_of(m))
+    if (!take(tname, kF32, copy_to(data))) return false;
   if (!table.empty()) return fail("unknown tensor " + table.begin()->first);
   if (!validate(m, error)) return fail(*error);
   if (m.has_int8) prepare_int8(&m);

@@ -171,6 +171,7 @@ void Network::describe(Isa isa, Precision precision, const SegmentGrid* grids, i
     const detail::DenseView d2{model_.dense2.w.data(), model_.dense2.b.data(), model_.dense2.in, model_.dense2.out};
     k.dense_batch(d2, b.h.data(), m, 512, out + static_cast<size_t>(done) * model_.descriptor_size,
                   model_.descriptor_size, true);
+    standardize(model_, out + static_cast<size_t>(done) * model_.descriptor_size, m);
   }
 }
 

@@ -116,6 +116,7 @@ void reference_describe(const Model& m, const SegmentGrid& grid, float* out) {
   std::vector<float> h(512);
   dense(c3.data(), m.dense1, true, h.data());
   dense(h.data(), m.dense2, true, out);
+  standardize(m, out, 1);
 }
 
 void reference_decode(const Model& m, const float* descriptor, float* out) {
@@ -196,6 +197,7 @@ void int8_tail(const Model& m, const std::vector<float>& p1, const float* scale,
     h[o] = detail::requantize_relu(acc, m.q_dense1.multiplier[o], extra);
   }
   dense(h.data(), m.dense2, true, out);
+  standardize(m, out, 1);
 }
 
 }  // namespace

@@ -70,4 +70,12 @@ void make_grid(const std::vector<Eigen::Vector3f>& points, const AugmentParams& 
   preprocess_segment(*scratch, out, turn);
 }
 
+std::vector<kernels::SegmentGrid> spread_grids(const Dataset& d, size_t max_views) {
+  const size_t n = d.observations.size();
+  const size_t count = std::min(n, max_views);
+  std::vector<kernels::SegmentGrid> grids(count);
+  for (size_t k = 0; k < count; ++k) preprocess_segment(d.observations[k * n / count].points, &grids[k]);
+  return grids;
+}
+
 }  // namespace segmap::dataset

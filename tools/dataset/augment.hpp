@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include "segmap/kernels/network_input.hpp"
+#include "tools/dataset/dataset.hpp"
 
 namespace segmap::dataset {
 
@@ -24,6 +25,11 @@ struct AugmentParams {
 // applied (the runtime's preprocessing exactly).
 void make_grid(const std::vector<Eigen::Vector3f>& points, const AugmentParams& params, std::mt19937_64* rng,
                std::vector<Eigen::Vector3f>* scratch, kernels::SegmentGrid* out);
+
+// The plain network inputs (no augmentation) of up to `max_views` views spread
+// evenly over the dataset: what standardises a model's descriptor, the same
+// views whether the trainer's export or 'segmap model standardize' asks.
+std::vector<kernels::SegmentGrid> spread_grids(const Dataset& d, size_t max_views);
 
 // Plane-slice occlusion alone (exposed for tests): removes the points on one
 // side of a random plane; the removed fraction is in (0, max_fraction) when

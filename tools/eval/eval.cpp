@@ -55,6 +55,22 @@ Descriptors eigen_descriptors(const dataset::Dataset& d) {
   return out;
 }
 
+Descriptors standardized(Descriptors d) {
+  const size_t n = d.values.size() / static_cast<size_t>(std::max(1, d.dim));
+  for (int k = 0; k < d.dim; ++k) {
+    double mean = 0, square = 0;
+    for (size_t i = 0; i < n; ++i) mean += d.values[i * d.dim + k];
+    mean /= double(std::max<size_t>(1, n));
+    for (size_t i = 0; i < n; ++i) square += (d.values[i * d.dim + k] - mean) * (d.values[i * d.dim + k] - mean);
+    const double spread = std::sqrt(square / double(std::max<size_t>(1, n)));
+    // A value that never moves (its spread only float rounding) becomes 0.
+    const bool moves = spread > 1e-6 * std::max(1.0, std::abs(mean));
+    for (size_t i = 0; i < n; ++i)
+      d.values[i * d.dim + k] = static_cast<float>(moves ? (d.values[i * d.dim + k] - mean) / spread : 0.0);
+  }
+  return d;
+}
+
 double auc_of(std::vector<float> pos, const std::vector<float>& neg) {
   if (pos.empty() || neg.empty()) return 0.0;
   std::sort(pos.begin(), pos.end());

@@ -31,6 +31,10 @@ struct Inputs {
 Inputs network_inputs(const dataset::Dataset& d);
 Descriptors describe(const kernels::Network& net, kernels::Precision precision, const Inputs& in);
 Descriptors eigen_descriptors(const dataset::Dataset& d);
+// Each value's mean and spread over these descriptors taken out: the eigen
+// features standardised on the evaluation data itself, the most that
+// standardising (which a SegMap model does on its training views) can give them.
+Descriptors standardized(Descriptors d);
 
 // Positives: every pair of views of two corresponding sequences
 // (dataset::correspondences: the same object on different passes,

@@ -125,6 +125,8 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   if (models[0].net->has_int8())
     named.push_back({"segmap_int8", eval::describe(*models[0].net, kernels::Precision::kInt8, inputs_grid), {}, {}});
   named.push_back({"eigen", eval::eigen_descriptors(data), {}, {}});
+  eval::Descriptors eigen_standardized = eval::standardized(named.back().desc);
+  named.push_back({"eigen_standardized", std::move(eigen_standardized), {}, {}});
   if (!aes.empty()) named.push_back({"ae", eval::describe(*aes[0].net, kernels::Precision::kFp32, inputs_grid), {}, {}});
   for (auto& n : named) {
     n.roc = eval::roc(data, n.desc, corr);
@@ -259,7 +261,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.key("sources").array(data.sources.begin(), data.sources.end());
   j.end_object();
   j.key("auc").begin_object();
-  for (const char* k : {"segmap", "eigen", "ae", "segmap_int8"}) {
+  for (const char* k : {"segmap", "eigen", "eigen_standardized", "ae", "segmap_int8"}) {
     j.key(k);
     if (const Named* n = find(k)) j.value(n->roc.auc);
     else j.value("not evaluated (no model given)");
@@ -271,6 +273,8 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.end_object();
   const double eigen_auc = find("eigen")->roc.auc;
   j.key("auc_gain_over_eigen").value((named[0].roc.auc - eigen_auc) / eigen_auc);
+  const double eigen_standardized_auc = find("eigen_standardized")->roc.auc;
+  j.key("auc_gain_over_eigen_standardized").value((named[0].roc.auc - eigen_standardized_auc) / eigen_standardized_auc);
   // {"segmap": [{"completeness_upper": 0.25, "positives": n, "auc": a}, ...], ...}
   j.key("auc_by_completeness").begin_object();
   for (const auto& n : named) {

@@ -1,19 +1,51 @@
 // segmap model: write and inspect model files (random weights of the right
-// shapes until the trainer ships one; optional int8 calibration on scans).
+// shapes, for tests and benchmarks; optional int8 calibration on scans), and
+// standardise the descriptor of a trained one.
 #include <charconv>
 #include <cstdio>
 
 #include "core/io/scan_source.hpp"
 #include "core/pipeline/front_end.hpp"
 #include "segmap/kernels/inference.hpp"
+#include "tools/dataset/augment.hpp"
+#include "tools/dataset/dataset.hpp"
 #include "tools/segmap/cli.hpp"
 
 namespace segmap::cli {
 namespace {
 
+// The export's last step on a model file of before it (trainer.cpp): the
+// descriptor standardised on the same spread of training views.
+int run_standardize(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
+  if (args.size() != 2) return usage_error("model", "standardize takes one model file");
+  if (!opt.count("--on") || !opt.count("--out")) return usage_error("model", "standardize needs --on DATASET and --out FILE");
+  size_t views = 4096;  // train::TrainParams::standardization_views
+  if (opt.count("--views")) {
+    const std::string& s = opt.at("--views");
+    auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), views);
+    if (ec != std::errc() || p != s.data() + s.size() || views < 2) return usage_error("model", "--views expects an integer >= 2");
+  }
+  const auto fail = [](const std::string& why) {
+    std::fprintf(stderr, "segmap model: %s\n", why.c_str());
+    return 1;
+  };
+  kernels::Model m;
+  std::string error;
+  if (!kernels::load_model(args[1], &m, &error)) return fail(error);
+  auto data = dataset::load_dataset(opt.at("--on"));
+  if (!data) return fail(data.error());
+  const auto grids = dataset::spread_grids(*data, views);
+  if (!kernels::standardize_descriptor(&m, grids, &error)) return fail(opt.at("--on") + ": " + error);
+  if (!kernels::save_model(m, opt.at("--out"), &error)) return fail(error);
+  std::printf("wrote %s (descriptor standardised on %zu views of %s)\n", opt.at("--out").c_str(), grids.size(),
+              opt.at("--on").c_str());
+  return 0;
+}
+
 int run_model(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
-  if (args.empty()) return usage_error("model", "expected 'random' or 'info'");
+  if (args.empty()) return usage_error("model", "expected 'random', 'info' or 'standardize'");
   const std::string verb = args[0];
+  if (verb == "standardize") return run_standardize(args, opt);
   if (verb == "info") {
     if (args.size() != 2) return usage_error("model", "info takes one model file");
     kernels::Model m;
@@ -22,11 +54,12 @@ int run_model(const std::vector<std::string>& args, const std::map<std::string, 
     size_t params = 0;
     for (const auto* l : {&m.dense1, &m.dense2, &m.sem1, &m.sem2, &m.dec_dense}) params += l->w.size() + l->b.size();
     for (const auto* l : {&m.conv1, &m.conv2, &m.conv3, &m.deconv1, &m.deconv2, &m.deconv3}) params += l->w.size() + l->b.size();
-    std::printf("%s: descriptor %d, %zu fp32 parameters, int8 encoder layers: %s\n", args[1].c_str(), m.descriptor_size,
-                params, m.has_int8 ? "yes" : "no");
+    std::printf("%s: descriptor %d, %zu fp32 parameters, int8 encoder layers: %s, standardised descriptor: %s\n",
+                args[1].c_str(), m.descriptor_size, params, m.has_int8 ? "yes" : "no",
+                m.descriptor_mean.empty() ? "no" : "yes");
     return 0;
   }
-  if (verb != "random") return usage_error("model", "unknown verb '" + verb + "' (random, info)");
+  if (verb != "random") return usage_error("model", "unknown verb '" + verb + "' (random, info, standardize)");
   if (args.size() != 1) return usage_error("model", "random takes no positional argument");
   if (!opt.count("--out")) return usage_error("model", "random needs --out FILE");
   uint64_t seed = 1;
@@ -69,10 +102,14 @@ int run_model(const std::vector<std::string>& args, const std::map<std::string, 
 const Command& model_command() {
   static const Command cmd{
       "model",
-      "model random --out FILE [--seed S] [--descriptor N] [--calibrate SCANS] | model info FILE",
+      "model random --out FILE [--seed S] [--descriptor N] [--calibrate SCANS] | model info FILE |\n"
+      "      model standardize FILE --on DATASET [--views N] --out FILE",
       "Write a model file with random (Xavier) weights of the network's shapes, optionally with int8 layers\n"
-      "calibrated on the segments of a scan folder; or describe a model file.",
+      "calibrated on the segments of a scan folder; describe a model file; or standardise a model's descriptor\n"
+      "(each value's mean and spread over N views of a training dataset, as 'segmap train' exports it).",
       {{"--out", true, "model file to write"},
+       {"--on", true, "standardize: the training dataset ('segmap dataset build')"},
+       {"--views", true, "standardize: views spread over it (default 4096)"},
        {"--seed", true, "weight seed (default 1)"},
        {"--descriptor", true, "descriptor size (default 64)"},
        {"--calibrate", true, "scan folder (KITTI layout or .pcd/.bin) whose segments calibrate int8 layers"}},

@@ -268,6 +268,7 @@ bool TrainParams::IsValid(std::string* error) const {
   if (!(gamma > 0 && gamma < 1)) { *error = "gamma must be in (0, 1)"; return false; }
   if (!(validation_fraction >= 0 && validation_fraction < 1)) { *error = "validation_fraction must be in [0, 1)"; return false; }
   if (threads < 1) { *error = "threads must be at least 1"; return false; }
+  if (standardization_views < 2) { *error = "standardization_views must be at least 2"; return false; }
   return augment.IsValid(error);
 }
 
@@ -400,6 +401,8 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
     dataset::make_grid(data.observations[i].points, p.augment, nullptr, &scratch, &calibration.back());
   }
   kernels::quantize_model(&model, calibration);
+  if (!kernels::standardize_descriptor(&model, dataset::spread_grids(data, static_cast<size_t>(p.standardization_views)), &why))
+    return Error{"train: " + why};
   if (!kernels::save_model(model, out_dir + "/model.segmapnn", &why)) return Error{why};
   if (Status s = write_file_atomically(out_dir + "/train.json", log_json(report, p)); !s) return Error{s.error()};
   return report;

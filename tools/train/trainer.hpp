@@ -3,7 +3,7 @@
 // Adam, augmentation on every sample, validation each epoch, a checkpoint
 // after each epoch (resumable), then the semantics head on the frozen
 // descriptor, then export to the kernels' model file (batch norm folded,
-// int8 layers calibrated on training samples).
+// int8 layers calibrated on training samples, the descriptor standardised).
 #include <functional>
 #include <string>
 #include <vector>
@@ -37,6 +37,9 @@ struct TrainParams {
   int semantics_epochs = 60;
   int semantics_batch = 16;
   int calibration_samples = 200;    // int8 calibration grids (training observations)
+  // Plain views (spread over the whole training set) whose descriptors give the
+  // mean and spread that the exported model standardises by (kernels::standardize_descriptor).
+  int standardization_views = 4096;
   int threads = 2;                  // libtorch intra-op threads (CPU)
   uint64_t seed = 1;
   dataset::AugmentParams augment;

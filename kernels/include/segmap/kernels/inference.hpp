@@ -99,6 +99,12 @@ void reference_describe_int8(const Model& m, const SegmentGrid& grid, float* out
 // Adds int8 layers: weights per output channel, activation scales from the
 // largest activation each layer sees on the calibration grids.
 void quantize_model(Model* m, const std::vector<SegmentGrid>& calibration);
+// Standardises the descriptor (Model::descriptor_mean / descriptor_scale): each
+// value's mean and spread over `views` (plain training views) taken out, and
+// the inverse folded into the semantics head and the decoder, so that they
+// decode and classify as before. Applied again, it composes. False with a reason for
+// fewer than 2 views.
+bool standardize_descriptor(Model* m, const std::vector<SegmentGrid>& views, std::string* error);
 // Background maps from the reference layers (used by Network and by tests).
 Background compute_background(const Model& m);
 

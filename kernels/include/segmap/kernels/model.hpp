@@ -16,6 +16,7 @@
 //   "SEGMAPNN" | u32 version | u32 tensor count | tensor table | payload | u32 CRC-32 of all before it
 //   table entry: u16 name length, name, u8 dtype (1 = f32, 2 = int8), u8 rank, u32 dims[rank], u64 offset, u64 bytes
 //   int8 models add q.{conv2,conv3,dense1}.{w (int8), w_scale, in_scale}
+//   standardised descriptors add enc.descriptor.{mean,scale}
 #include <array>
 #include <cstdint>
 #include <map>
@@ -63,7 +64,17 @@ struct Model {
   // Optional int8 encoder (conv2, conv3, dense1's 16384 conv inputs; the rest stays fp32).
   bool has_int8 = false;
   Int8Layer q_conv2, q_conv3, q_dense1;
+  // Optional standardisation of the descriptor (both empty, or D values each):
+  // descriptor = (ReLU(dense2) - mean) / scale, the mean and spread of each
+  // value over training views (standardize_descriptor). Without it, a value
+  // that varies little weighs as much in the L2 distance as its raw size says;
+  // with it, each counts by how far it moves relative to its own spread.
+  // sem1 and dec_dense take the standardised descriptor (folded in).
+  std::vector<float> descriptor_mean, descriptor_scale;
 };
+
+// descriptors (n x D) = (d - mean) / scale in place; nothing for a model without standardisation.
+void standardize(const Model& m, float* descriptors, int n);
 
 // Fills packed and multiplier of every int8 layer (after loading or quantising).
 void prepare_int8(Model* m);
