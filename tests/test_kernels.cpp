@@ -337,18 +337,6 @@ TEST(KernelIsa, EnvironmentForcesAPathOrSaysWhy) {
   EXPECT_EQ(isa, supported_isas().back());
 }
 
-// Per value of n descriptors: mean and spread (population).
-void moments(const std::vector<float>& d, int D, std::vector<double>* mean, std::vector<double>* spread) {
-  const size_t n = d.size() / D;
-  mean->assign(D, 0.0);
-  spread->assign(D, 0.0);
-  for (size_t i = 0; i < n; ++i)
-    for (int k = 0; k < D; ++k) (*mean)[k] += d[i * D + k] / double(n);
-  for (size_t i = 0; i < n; ++i)
-    for (int k = 0; k < D; ++k) (*spread)[k] += std::pow(d[i * D + k] - (*mean)[k], 2) / double(n);
-  for (auto& v : *spread) v = std::sqrt(v);
-}
-
 std::vector<float> reference_descriptors(const Model& m, const std::vector<SegmentGrid>& grids) {
   std::vector<float> d(grids.size() * m.descriptor_size);
   for (size_t i = 0; i < grids.size(); ++i) reference_describe(m, grids[i], d.data() + i * m.descriptor_size);
@@ -381,8 +369,8 @@ TEST(KernelsStandardized, DescriptorsStandardisedOnTheViewsAndHeadsUnchangedOnRa
     // value that does not keeps its floor: spread 0 stays 0).
     const std::vector<float> raw_views = reference_descriptors(raw, views), views_d = reference_descriptors(m, views);
     std::vector<double> raw_mean, raw_spread, mean, spread;
-    moments(raw_views, D, &raw_mean, &raw_spread);
-    moments(views_d, D, &mean, &spread);
+    test::moments(raw_views, D, &raw_mean, &raw_spread);
+    test::moments(views_d, D, &mean, &spread);
     double typical = 0;
     for (double v : raw_spread) typical += v / D;
     int moving = 0;

@@ -4,6 +4,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -49,6 +50,19 @@ inline std::string temp_dir(const std::string& name) {
   std::filesystem::create_directories(dir);
   cleaner.dirs.push_back(dir);
   return dir.string();
+}
+
+// Per value of n descriptors of D values (row after row): mean and spread
+// (population), computed here independently of the code under test.
+inline void moments(const std::vector<float>& d, int D, std::vector<double>* mean, std::vector<double>* spread) {
+  const size_t n = d.size() / D;
+  mean->assign(D, 0.0);
+  spread->assign(D, 0.0);
+  for (size_t i = 0; i < n; ++i)
+    for (int k = 0; k < D; ++k) (*mean)[k] += d[i * D + k] / double(n);
+  for (size_t i = 0; i < n; ++i)
+    for (int k = 0; k < D; ++k) (*spread)[k] += std::pow(d[i * D + k] - (*mean)[k], 2) / double(n);
+  for (auto& v : *spread) v = std::sqrt(v);
 }
 
 }  // namespace segmap::test

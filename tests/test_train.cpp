@@ -188,13 +188,12 @@ TEST(Train, LearnsAndResumes) {
     kernels::Workspace ws(net, 32);
     std::vector<float> d(views.size() * 64);
     net.describe(kernels::Isa::kScalar, kernels::Precision::kFp32, views.data(), static_cast<int>(views.size()), d.data(), &ws);
+    std::vector<double> mean, spread;
+    test::moments(d, 64, &mean, &spread);
     int standardised = 0;
     for (int k = 0; k < 64; ++k) {
-      double mean = 0, square = 0;
-      for (size_t i = 0; i < views.size(); ++i) mean += d[i * 64 + k] / double(views.size());
-      for (size_t i = 0; i < views.size(); ++i) square += std::pow(d[i * 64 + k] - mean, 2) / double(views.size());
-      EXPECT_NEAR(mean, 0.0, 1e-3) << "value " << k;
-      standardised += std::abs(std::sqrt(square) - 1.0) < 1e-3;
+      EXPECT_NEAR(mean[k], 0.0, 1e-3) << "value " << k;
+      standardised += std::abs(spread[k] - 1.0) < 1e-3;
     }
     EXPECT_GT(standardised, 32);
   }

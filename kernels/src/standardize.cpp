@@ -20,6 +20,18 @@ void fold_into(DenseLayer* l, const std::vector<double>& m, const std::vector<do
 
 }  // namespace
 
+void descriptor_moments(const float* d, size_t n, int dim, std::vector<double>* mean, std::vector<double>* spread) {
+  mean->assign(dim, 0.0);
+  spread->assign(dim, 0.0);
+  if (n == 0) return;
+  for (size_t i = 0; i < n; ++i)
+    for (int k = 0; k < dim; ++k) (*mean)[k] += d[i * dim + k];
+  for (auto& v : *mean) v /= double(n);
+  for (size_t i = 0; i < n; ++i)
+    for (int k = 0; k < dim; ++k) (*spread)[k] += (d[i * dim + k] - (*mean)[k]) * (d[i * dim + k] - (*mean)[k]);
+  for (auto& v : *spread) v = std::sqrt(v / double(n));
+}
+
 bool standardize_descriptor(Model* m, const std::vector<SegmentGrid>& views, std::string* error) {
   const int D = m->descriptor_size;
   if (views.size() < 2) {
@@ -36,14 +48,10 @@ bool standardize_descriptor(Model* m, const std::vector<SegmentGrid>& views, std
     net.describe(isa, Precision::kFp32, views.data(), static_cast<int>(views.size()), d.data(), &ws);
   }
   // The current descriptor's mean and spread (of an already standardised model: ~0 and ~1).
-  std::vector<double> mean(D, 0.0), spread(D, 0.0);
-  for (size_t i = 0; i < views.size(); ++i)
-    for (int k = 0; k < D; ++k) mean[k] += d[i * D + k];
-  for (auto& v : mean) v /= double(views.size());
-  for (size_t i = 0; i < views.size(); ++i)
-    for (int k = 0; k < D; ++k) spread[k] += (d[i * D + k] - mean[k]) * (d[i * D + k] - mean[k]);
+  std::vector<double> mean, spread;
+  descriptor_moments(d.data(), views.size(), D, &mean, &spread);
   double mean_spread = 0;
-  for (auto& v : spread) mean_spread += (v = std::sqrt(v / double(views.size()))) / D;
+  for (double v : spread) mean_spread += v / D;
   // A value that (almost) never moves on the training views must not be
   // blown up by its spread: it gets at least a hundredth of the typical one.
   const double floor = mean_spread > 0 ? 1e-2 * mean_spread : 1.0;

@@ -30,6 +30,7 @@ void make_grid(const std::vector<Eigen::Vector3f>& points, const AugmentParams& 
 // evenly over the dataset: what standardises a model's descriptor, the same
 // views whether the trainer's export or 'segmap model standardize' asks.
 std::vector<kernels::SegmentGrid> spread_grids(const Dataset& d, size_t max_views);
+inline constexpr size_t kStandardizationViews = 4096;  // the export's and the CLI's default
 
 // Plane-slice occlusion alone (exposed for tests): removes the points on one
 // side of a random plane; the removed fraction is in (0, max_fraction) when

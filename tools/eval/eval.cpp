@@ -57,16 +57,13 @@ Descriptors eigen_descriptors(const dataset::Dataset& d) {
 
 Descriptors standardized(Descriptors d) {
   const size_t n = d.values.size() / static_cast<size_t>(std::max(1, d.dim));
+  std::vector<double> mean, spread;
+  kernels::descriptor_moments(d.values.data(), n, d.dim, &mean, &spread);
   for (int k = 0; k < d.dim; ++k) {
-    double mean = 0, square = 0;
-    for (size_t i = 0; i < n; ++i) mean += d.values[i * d.dim + k];
-    mean /= double(std::max<size_t>(1, n));
-    for (size_t i = 0; i < n; ++i) square += (d.values[i * d.dim + k] - mean) * (d.values[i * d.dim + k] - mean);
-    const double spread = std::sqrt(square / double(std::max<size_t>(1, n)));
     // A value that never moves (its spread only float rounding) becomes 0.
-    const bool moves = spread > 1e-6 * std::max(1.0, std::abs(mean));
+    const bool moves = spread[k] > 1e-6 * std::max(1.0, std::abs(mean[k]));
     for (size_t i = 0; i < n; ++i)
-      d.values[i * d.dim + k] = static_cast<float>(moves ? (d.values[i * d.dim + k] - mean) / spread : 0.0);
+      d.values[i * d.dim + k] = static_cast<float>(moves ? (d.values[i * d.dim + k] - mean[k]) / spread[k] : 0.0);
   }
   return d;
 }

@@ -19,7 +19,7 @@ namespace {
 int run_standardize(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
   if (args.size() != 2) return usage_error("model", "standardize takes one model file");
   if (!opt.count("--on") || !opt.count("--out")) return usage_error("model", "standardize needs --on DATASET and --out FILE");
-  size_t views = 4096;  // train::TrainParams::standardization_views
+  size_t views = dataset::kStandardizationViews;
   if (opt.count("--views")) {
     const std::string& s = opt.at("--views");
     auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), views);

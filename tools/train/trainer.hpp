@@ -39,7 +39,7 @@ struct TrainParams {
   int calibration_samples = 200;    // int8 calibration grids (training observations)
   // Plain views (spread over the whole training set) whose descriptors give the
   // mean and spread that the exported model standardises by (kernels::standardize_descriptor).
-  int standardization_views = 4096;
+  int standardization_views = static_cast<int>(dataset::kStandardizationViews);
   int threads = 2;                  // libtorch intra-op threads (CPU)
   uint64_t seed = 1;
   dataset::AugmentParams augment;

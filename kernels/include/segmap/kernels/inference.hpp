@@ -105,6 +105,9 @@ void quantize_model(Model* m, const std::vector<SegmentGrid>& calibration);
 // decode and classify as before. Applied again, it composes. False with a reason for
 // fewer than 2 views.
 bool standardize_descriptor(Model* m, const std::vector<SegmentGrid>& views, std::string* error);
+// Per value of n descriptors of `dim` values (row after row): mean and spread
+// (population standard deviation), accumulated in double.
+void descriptor_moments(const float* d, size_t n, int dim, std::vector<double>* mean, std::vector<double>* spread);
 // Background maps from the reference layers (used by Network and by tests).
 Background compute_background(const Model& m);
 
