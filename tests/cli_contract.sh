@@ -76,7 +76,13 @@ echo "$LAST_OUT" | grep -q "cut.ds: checksum mismatch" || { echo "FAIL: truncate
 check 2 "standardize without a dataset" "$segmap" model standardize "$tmp/m.bin" --out "$tmp/ms.bin"
 check 1 "standardize on a truncated dataset" "$segmap" model standardize "$tmp/m.bin" --on "$tmp/cut.ds" --out "$tmp/ms.bin"
 echo "$LAST_OUT" | grep -q "cut.ds: checksum mismatch" || { echo "FAIL: standardize on a truncated dataset: $LAST_OUT"; fail=1; }
+check 2 "standardize with a bad spread" "$segmap" model standardize "$tmp/m.bin" --on "$tmp/sim.ds" --spread most --out "$tmp/ms.bin"
+echo "$LAST_OUT" | grep -q "spread must be within or all, not 'most'" || { echo "FAIL: bad spread text: $LAST_OUT"; fail=1; }
+check 2 "standardize with bad classes" "$segmap" model standardize "$tmp/m.bin" --on "$tmp/sim.ds" --classes car --out "$tmp/ms.bin"
+check 0 "standardize over all views" "$segmap" model standardize "$tmp/m.bin" --on "$tmp/sim.ds" --spread all --out "$tmp/ms.bin"
+echo "$LAST_OUT" | grep -q "spread over all views" || { echo "FAIL: standardize over all views: $LAST_OUT"; fail=1; }
 check 0 "standardize a model" "$segmap" model standardize "$tmp/m.bin" --on "$tmp/sim.ds" --out "$tmp/ms.bin"
+echo "$LAST_OUT" | grep -q "spread within segment classes" || { echo "FAIL: standardize within classes: $LAST_OUT"; fail=1; }
 check 0 "standardised model info" "$segmap" model info "$tmp/ms.bin"
 echo "$LAST_OUT" | grep -q "int8 encoder layers: yes, standardised descriptor: yes" || { echo "FAIL: standardised model info: $LAST_OUT"; fail=1; }
 check 2 "eval without a model" "$segmap" eval "$tmp/sim.ds"

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <fstream>
 #include <random>
+#include <set>
 #include <thread>
 
 #include "core/description/preprocess.hpp"
@@ -352,25 +353,35 @@ std::vector<float> unstandardized(const Model& m, std::vector<float> d) {
 }
 
 TEST(KernelsStandardized, DescriptorsStandardisedOnTheViewsAndHeadsUnchangedOnRandomModels) {
+  // Both spreads: over all views (no classes) and within 6 classes of 4 views.
+  for (bool within : {false, true})
   for (auto [seed, D] : {std::pair{5, 16}, {6, 32}, {7, 64}}) {
-    SCOPED_TRACE("seed " + std::to_string(seed) + ", descriptor " + std::to_string(D));
+    SCOPED_TRACE("seed " + std::to_string(seed) + ", descriptor " + std::to_string(D) + (within ? ", within classes" : ""));
     std::mt19937 rng(seed);
     std::vector<SegmentGrid> views, unseen;
+    std::vector<int> classes;
     for (int i = 0; i < 24; ++i) views.push_back(random_grid(rng, 0.002 * (i % 8)));
+    if (within)
+      for (int i = 0; i < 24; ++i) classes.push_back(i / 4);
     for (int i = 0; i < 4; ++i) unseen.push_back(random_grid(rng, 0.01 * i));
     Model raw = random_model(seed, D);
     quantize_model(&raw, views);
     Model m = raw;
     std::string error;
-    ASSERT_TRUE(standardize_descriptor(&m, views, &error)) << error;
+    ASSERT_TRUE(standardize_descriptor(&m, views, classes, &error)) << error;
     ASSERT_EQ(m.descriptor_mean.size(), static_cast<size_t>(D));
 
-    // On its own views: mean 0, spread 1 for every value that moves (a
-    // value that does not keeps its floor: spread 0 stays 0).
+    // On its own views: mean 0, spread 1 (the spread standardised by) for
+    // every value that moves (a value that does not keeps its floor: spread 0
+    // stays 0).
     const std::vector<float> raw_views = reference_descriptors(raw, views), views_d = reference_descriptors(m, views);
     std::vector<double> raw_mean, raw_spread, mean, spread;
     test::moments(raw_views, D, &raw_mean, &raw_spread);
     test::moments(views_d, D, &mean, &spread);
+    if (within) {
+      test::within_spread(raw_views, classes, D, &raw_spread);
+      test::within_spread(views_d, classes, D, &spread);
+    }
     double typical = 0;
     for (double v : raw_spread) typical += v / D;
     int moving = 0;
@@ -419,11 +430,61 @@ TEST(KernelsStandardized, DescriptorsStandardisedOnTheViewsAndHeadsUnchangedOnRa
 
     // Standardised again on the same views it composes to (almost) itself.
     Model twice = m;
-    ASSERT_TRUE(standardize_descriptor(&twice, views, &error)) << error;
+    ASSERT_TRUE(standardize_descriptor(&twice, views, classes, &error)) << error;
     const std::vector<float> again = reference_descriptors(twice, all);
     expect_close(again.data(), truth.data(), again.size(), 1e-3f, "standardised twice");
     reference_decode(twice, again.data() + (all.size() - 1) * D, got.data());
     expect_close(got.data(), want.data(), kGridVoxels, 1e-3f, "decode after twice");
+  }
+}
+
+// The spread within classes on many random tables: as the independent
+// computation says, blind to where each class lies (a shift of a class's rows
+// changes nothing), deaf to rows without a class, and near the noise it was
+// drawn with.
+TEST(KernelsStandardized, WithinClassSpreadOnRandomTables) {
+  std::mt19937 rng(21);
+  for (int trial = 0; trial < 40; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    const int D = 1 + static_cast<int>(rng() % 12), C = 1 + static_cast<int>(rng() % 30);
+    const size_t n = 2 + rng() % 3000;
+    std::vector<double> noise(D);
+    for (auto& s : noise) s = std::uniform_real_distribution<double>(0.1, 3.0)(rng);
+    std::vector<std::vector<double>> centre(C, std::vector<double>(D));
+    for (auto& c : centre)
+      for (auto& v : c) v = std::uniform_real_distribution<double>(-50, 50)(rng);
+    std::vector<int> classes(n);
+    std::vector<float> d(n * D);
+    size_t with_class = 0;
+    for (size_t i = 0; i < n; ++i) {
+      classes[i] = static_cast<int>(rng() % (C + 1)) - 1;  // -1: none
+      with_class += classes[i] >= 0;
+      for (int k = 0; k < D; ++k)
+        d[i * D + k] = static_cast<float>((classes[i] >= 0 ? centre[classes[i]][k] : 1e3) +
+                                          std::normal_distribution<double>(0, noise[k])(rng));
+    }
+    std::vector<double> got, want;
+    const size_t dof = within_class_spread(d.data(), classes.data(), n, D, &got);
+    std::set<int> used(classes.begin(), classes.end());
+    used.erase(-1);
+    if (with_class <= used.size()) {  // every class of one row: nothing to measure
+      EXPECT_EQ(dof, 0u);
+      continue;
+    }
+    EXPECT_EQ(dof, with_class - used.size());
+    test::within_spread(d, classes, D, &want);
+    for (int k = 0; k < D; ++k) EXPECT_NEAR(got[k], want[k], 1e-4 * want[k]) << "value " << k;
+    // Every class's rows shifted far: the same spread.
+    std::vector<float> shifted = d;
+    for (size_t i = 0; i < n; ++i)
+      for (int k = 0; k < D; ++k)
+        if (classes[i] >= 0) shifted[i * D + k] += static_cast<float>(100.0 * (classes[i] % 7) - 300.0 * k);
+    std::vector<double> again;
+    within_class_spread(shifted.data(), classes.data(), n, D, &again);
+    for (int k = 0; k < D; ++k) EXPECT_NEAR(again[k], got[k], 1e-3 * got[k] + 1e-4) << "value " << k;
+    if (dof >= 1000) {
+      for (int k = 0; k < D; ++k) EXPECT_NEAR(got[k], noise[k], 0.1 * noise[k]) << "value " << k;
+    }
   }
 }
 
@@ -434,10 +495,14 @@ TEST(KernelsStandardized, FileKeepsItAndRefusesABrokenOne) {
   for (int i = 0; i < 6; ++i) views.push_back(random_grid(rng, 0.01 * i));
   Model m = random_model(12, 16);
   std::string error;
-  EXPECT_FALSE(standardize_descriptor(&m, {views[0]}, &error));
+  EXPECT_FALSE(standardize_descriptor(&m, {views[0]}, {}, &error));
   EXPECT_THAT(error, HasSubstr("at least 2 views, got 1"));
+  EXPECT_FALSE(standardize_descriptor(&m, views, {0, 0, 1}, &error));
+  EXPECT_THAT(error, HasSubstr("one class per view: 6 views, 3 classes"));
+  EXPECT_FALSE(standardize_descriptor(&m, views, {0, 1, 2, -1, -1, 3}, &error));
+  EXPECT_THAT(error, HasSubstr("a class with at least 2 of the 6 views"));
   EXPECT_TRUE(m.descriptor_mean.empty());
-  ASSERT_TRUE(standardize_descriptor(&m, views, &error)) << error;
+  ASSERT_TRUE(standardize_descriptor(&m, views, {}, &error)) << error;
   ASSERT_TRUE(save_model(m, dir + "/s.bin", &error)) << error;
   Model back;
   ASSERT_TRUE(load_model(dir + "/s.bin", &back, &error)) << error;

@@ -65,4 +65,27 @@ inline void moments(const std::vector<float>& d, int D, std::vector<double>* mea
   for (auto& v : *spread) v = std::sqrt(v);
 }
 
+// Per value: the spread within classes (rows of a class about its mean,
+// pooled; class < 0 and classes of one row add nothing), computed here
+// independently of the code under test.
+inline void within_spread(const std::vector<float>& d, const std::vector<int>& classes, int D,
+                          std::vector<double>* spread) {
+  const size_t n = d.size() / D;
+  spread->assign(D, 0.0);
+  double dof = 0;
+  for (int c = 0; c <= *std::max_element(classes.begin(), classes.end()); ++c) {
+    std::vector<size_t> rows;
+    for (size_t i = 0; i < n; ++i)
+      if (classes[i] == c) rows.push_back(i);
+    if (rows.size() < 2) continue;
+    dof += double(rows.size() - 1);
+    for (int k = 0; k < D; ++k) {
+      double mean = 0;
+      for (size_t i : rows) mean += d[i * D + k] / double(rows.size());
+      for (size_t i : rows) (*spread)[k] += std::pow(d[i * D + k] - mean, 2);
+    }
+  }
+  for (auto& v : *spread) v = std::sqrt(v / dof);
+}
+
 }  // namespace segmap::test

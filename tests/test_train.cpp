@@ -180,9 +180,14 @@ TEST(Train, LearnsAndResumes) {
   ASSERT_TRUE(kernels::load_model(dir + "/resumed/model.segmapnn", &m, &why)) << why;
   EXPECT_TRUE(m.has_int8);
   // Exported with its descriptor standardised on the training views: mean 0
-  // and spread 1 there, value by value (those that move at all).
+  // there and spread 1 within the training classes, value by value (those
+  // that move at all).
   {
-    const auto views = dataset::spread_grids(data, static_cast<size_t>(p.standardization_views));
+    const std::vector<size_t> spread_views = dataset::spread_views(data, static_cast<size_t>(p.standardization_views));
+    const auto views = dataset::spread_grids(data, spread_views);
+    const dataset::Classes all = dataset::assign_classes(data, p.min_class_size, p.class_by);
+    std::vector<int> classes;
+    for (size_t i : spread_views) classes.push_back(all.of_observation[i]);
     ASSERT_EQ(m.descriptor_mean.size(), 64u);
     const kernels::Network net(m);
     kernels::Workspace ws(net, 32);
@@ -190,6 +195,7 @@ TEST(Train, LearnsAndResumes) {
     net.describe(kernels::Isa::kScalar, kernels::Precision::kFp32, views.data(), static_cast<int>(views.size()), d.data(), &ws);
     std::vector<double> mean, spread;
     test::moments(d, 64, &mean, &spread);
+    test::within_spread(d, classes, 64, &spread);
     int standardised = 0;
     for (int k = 0; k < 64; ++k) {
       EXPECT_NEAR(mean[k], 0.0, 1e-3) << "value " << k;

@@ -2,6 +2,7 @@
 // Model::descriptor_mean / descriptor_scale), folded into its consumers.
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 #include "segmap/kernels/inference.hpp"
 
@@ -32,10 +33,42 @@ void descriptor_moments(const float* d, size_t n, int dim, std::vector<double>* 
   for (auto& v : *spread) v = std::sqrt(v / double(n));
 }
 
-bool standardize_descriptor(Model* m, const std::vector<SegmentGrid>& views, std::string* error) {
+size_t within_class_spread(const float* d, const int* classes, size_t n, int dim, std::vector<double>* spread) {
+  spread->assign(dim, 0.0);
+  std::map<int, std::pair<size_t, std::vector<double>>> by;  // class -> rows, sum of its rows
+  for (size_t i = 0; i < n; ++i) {
+    if (classes[i] < 0) continue;
+    auto& [rows, sum] = by[classes[i]];
+    if (sum.empty()) sum.assign(dim, 0.0);
+    ++rows;
+    for (int k = 0; k < dim; ++k) sum[k] += d[i * dim + k];
+  }
+  size_t dof = 0;
+  for (const auto& [c, entry] : by) dof += entry.first - 1;
+  if (dof == 0) return 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (classes[i] < 0) continue;
+    const auto& [rows, sum] = by.at(classes[i]);
+    if (rows < 2) continue;
+    for (int k = 0; k < dim; ++k) {
+      const double r = d[i * dim + k] - sum[k] / double(rows);
+      (*spread)[k] += r * r;
+    }
+  }
+  for (auto& v : *spread) v = std::sqrt(v / double(dof));
+  return dof;
+}
+
+bool standardize_descriptor(Model* m, const std::vector<SegmentGrid>& views, const std::vector<int>& classes,
+                            std::string* error) {
   const int D = m->descriptor_size;
   if (views.size() < 2) {
     *error = "standardising the descriptor needs at least 2 views, got " + std::to_string(views.size());
+    return false;
+  }
+  if (!classes.empty() && classes.size() != views.size()) {
+    *error = "standardising the descriptor within classes needs one class per view: " + std::to_string(views.size()) +
+             " views, " + std::to_string(classes.size()) + " classes";
     return false;
   }
   Isa isa = Isa::kScalar;
@@ -47,9 +80,15 @@ bool standardize_descriptor(Model* m, const std::vector<SegmentGrid>& views, std
     Workspace ws(net, 32);
     net.describe(isa, Precision::kFp32, views.data(), static_cast<int>(views.size()), d.data(), &ws);
   }
-  // The current descriptor's mean and spread (of an already standardised model: ~0 and ~1).
+  // The current descriptor's mean and spread (of a model already standardised
+  // the same way: ~0 and ~1).
   std::vector<double> mean, spread;
   descriptor_moments(d.data(), views.size(), D, &mean, &spread);
+  if (!classes.empty() && within_class_spread(d.data(), classes.data(), views.size(), D, &spread) == 0) {
+    *error = "standardising the descriptor within classes needs a class with at least 2 of the " +
+             std::to_string(views.size()) + " views";
+    return false;
+  }
   double mean_spread = 0;
   for (double v : spread) mean_spread += v / D;
   // A value that (almost) never moves on the training views must not be

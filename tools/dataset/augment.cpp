@@ -70,11 +70,17 @@ void make_grid(const std::vector<Eigen::Vector3f>& points, const AugmentParams& 
   preprocess_segment(*scratch, out, turn);
 }
 
-std::vector<kernels::SegmentGrid> spread_grids(const Dataset& d, size_t max_views) {
+std::vector<size_t> spread_views(const Dataset& d, size_t max_views) {
   const size_t n = d.observations.size();
   const size_t count = std::min(n, max_views);
-  std::vector<kernels::SegmentGrid> grids(count);
-  for (size_t k = 0; k < count; ++k) preprocess_segment(d.observations[k * n / count].points, &grids[k]);
+  std::vector<size_t> views(count);
+  for (size_t k = 0; k < count; ++k) views[k] = k * n / count;
+  return views;
+}
+
+std::vector<kernels::SegmentGrid> spread_grids(const Dataset& d, const std::vector<size_t>& views) {
+  std::vector<kernels::SegmentGrid> grids(views.size());
+  for (size_t k = 0; k < views.size(); ++k) preprocess_segment(d.observations[views[k]].points, &grids[k]);
   return grids;
 }
 

@@ -26,10 +26,13 @@ struct AugmentParams {
 void make_grid(const std::vector<Eigen::Vector3f>& points, const AugmentParams& params, std::mt19937_64* rng,
                std::vector<Eigen::Vector3f>* scratch, kernels::SegmentGrid* out);
 
-// The plain network inputs (no augmentation) of up to `max_views` views spread
-// evenly over the dataset: what standardises a model's descriptor, the same
-// views whether the trainer's export or 'segmap model standardize' asks.
-std::vector<kernels::SegmentGrid> spread_grids(const Dataset& d, size_t max_views);
+// Up to `max_views` observations spread evenly over the dataset (indices, in
+// order), and their plain network inputs (no augmentation): what standardises
+// a model's descriptor, the same views whether the trainer's export or
+// 'segmap model standardize' asks. Views are taken in order from contiguous
+// sequences, so a class of several views keeps several of them.
+std::vector<size_t> spread_views(const Dataset& d, size_t max_views);
+std::vector<kernels::SegmentGrid> spread_grids(const Dataset& d, const std::vector<size_t>& views);
 inline constexpr size_t kStandardizationViews = 4096;  // the export's and the CLI's default
 
 // Plane-slice occlusion alone (exposed for tests): removes the points on one

@@ -15,16 +15,22 @@ namespace segmap::cli {
 namespace {
 
 // The export's last step on a model file of before it (trainer.cpp): the
-// descriptor standardised on the same spread of training views.
+// descriptor standardised on the same spread of training views, by the spread
+// within the dataset's classes (SegMap) or over all views (the autoencoder).
 int run_standardize(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
   if (args.size() != 2) return usage_error("model", "standardize takes one model file");
   if (!opt.count("--on") || !opt.count("--out")) return usage_error("model", "standardize needs --on DATASET and --out FILE");
-  size_t views = dataset::kStandardizationViews;
+  size_t max_views = dataset::kStandardizationViews;
   if (opt.count("--views")) {
     const std::string& s = opt.at("--views");
-    auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), views);
-    if (ec != std::errc() || p != s.data() + s.size() || views < 2) return usage_error("model", "--views expects an integer >= 2");
+    auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), max_views);
+    if (ec != std::errc() || p != s.data() + s.size() || max_views < 2) return usage_error("model", "--views expects an integer >= 2");
   }
+  const std::string spread = opt.count("--spread") ? opt.at("--spread") : "within";
+  if (spread != "within" && spread != "all") return usage_error("model", "--spread must be within or all, not '" + spread + "'");
+  dataset::ClassBy by = dataset::ClassBy::segment;
+  if (opt.count("--classes") && !dataset::parse_class_by(opt.at("--classes"), &by))
+    return usage_error("model", "--classes must be object or segment, not '" + opt.at("--classes") + "'");
   const auto fail = [](const std::string& why) {
     std::fprintf(stderr, "segmap model: %s\n", why.c_str());
     return 1;
@@ -34,11 +40,18 @@ int run_standardize(const std::vector<std::string>& args, const std::map<std::st
   if (!kernels::load_model(args[1], &m, &error)) return fail(error);
   auto data = dataset::load_dataset(opt.at("--on"));
   if (!data) return fail(data.error());
-  const auto grids = dataset::spread_grids(*data, views);
-  if (!kernels::standardize_descriptor(&m, grids, &error)) return fail(opt.at("--on") + ": " + error);
+  const std::vector<size_t> views = dataset::spread_views(*data, max_views);
+  std::vector<int> classes;
+  if (spread == "within") {
+    const dataset::Classes c = dataset::assign_classes(*data, 2, by);
+    for (size_t i : views) classes.push_back(c.of_observation[i]);
+  }
+  if (!kernels::standardize_descriptor(&m, dataset::spread_grids(*data, views), classes, &error))
+    return fail(opt.at("--on") + ": " + error);
   if (!kernels::save_model(m, opt.at("--out"), &error)) return fail(error);
-  std::printf("wrote %s (descriptor standardised on %zu views of %s)\n", opt.at("--out").c_str(), grids.size(),
-              opt.at("--on").c_str());
+  const std::string how = spread == "within" ? std::string("within ") + dataset::class_by_name(by) + " classes" : "over all views";
+  std::printf("wrote %s (descriptor standardised on %zu views of %s, spread %s)\n", opt.at("--out").c_str(),
+              views.size(), opt.at("--on").c_str(), how.c_str());
   return 0;
 }
 
@@ -103,13 +116,16 @@ const Command& model_command() {
   static const Command cmd{
       "model",
       "model random --out FILE [--seed S] [--descriptor N] [--calibrate SCANS] | model info FILE |\n"
-      "      model standardize FILE --on DATASET [--views N] --out FILE",
+      "      model standardize FILE --on DATASET [--spread within|all] [--classes segment|object] [--views N] --out FILE",
       "Write a model file with random (Xavier) weights of the network's shapes, optionally with int8 layers\n"
       "calibrated on the segments of a scan folder; describe a model file; or standardise a model's descriptor\n"
-      "(each value's mean and spread over N views of a training dataset, as 'segmap train' exports it).",
+      "(each value's mean and spread over N views of a training dataset, the spread within its classes or over\n"
+      "all views, as 'segmap train' exports SegMap or the autoencoder).",
       {{"--out", true, "model file to write"},
        {"--on", true, "standardize: the training dataset ('segmap dataset build')"},
        {"--views", true, "standardize: views spread over it (default 4096)"},
+       {"--spread", true, "standardize: within (the classes' views about their mean; default) or all (every view)"},
+       {"--classes", true, "standardize: the classes of --spread within, segment (default, as scripts/train-model) or object"},
        {"--seed", true, "weight seed (default 1)"},
        {"--descriptor", true, "descriptor size (default 64)"},
        {"--calibrate", true, "scan folder (KITTI layout or .pcd/.bin) whose segments calibrate int8 layers"}},

@@ -54,6 +54,11 @@ Batch make_batch(const Dataset& d, const std::vector<size_t>& idx, size_t begin,
   return b;
 }
 
+// SegMap's descriptor is standardised by its spread within the training
+// classes (a diagonal metric learned from the same labels as Lc); the
+// autoencoder, which never learns from the classes, by its spread over all views.
+bool standardized_within_classes(const TrainParams& p) { return !p.autoencoder; }
+
 std::string log_json(const TrainReport& r, const TrainParams& p) {
   JsonWriter j;
   j.begin_object();
@@ -70,6 +75,7 @@ std::string log_json(const TrainReport& r, const TrainParams& p) {
   j.key("learning_rate").value(p.learning_rate);
   j.key("schedule").value(schedule_name(p.schedule));
   if (p.schedule != TrainParams::Schedule::constant) j.key("final_rate_fraction").value(p.final_rate_fraction);
+  j.key("descriptor_spread").value(standardized_within_classes(p) ? "within classes" : "all views");
   j.key("epochs").begin_array();
   for (const auto& e : r.epochs) {
     j.begin_object();
@@ -401,7 +407,11 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
     dataset::make_grid(data.observations[i].points, p.augment, nullptr, &scratch, &calibration.back());
   }
   kernels::quantize_model(&model, calibration);
-  if (!kernels::standardize_descriptor(&model, dataset::spread_grids(data, static_cast<size_t>(p.standardization_views)), &why))
+  const std::vector<size_t> spread = dataset::spread_views(data, static_cast<size_t>(p.standardization_views));
+  std::vector<int> spread_classes;
+  if (standardized_within_classes(p))
+    for (size_t i : spread) spread_classes.push_back(classes.of_observation[i]);
+  if (!kernels::standardize_descriptor(&model, dataset::spread_grids(data, spread), spread_classes, &why))
     return Error{"train: " + why};
   if (!kernels::save_model(model, out_dir + "/model.segmapnn", &why)) return Error{why};
   if (Status s = write_file_atomically(out_dir + "/train.json", log_json(report, p)); !s) return Error{s.error()};

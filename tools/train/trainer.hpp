@@ -38,7 +38,9 @@ struct TrainParams {
   int semantics_batch = 16;
   int calibration_samples = 200;    // int8 calibration grids (training observations)
   // Plain views (spread over the whole training set) whose descriptors give the
-  // mean and spread that the exported model standardises by (kernels::standardize_descriptor).
+  // mean and spread that the exported model standardises by
+  // (kernels::standardize_descriptor): SegMap's spread within its classes, the
+  // autoencoder's over all views.
   int standardization_views = static_cast<int>(dataset::kStandardizationViews);
   int threads = 2;                  // libtorch intra-op threads (CPU)
   uint64_t seed = 1;

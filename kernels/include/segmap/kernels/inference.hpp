@@ -100,14 +100,26 @@ void reference_describe_int8(const Model& m, const SegmentGrid& grid, float* out
 // largest activation each layer sees on the calibration grids.
 void quantize_model(Model* m, const std::vector<SegmentGrid>& calibration);
 // Standardises the descriptor (Model::descriptor_mean / descriptor_scale): each
-// value's mean and spread over `views` (plain training views) taken out, and
-// the inverse folded into the semantics head and the decoder, so that they
-// decode and classify as before. Applied again, it composes. False with a reason for
-// fewer than 2 views.
-bool standardize_descriptor(Model* m, const std::vector<SegmentGrid>& views, std::string* error);
+// value's mean over `views` (plain training views) taken out and its spread
+// divided out, the inverse folded into the semantics head and the decoder, so
+// that they decode and classify as before. The spread is over all views when
+// `classes` is empty; given one class per view (-1: none), it is the spread
+// within classes (pooled over the classes' views about their class's mean):
+// a value then counts in the L2 distance by how far it moves between segments
+// relative to how far it moves among the views of one segment, the part of
+// its variation that retrieval must ignore. Applied again, it composes. False
+// with a reason for fewer than 2 views, `classes` not one per view, or no
+// class with 2 views.
+bool standardize_descriptor(Model* m, const std::vector<SegmentGrid>& views, const std::vector<int>& classes,
+                            std::string* error);
 // Per value of n descriptors of `dim` values (row after row): mean and spread
 // (population standard deviation), accumulated in double.
 void descriptor_moments(const float* d, size_t n, int dim, std::vector<double>* mean, std::vector<double>* spread);
+// Per value: the spread within classes, sqrt(sum over rows of (d - its
+// class's mean)^2 / (rows - classes)), over the rows of classes with at least
+// 2 rows (class < 0: not counted). Returns rows - classes (0: no class with 2
+// rows, spread all 0).
+size_t within_class_spread(const float* d, const int* classes, size_t n, int dim, std::vector<double>* spread);
 // Background maps from the reference layers (used by Network and by tests).
 Background compute_background(const Model& m);
 

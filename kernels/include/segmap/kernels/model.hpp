@@ -66,8 +66,9 @@ struct Model {
   Int8Layer q_conv2, q_conv3, q_dense1;
   // Optional standardisation of the descriptor (both empty, or D values each):
   // descriptor = (ReLU(dense2) - mean) / scale, the mean and spread of each
-  // value over training views (standardize_descriptor). Without it, a value
-  // that varies little weighs as much in the L2 distance as its raw size says;
+  // value over training views (standardize_descriptor; the trainer's export
+  // takes the spread within the training classes). Without it, a value that
+  // varies little weighs as much in the L2 distance as its raw size says;
   // with it, each counts by how far it moves relative to its own spread.
   // sem1 and dec_dense take the standardised descriptor (folded in).
   std::vector<float> descriptor_mean, descriptor_scale;
