@@ -88,7 +88,7 @@ echo "$LAST_OUT" | grep -q "int8 encoder layers: yes, standardised descriptor: y
 check 2 "eval without a model" "$segmap" eval "$tmp/sim.ds"
 check 0 "random model of 16 values" "$segmap" model random --out "$tmp/m16.bin" --descriptor 16
 check 0 "eval on the two robots' dataset" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin,$tmp/m16.bin" \
-  --ae "$tmp/m16.bin" --json "$tmp/eval.json" --plots "$tmp/evalplots"
+  --ae "$tmp/m16.bin" --json "$tmp/eval.json" --plots "$tmp/evalplots" --train "$tmp/sim.ds"
 python3 -c "
 import json, sys
 d = json.load(open(sys.argv[1]))
@@ -97,7 +97,10 @@ assert d['auc_by_size']['32']['segmap'] == d['auc']['segmap'] and d['auc_by_size
 assert d['auc_by_size']['16']['segmap'] == d['auc']['ae'], d['auc_by_size']  # one file as SegMap-16 and as AE-16
 assert set(d['reconstruction']) == {'16', '32'} and d['reconstruction']['16']['segmap'] == d['reconstruction']['16']['ae']
 assert 'semantics_accuracy' in d and d['size']['descriptors_int8_bytes'] > 0 and d['size']['raw_clouds_bytes'] > 0
+assert 0 <= d['auc']['eigen_within_classes'] <= 1 and 'auc_gain_over_eigen_within_classes' in d, d['auc']
 " "$tmp/eval.json" || { echo "FAIL: eval JSON"; fail=1; }
+check 1 "eval with a missing training set" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --train "$tmp/absent.ds"
+echo "$LAST_OUT" | grep -q "absent.ds: cannot open" || { echo "FAIL: missing training set text: $LAST_OUT"; fail=1; }
 mv "$tmp/sim" "$tmp/sim_moved"
 check 0 "eval of a dataset whose scans are gone" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --json "$tmp/eval2.json"
 echo "$LAST_OUT" | grep -q "robot_0/velodyne is gone: raw cloud size not measured" || { echo "FAIL: gone scans text: $LAST_OUT"; fail=1; }

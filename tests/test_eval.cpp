@@ -137,6 +137,35 @@ TEST(Eval, StandardisedDescriptorsHaveMeanZeroAndSpreadOneValueByValue) {
   }
 }
 
+// The learned scale given to another descriptor: every value divided by its
+// spread within the training classes (the independent computation), a value
+// that never moves within a class left as it is.
+TEST(Eval, ScaledWithinClassesDividesEachValueByItsTrainingSpread) {
+  std::mt19937_64 rng(4);
+  for (int trial = 0; trial < 20; ++trial) {
+    SCOPED_TRACE("trial " + std::to_string(trial));
+    Descriptors training, d;
+    training.dim = d.dim = 2 + static_cast<int>(rng() % 7);
+    const size_t n = 10 + rng() % 200, m = 1 + rng() % 30;
+    std::vector<int> classes(n);
+    for (size_t i = 0; i < n; ++i) {
+      classes[i] = static_cast<int>(i % 5) - 1;  // -1: no class
+      for (int k = 0; k < d.dim; ++k)  // value 0 is the same within a class
+        training.values.push_back(10.f * classes[i] + (k == 0 ? 0.f : k * std::normal_distribution<float>()(rng)));
+    }
+    for (size_t i = 0; i < m * d.dim; ++i) d.values.push_back(std::uniform_real_distribution<float>(-9, 9)(rng));
+    std::vector<double> spread;
+    test::within_spread(training.values, classes, d.dim, &spread);
+    const Descriptors s = scaled_within_classes(d, training, classes);
+    ASSERT_EQ(s.values.size(), d.values.size());
+    for (size_t i = 0; i < m; ++i)
+      for (int k = 0; k < d.dim; ++k) {
+        const float want = k == 0 ? d.values[i * d.dim] : static_cast<float>(d.values[i * d.dim + k] / spread[k]);
+        EXPECT_NEAR(s.values[i * d.dim + k], want, 1e-4f * std::abs(want) + 1e-6f) << "row " << i << " value " << k;
+      }
+  }
+}
+
 TEST(Eval, ReconstructionScoreAndDecodingGeometry) {
   std::mt19937_64 rng(3);
   for (int trial = 0; trial < 20; ++trial) {

@@ -68,6 +68,14 @@ Descriptors standardized(Descriptors d) {
   return d;
 }
 
+Descriptors scaled_within_classes(Descriptors d, const Descriptors& training, const std::vector<int>& classes) {
+  std::vector<double> spread;
+  kernels::within_class_spread(training.values.data(), classes.data(), classes.size(), training.dim, &spread);
+  for (size_t i = 0; i < d.values.size(); ++i)
+    if (const double s = spread[i % static_cast<size_t>(d.dim)]; s > 0) d.values[i] = static_cast<float>(d.values[i] / s);
+  return d;
+}
+
 double auc_of(std::vector<float> pos, const std::vector<float>& neg) {
   if (pos.empty() || neg.empty()) return 0.0;
   std::sort(pos.begin(), pos.end());

@@ -35,6 +35,12 @@ Descriptors eigen_descriptors(const dataset::Dataset& d);
 // features standardised on the evaluation data itself, the most that
 // standardising (which a SegMap model does on its training views) can give them.
 Descriptors standardized(Descriptors d);
+// Each value divided by its spread within the classes of a training set (its
+// descriptors `training` and their classes, -1: none): the scale SegMap's
+// export learns for its descriptor (kernels::standardize_descriptor), given to
+// another descriptor so that a comparison does not credit the network with
+// what the learned scale alone does. A value without spread is left as is.
+Descriptors scaled_within_classes(Descriptors d, const Descriptors& training, const std::vector<int>& classes);
 
 // Positives: every pair of views of two corresponding sequences
 // (dataset::correspondences: the same object on different passes,

@@ -90,6 +90,12 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   std::vector<LoadedModel> models, aes;
   if (!load_models(opt.at("--model"), &models)) return 1;
   if (opt.count("--ae") && !load_models(opt.at("--ae"), &aes)) return 1;
+  std::optional<dataset::Dataset> training;
+  if (opt.count("--train")) {
+    auto t = dataset::load_dataset(opt.at("--train"));
+    if (!t) { std::fprintf(stderr, "segmap eval: %s\n", t.error().c_str()); return 1; }
+    training = std::move(*t);
+  }
   size_t max_views = 1000;
   if (opt.count("--reconstruction-views")) max_views = std::stoul(opt.at("--reconstruction-views"));
 
@@ -124,9 +130,18 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   named.push_back({"segmap", eval::describe(*models[0].net, kernels::Precision::kFp32, inputs_grid), {}, {}});
   if (models[0].net->has_int8())
     named.push_back({"segmap_int8", eval::describe(*models[0].net, kernels::Precision::kInt8, inputs_grid), {}, {}});
+  const size_t eigen_at = named.size();
   named.push_back({"eigen", eval::eigen_descriptors(data), {}, {}});
   eval::Descriptors eigen_standardized = eval::standardized(named.back().desc);
   named.push_back({"eigen_standardized", std::move(eigen_standardized), {}, {}});
+  if (training) {
+    // The eigen features given the learned scale SegMap's export gives its
+    // descriptor: each value's spread within the training set's classes.
+    const dataset::Classes classes = dataset::assign_classes(*training, 2, dataset::ClassBy::segment);
+    named.push_back({"eigen_within_classes",
+                     eval::scaled_within_classes(named[eigen_at].desc, eval::eigen_descriptors(*training), classes.of_observation),
+                     {}, {}});
+  }
   if (!aes.empty()) named.push_back({"ae", eval::describe(*aes[0].net, kernels::Precision::kFp32, inputs_grid), {}, {}});
   for (auto& n : named) {
     n.roc = eval::roc(data, n.desc, corr);
@@ -261,10 +276,10 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.key("sources").array(data.sources.begin(), data.sources.end());
   j.end_object();
   j.key("auc").begin_object();
-  for (const char* k : {"segmap", "eigen", "eigen_standardized", "ae", "segmap_int8"}) {
+  for (const char* k : {"segmap", "eigen", "eigen_standardized", "eigen_within_classes", "ae", "segmap_int8"}) {
     j.key(k);
     if (const Named* n = find(k)) j.value(n->roc.auc);
-    else j.value("not evaluated (no model given)");
+    else j.value(std::string(k) == "eigen_within_classes" ? "not evaluated (no --train given)" : "not evaluated (no model given)");
   }
   j.end_object();
   j.key("roc_pairs").begin_object();
@@ -275,6 +290,8 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.key("auc_gain_over_eigen").value((named[0].roc.auc - eigen_auc) / eigen_auc);
   const double eigen_standardized_auc = find("eigen_standardized")->roc.auc;
   j.key("auc_gain_over_eigen_standardized").value((named[0].roc.auc - eigen_standardized_auc) / eigen_standardized_auc);
+  if (const Named* n = find("eigen_within_classes"))
+    j.key("auc_gain_over_eigen_within_classes").value((named[0].roc.auc - n->roc.auc) / n->roc.auc);
   // {"segmap": [{"completeness_upper": 0.25, "positives": n, "auc": a}, ...], ...}
   j.key("auc_by_completeness").begin_object();
   for (const auto& n : named) {
@@ -444,7 +461,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
 const Command& eval_command() {
   static const Command cmd{
       "eval",
-      "eval --model M[,M16,...] [--ae A[,A16,...]] EVAL... [--json out.json] [--plots DIR] [--real SCANS]",
+      "eval --model M[,M16,...] [--ae A[,A16,...]] EVAL... [--json out.json] [--plots DIR] [--real SCANS] [--train DATASET]",
       "The paper's evaluation on datasets or labelled robot folders of evaluation worlds: retrieval ROC/AUC\n"
       "(SegMap, int8, eigen features, autoencoder), neighbours needed vs completeness, reconstruction per\n"
       "descriptor size, semantics accuracy, map size and bandwidth; with --real, descriptor ranks of segments\n"
@@ -454,6 +471,7 @@ const Command& eval_command() {
        {"--json", true, "write the report here"},
        {"--plots", true, "draw roc.png and neighbours_vs_completeness.png (gnuplot) into this folder"},
        {"--real", true, "real scans (a .pcd/.bin folder) for the tracked-segment ranks"},
+       {"--train", true, "the training dataset: also the eigen features scaled by their spread within its segment classes"},
        {"--reconstruction-views", true, "views decoded for the reconstruction score (default 1000)"}},
       run_eval};
   return cmd;
