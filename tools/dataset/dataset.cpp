@@ -467,6 +467,13 @@ size_t root(std::vector<size_t>& parent, size_t x) {
 
 }  // namespace
 
+std::vector<int> classes_of(const Classes& c, const std::vector<size_t>& observations) {
+  std::vector<int> out;
+  out.reserve(observations.size());
+  for (size_t i : observations) out.push_back(c.of_observation[i]);
+  return out;
+}
+
 Classes assign_classes(const Dataset& d, size_t min_class_size, ClassBy by) {
   // A group key per observation (UINT64_MAX: none): the object, or the root
   // sequence of the segment's linked group.

@@ -118,6 +118,8 @@ struct Classes {
   int count = 0;
 };
 Classes assign_classes(const Dataset& d, size_t min_class_size = 2, ClassBy by = ClassBy::object);
+// The classes of some observations (indices into the dataset), in their order.
+std::vector<int> classes_of(const Classes& c, const std::vector<size_t>& observations);
 
 // Reference §12.4 step 9: per class, the sequence with the largest last view
 // trains; every other sequence goes to validation with probability `fraction`.

@@ -41,11 +41,8 @@ int run_standardize(const std::vector<std::string>& args, const std::map<std::st
   auto data = dataset::load_dataset(opt.at("--on"));
   if (!data) return fail(data.error());
   const std::vector<size_t> views = dataset::spread_views(*data, max_views);
-  std::vector<int> classes;
-  if (spread == "within") {
-    const dataset::Classes c = dataset::assign_classes(*data, 2, by);
-    for (size_t i : views) classes.push_back(c.of_observation[i]);
-  }
+  const std::vector<int> classes =
+      spread == "within" ? dataset::classes_of(dataset::assign_classes(*data, 2, by), views) : std::vector<int>{};
   if (!kernels::standardize_descriptor(&m, dataset::spread_grids(*data, views), classes, &error))
     return fail(opt.at("--on") + ": " + error);
   if (!kernels::save_model(m, opt.at("--out"), &error)) return fail(error);

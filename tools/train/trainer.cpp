@@ -408,9 +408,8 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
   }
   kernels::quantize_model(&model, calibration);
   const std::vector<size_t> spread = dataset::spread_views(data, static_cast<size_t>(p.standardization_views));
-  std::vector<int> spread_classes;
-  if (standardized_within_classes(p))
-    for (size_t i : spread) spread_classes.push_back(classes.of_observation[i]);
+  const std::vector<int> spread_classes =
+      standardized_within_classes(p) ? dataset::classes_of(classes, spread) : std::vector<int>{};
   if (!kernels::standardize_descriptor(&model, dataset::spread_grids(data, spread), spread_classes, &why))
     return Error{"train: " + why};
   if (!kernels::save_model(model, out_dir + "/model.segmapnn", &why)) return Error{why};
