@@ -16,6 +16,7 @@ add_library(segmap_core STATIC
   description/eigen_features.cpp
   description/preprocess.cpp
   description/segment_history.cpp
+  description/turns.cpp
   matching/target_map.cpp
   recognition/recognition.cpp
   recognition/refine.cpp

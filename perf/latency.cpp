@@ -6,7 +6,7 @@
 // the same robots, as fast as it goes (ms per scan).
 //
 //   perf_latency [--world DIR] [--frames a:b] [--robots 1,5] [--descriptors eigen,fp32,int8]
-//                [--json out.json]
+//                [--json out.json]   (a CNN descriptor with "xK", e.g. int8x8: description.turns = K)
 //
 // Without --world it renders one (the whole KITTI 00 route from ../shared,
 // 4541 frames split among 5 robots as the paper's multi-robot experiment,
@@ -41,10 +41,14 @@ std::vector<std::string> split(const std::string& s) {
   return out;
 }
 
+// "eigen", "fp32", "int8", the CNN ones with "xK" for description.turns = K.
 std::string descriptor_toml(const std::string& d) {
   if (d == "eigen") return "";
+  const size_t x = d.find('x');
+  const std::string precision = d.substr(0, x);
   return "[description]\ndescriptor = \"cnn\"\nmodel = \"" SEGMAP_SOURCE_DIR "/models/segmap64.segmapnn\"\nint8 = " +
-         std::string(d == "int8" ? "true" : "false") + "\n";
+         std::string(precision == "int8" ? "true" : "false") + "\nturns = " +
+         (x == std::string::npos ? std::string("1") : d.substr(x + 1)) + "\n";
 }
 
 struct RunResult {

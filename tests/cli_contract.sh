@@ -99,6 +99,16 @@ assert set(d['reconstruction']) == {'16', '32'} and d['reconstruction']['16']['s
 assert 'semantics_accuracy' in d and d['size']['descriptors_int8_bytes'] > 0 and d['size']['raw_clouds_bytes'] > 0
 assert 0 <= d['auc']['eigen_within_classes'] <= 1 and 'auc_gain_over_eigen_within_classes' in d, d['auc']
 " "$tmp/eval.json" || { echo "FAIL: eval JSON"; fail=1; }
+check 0 "eval with descriptors the mean over 3 turns" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --turns 3 \
+  --json "$tmp/eval3.json"
+python3 -c "
+import json, sys
+d = json.load(open(sys.argv[1])); e = json.load(open(sys.argv[2]))
+assert d['turns'] == 3 and e['turns'] == 1, (d['turns'], e['turns'])
+assert d['auc']['eigen'] == e['auc']['eigen'] and d['auc']['segmap'] != e['auc']['segmap'], (d['auc'], e['auc'])
+" "$tmp/eval3.json" "$tmp/eval.json" || { echo "FAIL: eval --turns JSON"; fail=1; }
+check 2 "eval with --turns 0" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --turns 0
+echo "$LAST_OUT" | grep -q "turns expects an integer in \[1, 32\], got '0'" || { echo "FAIL: --turns text: $LAST_OUT"; fail=1; }
 check 1 "eval with a missing training set" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --train "$tmp/absent.ds"
 echo "$LAST_OUT" | grep -q "absent.ds: cannot open" || { echo "FAIL: missing training set text: $LAST_OUT"; fail=1; }
 mv "$tmp/sim" "$tmp/sim_moved"

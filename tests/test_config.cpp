@@ -34,6 +34,7 @@ TEST(Config, ShippedModelConfigNamesTheShippedModel) {
   ASSERT_TRUE(c.ok()) << c.error();
   EXPECT_EQ(c->front_end.description.descriptor, DescriptionParams::Descriptor::kCnn);
   EXPECT_TRUE(c->front_end.description.int8);
+  EXPECT_EQ(DescriptionParams{}.turns, 1);  // the reference's single view unless a config asks
   EXPECT_TRUE(std::filesystem::exists(std::string(SEGMAP_SOURCE_DIR) + "/" + c->front_end.description.model))
       << c->front_end.description.model;
 }
@@ -101,6 +102,8 @@ TEST(Config, MistakesNameFileLineAndKey) {
       {"filter = 3\n", "t.toml:1: filter: expected a [filter] table"},
       {"[filter\n", "t.toml:1:"},
       {"[description]\ndescriptor = \"cnn\"\n", "t.toml:2: description.descriptor: \"cnn\" needs description.model"},
+      {"[description]\nturns = 0\n", "t.toml:2: description.turns: 0 is outside [1, 32]"},
+      {"[description]\nturns = 2.5\n", "t.toml:2: description.turns: expected an integer"},
       {"[recognition]\nmin_cluster_size = 2\n", "t.toml:2: recognition.min_cluster_size: 2 is outside [3, 100000]"},
       {"[backend]\nclosure_sigma_rotation_rad = 0\n", "t.toml:2: backend.closure_sigma_rotation_rad: 0 is outside"},
   };

@@ -10,6 +10,8 @@
 
 #include "core/description/preprocess.hpp"
 #include "core/io/pcd.hpp"
+#include "core/description/turns.hpp"
+#include "core/pipeline/batch.hpp"
 #include "core/pipeline/front_end.hpp"
 #include "segmap/kernels/inference.hpp"
 #include "test_support.hpp"
@@ -299,6 +301,82 @@ TEST(KernelsTrained, EveryPathMatchesTheReferencesOnRealGridsWithTheShippedModel
 
 // A const Network is shared by threads, each with its own Workspace: the same
 // answers as one thread alone, bit for bit, on every path and both precisions.
+// description.turns on real scans: the front end hands over each view's grids
+// at turns 1 … turns-1, the same as preprocessing its points turned so, and
+// the batch's descriptor is the mean of the network's descriptors of the
+// view's turns, each described alone; turns = 1 and the eigen descriptor turn
+// nothing.
+TEST(KernelsTurns, BatchDescriptorIsTheMeanOverTheViewsTurnsOnRealScans) {
+  const std::string dir = "data/mulls_demo_16scans/demo_data/pcd";
+  SEGMAP_REQUIRE_SHARED(dir);
+  const Network net(random_model(21, 16));
+  Isa isa;
+  std::string why;
+  ASSERT_TRUE(select_isa(&isa, &why)) << why;
+  Workspace ws(net, 32);
+  for (int turns : {1, 2, 3, 8}) {
+    for (auto kind : {DescriptionParams::Descriptor::kEigen, DescriptionParams::Descriptor::kCnn}) {
+      FrontEndParams p;
+      p.description.descriptor = kind;
+      p.description.turns = turns;
+      FrontEnd fe(p);
+      size_t views = 0;
+      for (int scan_index = 0; scan_index < 2; ++scan_index) {
+        char name[32];
+        std::snprintf(name, sizeof name, "/%06d.pcd", scan_index);
+        auto scan = io::read_pcd(test::shared_path(dir) + name);
+        ASSERT_TRUE(scan.ok()) << scan.error();
+        const StampedPose pose{0.1 * scan_index, Eigen::Isometry3d::Identity()};
+        const FrameResult r = fe.process(*scan, pose);
+        const bool cnn = kind == DescriptionParams::Descriptor::kCnn;
+        Describer d;
+        if (cnn) {
+          d.network = &net;
+          d.isa = isa;
+          d.workspace = &ws;
+        }
+        SegmentBatch batch;
+        make_batch(r, fe, 0, pose, d, &batch);
+        ASSERT_EQ(batch.described.size(), r.described.size());
+        for (size_t i = 0; i < r.described.size(); ++i) {
+          const DescribedView& v = r.described[i];
+          ASSERT_EQ(v.turned.size(), cnn ? static_cast<size_t>(turns - 1) : 0u) << turns;
+          if (!cnn) continue;
+          const auto& points = fe.history().find(v.id)->views[v.view_index].points;
+          std::vector<float> want(16, 0.f), one(16), as_aligned(16);
+          for (int k = 0; k < turns; ++k) {
+            SegmentGrid g;
+            preprocess_segment(points, &g, turn_angle(k, turns));
+            const SegmentGrid& handed = k == 0 ? v.grid : v.turned[static_cast<size_t>(k - 1)];
+            ASSERT_EQ(g.occupancy, handed.occupancy) << "turn " << k << " of " << turns;
+            ASSERT_EQ(g.scale, handed.scale);
+            net.describe(isa, Precision::kFp32, &g, 1, one.data(), &ws);
+            for (int j = 0; j < 16; ++j) want[j] += one[j] / static_cast<float>(turns);
+            if (k == 0) as_aligned = one;
+          }
+          const SegmentObservation& o = batch.described[i];
+          const std::string what = "view " + std::to_string(i) + " of " + std::to_string(turns) + " turns";
+          expect_close(o.descriptor.data(), want.data(), 16, 1e-5f, what);
+          // The decoder's and the semantics head's input: the view as aligned.
+          if (turns == 1) {
+            EXPECT_TRUE(o.aligned_descriptor.empty()) << what;
+          } else {
+            ASSERT_EQ(o.aligned_descriptor.size(), 16u) << what;
+            expect_close(o.aligned_descriptor.data(), as_aligned.data(), 16, 1e-5f, what + ", as aligned");
+          }
+          float logits[kSemanticClasses];
+          net.classify(as_aligned.data(), 1, logits);
+          EXPECT_EQ(o.semantic, static_cast<int>(std::max_element(logits, logits + kSemanticClasses) - logits)) << what;
+          ++views;
+        }
+      }
+      if (kind == DescriptionParams::Descriptor::kCnn) {
+        EXPECT_GE(views, 10u);
+      }
+    }
+  }
+}
+
 TEST(KernelsThreads, ConstNetworkSharedByThreadsWithOwnWorkspaces) {
   std::mt19937 rng(21);
   std::vector<SegmentGrid> grids;

@@ -1,8 +1,9 @@
 // The shipped model (models/segmap64.segmapnn, made by scripts/train-model):
 // it loads, and on a simulated world it has never seen (another seed, the
 // built-in loop instead of the KITTI route) its descriptor retrieves the same
-// objects on the second pass better than eigen features, int8 agrees with
-// fp32, and its semantics head and decoder do their jobs.
+// objects on the second pass better than eigen features (and better still as
+// the mean over turns), int8 agrees with fp32, and its semantics head and
+// decoder do their jobs.
 #include "core/description/preprocess.hpp"
 #include "test_support.hpp"
 #include "tools/eval/eval.hpp"
@@ -36,6 +37,11 @@ TEST(ShippedModel, RetrievesObjectsOfAnUnseenWorldBetterThanEigenFeatures) {
   ASSERT_GT(segmap.positives, 100u);
   EXPECT_GT(segmap.auc, eigen.auc + 0.05);
   EXPECT_NEAR(int8.auc, segmap.auc, 0.005);
+  // description.turns: the mean over 8 turns about z retrieves better than the
+  // view as aligned (docs/training.md, "Turns").
+  const eval::Roc turned = eval::roc(data, eval::describe(net, kernels::Precision::kFp32, in, data, 8), corr, rp);
+  std::printf("[measured] unseen world: AUC segmap, mean over 8 turns %.4f (1 turn %.4f)\n", turned.auc, segmap.auc);
+  EXPECT_GT(turned.auc, segmap.auc);
 
   // Semantics and reconstruction on views with a known object.
   const eval::Descriptors desc = eval::describe(net, kernels::Precision::kFp32, in);

@@ -178,6 +178,55 @@ void expect_good_replay(const std::vector<std::string>& dirs, const std::string&
   EXPECT_LT(opt, odo) << what;
 }
 
+// Map format 3: a segment described as the mean over turns keeps its
+// descriptor as aligned beside it, and that one is what decodes, after a save
+// and a load too; a segment without one decodes from its map descriptor; an
+// aligned descriptor of another size than the map's is refused on load.
+TEST(MapFile, AlignedDescriptorsSurviveTheFileAndAreWhatDecodes) {
+  std::mt19937 rng(5);
+  std::normal_distribution<float> g;
+  auto random_values = [&](size_t n) {
+    std::vector<float> v(n);
+    for (auto& x : v) x = g(rng);
+    return v;
+  };
+  auto build = [&](size_t aligned_size) {
+    Localizer loc{LocalizerParams{}};
+    std::map<SegmentId, std::vector<float>> decodes;
+    for (int i = 0; i < 6; ++i) {
+      SegmentBatch b;
+      b.time = 0.1 * i;
+      b.odometry.translation() = Eigen::Vector3d(i, 0, 0);
+      SegmentObservation o;
+      o.id = 100 + i;
+      o.centroid = Eigen::Vector3f(10.f * i, 5.f, 1.f);
+      o.points = 200;
+      o.descriptor = random_values(8);
+      if (i % 2 == 0) o.aligned_descriptor = random_values(aligned_size);
+      o.alignment.fit = Eigen::Vector3f(4, 4, 2);
+      o.alignment.min_corner = o.centroid - Eigen::Vector3f(2, 2, 1);
+      decodes[o.id] = o.aligned_descriptor.empty() ? o.descriptor : o.aligned_descriptor;
+      b.described.push_back(o);
+      loc.process(b);
+    }
+    return std::pair{loc.serialize(), decodes};
+  };
+  const auto [bytes, decodes] = build(8);
+  Localizer loc{LocalizerParams{}};
+  ASSERT_TRUE(loc.deserialize(bytes, "turns.segmap").ok());
+  const auto decodable = loc.decodable();
+  ASSERT_EQ(decodable.size(), decodes.size());
+  for (const auto& d : decodable) EXPECT_EQ(*d.descriptor, decodes.at(d.id)) << "segment " << d.id;
+
+  const auto bad = build(5).first;
+  Localizer other{LocalizerParams{}};
+  ASSERT_TRUE(other.deserialize(bytes, "turns.segmap").ok());
+  auto s = other.deserialize(bad, "bad.segmap");
+  ASSERT_FALSE(s.ok());
+  EXPECT_THAT(s.error(), ::testing::HasSubstr("bad.segmap: segment 100 has an aligned descriptor of 5 values beside one of 8"));
+  EXPECT_EQ(other.map().size(), decodes.size());  // the map it held is kept
+}
+
 TEST(Replay, TwoRobotsOnTheSameStreetsAreLinkedWithoutFalseLocalizations) {
   // The world the daemon, saved-map and ICP tests share (one render per ctest run).
   const auto dirs = simulate_robots(sim::loop_route(600), 7, 2, "replay_loop_7", 0, 0, test::Render::kShared);

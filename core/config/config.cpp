@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/common/files.hpp"
+#include "core/description/turns.hpp"
 
 namespace segmap {
 namespace {
@@ -199,6 +200,7 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     if (d >= 0) p.descriptor = static_cast<DescriptionParams::Descriptor>(d);
     s.string("model", &p.model);
     s.boolean("int8", &p.int8);
+    s.integer("turns", &p.turns, 1, kMaxTurns);
     if (p.descriptor == DescriptionParams::Descriptor::kCnn && p.model.empty())
       s.invalid("description.descriptor: \"cnn\" needs description.model");
     std::string e;

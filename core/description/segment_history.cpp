@@ -1,10 +1,16 @@
 #include "core/description/segment_history.hpp"
 
+#include "core/description/turns.hpp"
+
 namespace segmap {
 
 bool DescriptionParams::IsValid(std::string* error) const {
   if (!(min_growth_for_redescription >= 0 && min_growth_for_redescription <= 10)) {
     *error = "description.min_growth_for_redescription: must be in [0, 10]";
+    return false;
+  }
+  if (turns < 1 || turns > kMaxTurns) {
+    *error = "description.turns: must be in [1, " + std::to_string(kMaxTurns) + "]";
     return false;
   }
   return true;
@@ -60,6 +66,7 @@ void SegmentHistory::update(const SegmentationEvents& events, const IncrementalS
     out.view_index = seg.views.size();
     view.alignment = preprocess_segment(scratch_, &out.grid);
     view.occupied_voxels = out.grid.occupied;
+    if (params_.descriptor == DescriptionParams::Descriptor::kCnn) append_turned_grids(scratch_, params_.turns, &out.turned);
     if (params_.keep_view_points) view.points = scratch_;
     seg.views.push_back(std::move(view));
     described->push_back(std::move(out));

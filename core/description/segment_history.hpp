@@ -22,6 +22,10 @@ struct DescriptionParams {
   Descriptor descriptor = Descriptor::kEigen;  // cnn needs `model`
   std::string model;                           // model file (docs/model-format.md)
   bool int8 = false;                           // use the model's int8 layers when it has them
+  // cnn: a view's descriptor is the mean over this many turns about z
+  // (core/description/turns.hpp; the encoder runs `turns` times a view).
+  // The eigen features do not depend on the turn.
+  int turns = 1;
 
   bool IsValid(std::string* error) const;
 };
@@ -50,6 +54,7 @@ struct DescribedView {
   SegmentId id = kNoId;
   size_t view_index = 0;
   kernels::SegmentGrid grid;
+  std::vector<kernels::SegmentGrid> turned;  // turns 1 … turns-1 (cnn with turns > 1)
 };
 
 struct MergeEvent {

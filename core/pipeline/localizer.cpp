@@ -83,6 +83,7 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
     s.where.has_alignment = true;
     s.where.alignment = obs.alignment;
     s.where.local_T_odometry = to_local;
+    s.where.aligned_descriptor = obs.aligned_descriptor;
     s.neighbours.clear();
     if (map_.size() >= static_cast<size_t>(params_.matching.min_map_segments) &&
         !(params_.matching.exclude_vehicles && obs.semantic == kSemanticVehicle))
@@ -178,8 +179,9 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
 namespace segmap {
 namespace {
 constexpr char kMapMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'M', 'P'};
-// Version 2 adds each segment's alignment and local_T_odometry (reconstruction).
-constexpr uint32_t kMapVersion = 2;
+// Version 2 adds each segment's alignment and local_T_odometry (reconstruction);
+// version 3 its descriptor as aligned when the map's is the mean over turns.
+constexpr uint32_t kMapVersion = 3;
 
 void put_alignment(ByteWriter* w, const Alignment& a, const Eigen::Isometry3f& T) {
   w->put(a.angle);
@@ -206,7 +208,7 @@ std::vector<Localizer::Decodable> Localizer::decodable() const {
   for (const auto& [id, s] : map_.segments()) {
     const Placed& p = placed_.at(id);
     if (!p.has_alignment) continue;
-    out.push_back({id, s.robot, s.semantic, &s.descriptor, p.alignment,
+    out.push_back({id, s.robot, s.semantic, p.aligned_descriptor.empty() ? &s.descriptor : &p.aligned_descriptor, p.alignment,
                    graph_.pose(p.link).cast<float>() * p.local_T_odometry});
   }
   return out;
@@ -247,6 +249,8 @@ std::string Localizer::serialize() const {
     for (const auto& q : p.local_sample) w.put_bytes(q.data(), 12);
     w.put(static_cast<uint8_t>(p.has_alignment));
     put_alignment(&w, p.alignment, p.local_T_odometry);
+    w.put(static_cast<uint32_t>(p.aligned_descriptor.size()));
+    w.put_bytes(p.aligned_descriptor.data(), p.aligned_descriptor.size() * 4);
   }
   w.put(kernels::crc32(w.str().data(), w.str().size()));
   return w.str();
@@ -256,8 +260,9 @@ Status Localizer::deserialize(const std::string& b, const std::string& path) {
   if (b.size() < 16 || std::memcmp(b.data(), kMapMagic, 8) != 0) return Error{path + ": not a segmap map file (bad magic at offset 0)"};
   uint32_t version, crc;
   std::memcpy(&version, b.data() + 8, 4);
-  if (version != 1 && version != kMapVersion)
-    return Error{path + ": map format version " + std::to_string(version) + " (this build reads versions 1 and 2)"};
+  if (version < 1 || version > kMapVersion)
+    return Error{path + ": map format version " + std::to_string(version) + " (this build reads versions 1 to " +
+                 std::to_string(kMapVersion) + ")"};
   std::memcpy(&crc, b.data() + b.size() - 4, 4);
   if (crc != kernels::crc32(b.data(), b.size() - 4)) return Error{path + ": checksum mismatch (file truncated or corrupt)"};
   ByteReader r(b, b.size() - 4, path);
@@ -293,6 +298,15 @@ Status Localizer::deserialize(const std::string& b, const std::string& path) {
       uint8_t has = 0;
       if (!r.get(&has, "alignment flag") || !get_alignment(&r, &p.alignment, &p.local_T_odometry)) return Error{r.error()};
       p.has_alignment = has != 0;
+    }
+    if (version >= 3) {
+      uint32_t aligned = 0;
+      if (!r.get_count(&aligned, 4, "aligned descriptor size")) return Error{r.error()};
+      if (aligned != 0 && aligned != dim)
+        return Error{path + ": segment " + std::to_string(id) + " has an aligned descriptor of " +
+                     std::to_string(aligned) + " values beside one of " + std::to_string(dim)};
+      p.aligned_descriptor.resize(aligned);
+      if (!r.get_bytes(p.aligned_descriptor.data(), aligned * 4u, "aligned descriptor")) return Error{r.error()};
     }
     if (link_index >= graph.keyframes(link_robot)) return Error{path + ": segment " + std::to_string(id) + " links to an unknown keyframe"};
     s.id = id;

@@ -42,6 +42,10 @@ struct SegmentObservation {
   SegmentId id = 0;
   Eigen::Vector3f centroid = Eigen::Vector3f::Zero();  // odometry frame of the robot
   std::vector<float> descriptor;
+  // The view's descriptor as aligned when `descriptor` is the mean over turns
+  // (description.turns > 1): the decoder's input, for the view's own frame.
+  // Empty: `descriptor` is that.
+  std::vector<float> aligned_descriptor;
   int semantic = 0;
   size_t points = 0;
   std::vector<Eigen::Vector3f> sample;  // up to 256 of its points, odometry frame (ICP refinement)
@@ -108,7 +112,7 @@ class Localizer {
   struct Decodable {
     SegmentId id = 0;
     int robot = 0, semantic = 0;
-    const std::vector<float>* descriptor = nullptr;
+    const std::vector<float>* descriptor = nullptr;  // the decoder's input
     Alignment alignment;
     Eigen::Isometry3f world_T_odometry = Eigen::Isometry3f::Identity();
   };
@@ -124,6 +128,7 @@ class Localizer {
     bool has_alignment = false;
     Alignment alignment;                        // odometry frame at the observation
     Eigen::Isometry3f local_T_odometry = Eigen::Isometry3f::Identity();
+    std::vector<float> aligned_descriptor;       // with the alignment: what decodes (empty: the map's descriptor)
   };
   std::vector<Eigen::Vector3f> world_sample(const Placed& p) const;
   struct Source {

@@ -8,6 +8,7 @@
 
 #include "core/description/eigen_features.hpp"
 #include "core/description/preprocess.hpp"
+#include "core/description/turns.hpp"
 #include "tools/dataset/point_index.hpp"
 
 namespace segmap::eval {
@@ -42,6 +43,30 @@ Descriptors describe(const kernels::Network& net, kernels::Precision precision, 
   out.dim = net.descriptor_size();
   out.values.resize(in.grids.size() * static_cast<size_t>(out.dim));
   net.describe(isa, precision, in.grids.data(), static_cast<int>(in.grids.size()), out.values.data(), &ws);
+  return out;
+}
+
+Descriptors describe(const kernels::Network& net, kernels::Precision precision, const Inputs& in,
+                     const dataset::Dataset& d, int turns) {
+  if (turns <= 1) return describe(net, precision, in);
+  kernels::Isa isa = kernels::Isa::kScalar;
+  std::string why;
+  if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
+  kernels::Workspace ws(net, 32);
+  Descriptors out;
+  out.dim = net.descriptor_size();
+  out.values.resize(in.grids.size() * static_cast<size_t>(out.dim));
+  // The turned grids a chunk of views at a time: all of them at once would
+  // take turns-1 times the inputs' memory (16 kB a grid).
+  constexpr size_t kChunk = 256;
+  std::vector<kernels::SegmentGrid> turned;
+  for (size_t start = 0; start < in.grids.size(); start += kChunk) {
+    const size_t n = std::min(kChunk, in.grids.size() - start);
+    turned.clear();
+    for (size_t i = start; i < start + n; ++i) append_turned_grids(d.observations[i].points, turns, &turned);
+    describe_turn_mean(net, isa, precision, in.grids.data() + start, turned.data(), static_cast<int>(n), turns,
+                       out.values.data() + start * static_cast<size_t>(out.dim), &ws);
+  }
   return out;
 }
 

@@ -30,6 +30,11 @@ struct Inputs {
 };
 Inputs network_inputs(const dataset::Dataset& d);
 Descriptors describe(const kernels::Network& net, kernels::Precision precision, const Inputs& in);
+// The same with each view's descriptor the mean over `turns` turns about z
+// (core/description/turns.hpp), as the front end describes with
+// description.turns; `in` must be network_inputs(d). turns = 1: describe(in).
+Descriptors describe(const kernels::Network& net, kernels::Precision precision, const Inputs& in,
+                     const dataset::Dataset& d, int turns);
 Descriptors eigen_descriptors(const dataset::Dataset& d);
 // Each value's mean and spread over these descriptors taken out: the eigen
 // features standardised on the evaluation data itself, the most that

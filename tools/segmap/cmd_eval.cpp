@@ -4,6 +4,7 @@
 // map size and bandwidth, and descriptor ranks of segments tracked across
 // real scans.
 #include <algorithm>
+#include <charconv>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -13,6 +14,7 @@
 
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
+#include "core/description/turns.hpp"
 #include "core/io/scan_source.hpp"
 #include "tools/eval/eval.hpp"
 #include "tools/segmap/cli.hpp"
@@ -96,6 +98,13 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     if (!t) { std::fprintf(stderr, "segmap eval: %s\n", t.error().c_str()); return 1; }
     training = std::move(*t);
   }
+  int turns = 1;
+  if (opt.count("--turns")) {
+    const std::string& t = opt.at("--turns");
+    auto [p, ec] = std::from_chars(t.data(), t.data() + t.size(), turns);
+    if (ec != std::errc() || p != t.data() + t.size() || turns < 1 || turns > kMaxTurns)
+      return usage_error("eval", "--turns expects an integer in [1, " + std::to_string(kMaxTurns) + "], got '" + t + "'");
+  }
   size_t max_views = 1000;
   if (opt.count("--reconstruction-views")) max_views = std::stoul(opt.at("--reconstruction-views"));
 
@@ -127,9 +136,9 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     eval::Roc roc, roc_same_object;
   };
   std::vector<Named> named;
-  named.push_back({"segmap", eval::describe(*models[0].net, kernels::Precision::kFp32, inputs_grid), {}, {}});
+  named.push_back({"segmap", eval::describe(*models[0].net, kernels::Precision::kFp32, inputs_grid, data, turns), {}, {}});
   if (models[0].net->has_int8())
-    named.push_back({"segmap_int8", eval::describe(*models[0].net, kernels::Precision::kInt8, inputs_grid), {}, {}});
+    named.push_back({"segmap_int8", eval::describe(*models[0].net, kernels::Precision::kInt8, inputs_grid, data, turns), {}, {}});
   const size_t eigen_at = named.size();
   named.push_back({"eigen", eval::eigen_descriptors(data), {}, {}});
   eval::Descriptors eigen_standardized = eval::standardized(named.back().desc);
@@ -142,7 +151,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
                      eval::scaled_within_classes(named[eigen_at].desc, eval::eigen_descriptors(*training), classes.of_observation),
                      {}, {}});
   }
-  if (!aes.empty()) named.push_back({"ae", eval::describe(*aes[0].net, kernels::Precision::kFp32, inputs_grid), {}, {}});
+  if (!aes.empty()) named.push_back({"ae", eval::describe(*aes[0].net, kernels::Precision::kFp32, inputs_grid, data, turns), {}, {}});
   for (auto& n : named) {
     n.roc = eval::roc(data, n.desc, corr);
     n.roc_same_object = eval::roc(data, n.desc, corr_same_object);
@@ -160,7 +169,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   if (const Named* n = find("ae")) auc_by_size[aes[0].net->descriptor_size()]["ae"] = n->roc.auc;
   for (auto [kind, list] : {std::pair{"segmap", &models}, std::pair{"ae", &aes}})
     for (size_t k = 1; k < list->size(); ++k) {
-      (*list)[k].desc = eval::describe(*(*list)[k].net, kernels::Precision::kFp32, inputs_grid);
+      (*list)[k].desc = eval::describe(*(*list)[k].net, kernels::Precision::kFp32, inputs_grid, data, turns);
       const auto roc = eval::roc(data, (*list)[k].desc, corr);
       auc_by_size[(*list)[k].net->descriptor_size()][kind] = roc.auc;
       std::fprintf(stderr, "segmap eval: AUC %s %d %.4f\n", kind, (*list)[k].net->descriptor_size(), roc.auc);
@@ -196,7 +205,13 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     }
     return sum;
   };
-  auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors& desc) {
+  // With turns > 1 the decoder reads each view's descriptor as aligned, as the
+  // front end hands it over (SegmentObservation::aligned_descriptor).
+  auto aligned = [&](const kernels::Network& net, const eval::Descriptors& desc) {
+    return turns > 1 ? eval::describe(net, kernels::Precision::kFp32, inputs_grid) : desc;
+  };
+  auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors& turn_mean) {
+    const eval::Descriptors desc = aligned(net, turn_mean);
     kernels::Isa isa = kernels::Isa::kScalar;
     std::string why;
     if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
@@ -217,11 +232,11 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   size_t confusion[3][3] = {};
   size_t sem_total = 0, sem_right = 0;
   {
-    const Named& s = named[0];
+    const eval::Descriptors s = aligned(*models[0].net, named[0].desc);  // as the front end classifies
     for (size_t i = 0; i < data.observations.size(); ++i) {
       if (data.observations[i].object == 0) continue;
       float logits[kernels::kSemanticClasses];
-      models[0].net->classify(s.desc.row(i), 1, logits);
+      models[0].net->classify(s.row(i), 1, logits);
       const int got = static_cast<int>(std::max_element(logits, logits + 3) - logits);
       const int want = data.observations[i].semantic;
       ++confusion[want][got];
@@ -256,10 +271,10 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     const std::vector<PointCloud>& scans = *loaded;
     // Segments of the front end's map on ICP poses (persistent ids), and of single scans followed by centroid.
     const dataset::Dataset tracks = eval::track_segments_with_odometry(scans, FrontEndParams{}, IcpOdometryParams{});
-    real_segmap = eval::track_ranks(tracks, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(tracks)));
+    real_segmap = eval::track_ranks(tracks, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(tracks), tracks, turns));
     real_eigen = eval::track_ranks(tracks, eval::eigen_descriptors(tracks));
     const dataset::Dataset single = eval::track_segments(scans, FrontEndParams{});
-    single_segmap = eval::track_ranks(single, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(single)));
+    single_segmap = eval::track_ranks(single, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(single), single, turns));
     single_eigen = eval::track_ranks(single, eval::eigen_descriptors(single));
     have_real = true;
   }
@@ -268,6 +283,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   JsonWriter j;
   j.begin_object();
   j.key("model").value(models[0].path);
+  j.key("turns").value(static_cast<int64_t>(turns));
   j.key("data").begin_object();
   j.key("views").value(static_cast<uint64_t>(data.observations.size()));
   j.key("sequences").value(static_cast<uint64_t>(seqs.size()));
@@ -461,7 +477,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
 const Command& eval_command() {
   static const Command cmd{
       "eval",
-      "eval --model M[,M16,...] [--ae A[,A16,...]] EVAL... [--json out.json] [--plots DIR] [--real SCANS] [--train DATASET]",
+      "eval --model M[,M16,...] [--ae A[,A16,...]] EVAL... [--json out.json] [--plots DIR] [--real SCANS] [--train DATASET] [--turns K]",
       "The paper's evaluation on datasets or labelled robot folders of evaluation worlds: retrieval ROC/AUC\n"
       "(SegMap, int8, eigen features, autoencoder), neighbours needed vs completeness, reconstruction per\n"
       "descriptor size, semantics accuracy, map size and bandwidth; with --real, descriptor ranks of segments\n"
@@ -472,6 +488,7 @@ const Command& eval_command() {
        {"--plots", true, "draw roc.png and neighbours_vs_completeness.png (gnuplot) into this folder"},
        {"--real", true, "real scans (a .pcd/.bin folder) for the tracked-segment ranks"},
        {"--train", true, "the training dataset: also the eigen features scaled by their spread within its segment classes"},
+       {"--turns", true, "describe each view as the mean over K turns about z, as description.turns does (default 1); reconstruction and semantics read the view as aligned"},
        {"--reconstruction-views", true, "views decoded for the reconstruction score (default 1000)"}},
       run_eval};
   return cmd;
