@@ -35,20 +35,11 @@ Inputs network_inputs(const dataset::Dataset& d) {
 }
 
 Descriptors describe(const kernels::Network& net, kernels::Precision precision, const Inputs& in) {
-  kernels::Isa isa = kernels::Isa::kScalar;
-  std::string why;
-  if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
-  kernels::Workspace ws(net, 32);
-  Descriptors out;
-  out.dim = net.descriptor_size();
-  out.values.resize(in.grids.size() * static_cast<size_t>(out.dim));
-  net.describe(isa, precision, in.grids.data(), static_cast<int>(in.grids.size()), out.values.data(), &ws);
-  return out;
+  return describe(net, precision, in, dataset::Dataset{}, 1);
 }
 
 Descriptors describe(const kernels::Network& net, kernels::Precision precision, const Inputs& in,
                      const dataset::Dataset& d, int turns) {
-  if (turns <= 1) return describe(net, precision, in);
   kernels::Isa isa = kernels::Isa::kScalar;
   std::string why;
   if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
@@ -56,6 +47,10 @@ Descriptors describe(const kernels::Network& net, kernels::Precision precision, 
   Descriptors out;
   out.dim = net.descriptor_size();
   out.values.resize(in.grids.size() * static_cast<size_t>(out.dim));
+  if (turns <= 1) {
+    net.describe(isa, precision, in.grids.data(), static_cast<int>(in.grids.size()), out.values.data(), &ws);
+    return out;
+  }
   // The turned grids a chunk of views at a time: all of them at once would
   // take turns-1 times the inputs' memory (16 kB a grid).
   constexpr size_t kChunk = 256;
