@@ -34,6 +34,7 @@ TEST(Config, ShippedModelConfigNamesTheShippedModel) {
   ASSERT_TRUE(c.ok()) << c.error();
   EXPECT_EQ(c->front_end.description.descriptor, DescriptionParams::Descriptor::kCnn);
   EXPECT_TRUE(c->front_end.description.int8);
+  EXPECT_EQ(c->front_end.description.turns, 8);
   EXPECT_EQ(DescriptionParams{}.turns, 1);  // the reference's single view unless a config asks
   EXPECT_TRUE(std::filesystem::exists(std::string(SEGMAP_SOURCE_DIR) + "/" + c->front_end.description.model))
       << c->front_end.description.model;
