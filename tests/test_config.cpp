@@ -22,6 +22,7 @@ TEST(Config, ShippedKittiFileEqualsTheDefaults) {
   EXPECT_EQ(p.segmentation.min_cluster_size, d.segmentation.min_cluster_size);
   EXPECT_EQ(p.segmentation.max_cluster_size, d.segmentation.max_cluster_size);
   EXPECT_EQ(p.description.min_growth_for_redescription, d.description.min_growth_for_redescription);
+  EXPECT_EQ(p.description.turns, d.description.turns);
   const IcpOdometryParams icp;
   EXPECT_EQ(c->odometry.source, OdometryParams::Source::kFile);
   EXPECT_EQ(c->odometry.icp.max_range_m, icp.max_range_m);
