@@ -210,8 +210,9 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   auto aligned = [&](const kernels::Network& net, const eval::Descriptors& desc) {
     return turns > 1 ? eval::describe(net, kernels::Precision::kFp32, inputs_grid) : desc;
   };
-  auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors& turn_mean) {
-    const eval::Descriptors desc = aligned(net, turn_mean);
+  // The main model's aligned descriptors serve reconstruction and semantics both.
+  const eval::Descriptors main_aligned = aligned(*models[0].net, named[0].desc);
+  auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors& desc) {
     kernels::Isa isa = kernels::Isa::kScalar;
     std::string why;
     if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
@@ -223,16 +224,16 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     std::copy(occ.begin(), occ.end(), prob);
   });
   for (size_t k = 0; k < models.size(); ++k)
-    reconstruction[models[k].net->descriptor_size()]["segmap"] = reconstruct(*models[k].net, k == 0 ? named[0].desc : models[k].desc);
+    reconstruction[models[k].net->descriptor_size()]["segmap"] = reconstruct(*models[k].net, k == 0 ? main_aligned : aligned(*models[k].net, models[k].desc));
   for (size_t k = 0; k < aes.size(); ++k)
-    reconstruction[aes[k].net->descriptor_size()]["ae"] = reconstruct(*aes[k].net, k == 0 ? find("ae")->desc : aes[k].desc);
+    reconstruction[aes[k].net->descriptor_size()]["ae"] = reconstruct(*aes[k].net, aligned(*aes[k].net, k == 0 ? find("ae")->desc : aes[k].desc));
   std::fprintf(stderr, "segmap eval: reconstruction ceiling (input occupancy decoded) %.4f\n", ceiling.score());
 
   // 4. Semantics on views with a known object.
   size_t confusion[3][3] = {};
   size_t sem_total = 0, sem_right = 0;
   {
-    const eval::Descriptors s = aligned(*models[0].net, named[0].desc);  // as the front end classifies
+    const eval::Descriptors& s = main_aligned;  // as the front end classifies
     for (size_t i = 0; i < data.observations.size(); ++i) {
       if (data.observations[i].object == 0) continue;
       float logits[kernels::kSemanticClasses];
