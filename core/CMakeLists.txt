@@ -14,6 +14,7 @@ add_library(segmap_core STATIC
   local_map/dynamic_voxel_grid.cpp
   segmentation/incremental_segmenter.cpp
   description/eigen_features.cpp
+  description/descriptor_identity.cpp
   description/preprocess.cpp
   description/segment_history.cpp
   description/turns.cpp

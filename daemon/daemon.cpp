@@ -145,6 +145,7 @@ struct Daemon::Impl {
   std::string config_path;
   std::shared_ptr<spdlog::logger> log;
   DescriptorModel model;
+  bool state_conflict = false;  // start() found a foreign map in state_dir
   std::vector<std::unique_ptr<Robot>> robots;
   std::unique_ptr<Localizer> localizer;
   SnapshotStore snapshots;
@@ -473,7 +474,7 @@ struct Daemon::Impl {
       log->error("export: the map holds eigen features; decoding needs description.descriptor = \"cnn\"");
       return;
     }
-    Localizer copy(config.localization);
+    Localizer copy(config.localization, model.identity);
     auto s = copy.deserialize(bytes, "map in memory");
     if (!s) return log->error("export: {}", s.error());
     ReconstructionStats stats;
@@ -507,7 +508,7 @@ Result<std::unique_ptr<Daemon>> Daemon::create(const Config& config, const std::
   impl->model = std::move(*model);
   LocalizerParams lp = config.localization;
   lp.defer_optimisation = config.daemon.optimise_in_background;
-  impl->localizer = std::make_unique<Localizer>(lp);
+  impl->localizer = std::make_unique<Localizer>(lp, impl->model.identity);
   for (size_t i = 0; i < config.robots.size(); ++i) {
     const RobotInput& in = config.robots[i];
     auto r = std::make_unique<Robot>(in, static_cast<int>(i), config.daemon);
@@ -529,6 +530,10 @@ Status Daemon::start() {
   auto s = d.snapshots.open();
   if (!s) return s;
   const LoadedSnapshot loaded = d.snapshots.load_newest(d.localizer.get());
+  d.state_conflict = !loaded.foreign.empty();
+  if (d.state_conflict)
+    return Error{loaded.foreign + ": restore the [description] settings that made it, or move the snapshots out of " +
+                 d.config.daemon.state_dir + " to begin a new map"};
   for (const auto& why : loaded.rejected) d.log->warn("snapshot not loaded: {}", why);
   if (loaded.found) {
     d.log->info("map loaded from {} ({} segments, robots {})", loaded.file.path, d.localizer->map().size(),
@@ -601,6 +606,7 @@ Status Daemon::start() {
   return Status::Ok();
 }
 
+bool Daemon::state_conflict() const { return impl_->state_conflict; }
 bool Daemon::finished() const { return impl_->localization_idle_done.load(std::memory_order_acquire); }
 
 bool Daemon::healthy(double max_stall_s) const {

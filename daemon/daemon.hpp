@@ -57,8 +57,11 @@ class Daemon {
   ~Daemon();
 
   // Loads the newest valid snapshot (saying which, and which newer ones did
-  // not load), opens the socket, starts the threads.
+  // not load), opens the socket, starts the threads. A newest intact snapshot
+  // described by another model, method or turn count stops the start
+  // (state_conflict(): a configuration error, not worth a restart).
   Status start();
+  bool state_conflict() const;
   // Replay only: every robot's file is done and localization has caught up.
   bool finished() const;
   // Every pipeline thread has made progress within `max_stall_s` (watchdog).

@@ -19,6 +19,7 @@
 #include <spdlog/spdlog.h>
 
 #include "core/common/files.hpp"
+#include "core/pipeline/robot.hpp"
 #include "daemon/daemon.hpp"
 #include "daemon/snapshots.hpp"
 
@@ -96,9 +97,18 @@ int main(int argc, char** argv) {
   if (check_state) {
     // What a restart would load; changes nothing on disk.
     segmap::daemon::SnapshotStore store(config->daemon.state_dir, config->daemon.snapshots_kept);
-    segmap::Localizer localizer(config->localization);
+    auto model = segmap::load_descriptor(config->front_end.description);
+    if (!model) {
+      std::fprintf(stderr, "%s: description.model: %s\n", config_path.c_str(), model.error().c_str());
+      return 2;
+    }
+    segmap::Localizer localizer(config->localization, model->identity);
     const auto loaded = store.load_newest(&localizer);
     for (const auto& why : loaded.rejected) std::printf("rejected: %s\n", why.c_str());
+    if (!loaded.foreign.empty()) {
+      std::printf("foreign: %s\n", loaded.foreign.c_str());
+      return 1;
+    }
     if (loaded.found) {
       std::printf("loaded: %s (%zu segments, %zu robots)\n", loaded.file.path.c_str(), localizer.map().size(),
                   localizer.graph().robots().size());
@@ -120,7 +130,7 @@ int main(int argc, char** argv) {
   if (auto s = d.start(); !s) {
     log->critical("{}", s.error());
     sd_notifyf(0, "STATUS=failed: %s", s.error().c_str());
-    return 1;
+    return d.state_conflict() ? 2 : 1;
   }
   sd_notifyf(0, "READY=1\nSTATUS=%s", d.status_line().c_str());
   log->info("ready: {}", d.status_line());

@@ -74,7 +74,22 @@ Result<SnapshotFile> SnapshotStore::write(const std::string& map_bytes) {
 LoadedSnapshot SnapshotStore::load_newest(Localizer* localizer) {
   LoadedSnapshot out;
   for (const auto& f : list()) {
-    auto s = localizer->load(f.path);
+    auto bytes = read_file(f.path);
+    if (!bytes) {
+      out.rejected.push_back(bytes.error());
+      continue;
+    }
+    auto made_by = read_map_descriptor(*bytes, f.path);
+    if (!made_by) {
+      out.rejected.push_back(made_by.error());
+      continue;
+    }
+    if (const std::string why = identity_mismatch(*made_by, localizer->descriptor()); !why.empty()) {
+      out.foreign = f.path + ": its descriptors were made by " + made_by->describe() + ", this configuration describes with " +
+                    localizer->descriptor().describe() + " (" + why + ")";
+      return out;
+    }
+    auto s = localizer->deserialize(*bytes, f.path);
     if (s) {
       out.found = true;
       out.file = f;

@@ -22,6 +22,11 @@ struct LoadedSnapshot {
   bool found = false;                 // false: no valid snapshot (a first start)
   SnapshotFile file;
   std::vector<std::string> rejected;  // newer ones that did not load, with the reason
+  // The newest intact snapshot holds descriptors another method, model file or
+  // turn count made (identity_mismatch with the localizer's): nothing was
+  // loaded and no older one tried. Starting anyway would match new segments
+  // against them silently worse, and later snapshots would push this map out.
+  std::string foreign;
 };
 
 class SnapshotStore {
@@ -34,7 +39,8 @@ class SnapshotStore {
   // Writes `map_bytes` (Localizer::serialize()) as the next snapshot, then
   // removes all but the newest `keep`.
   Result<SnapshotFile> write(const std::string& map_bytes);
-  // Loads the newest valid snapshot into `localizer` (unchanged if none).
+  // Loads the newest valid snapshot into `localizer` (unchanged if none, or
+  // if the newest intact one is foreign).
   LoadedSnapshot load_newest(Localizer* localizer);
 
  private:

@@ -57,7 +57,14 @@ check 0 "reconstruct a CNN map" "$segmap" reconstruct "$tmp/cnn.map" --model "$t
 head -c 3 "$tmp/rec.ply" | grep -q ply || { echo "FAIL: no reconstruction PLY"; fail=1; }
 [[ -s $tmp/rec.png ]] || { echo "FAIL: no reconstruction PNG"; fail=1; }
 check 1 "reconstruct an eigen map" "$segmap" reconstruct "$tmp/map.bin" --model "$tmp/m.bin" --ply "$tmp/rec2.ply"
-echo "$LAST_OUT" | grep -q "the map's descriptors have 7 values" || { echo "FAIL: eigen map text: $LAST_OUT"; fail=1; }
+echo "$LAST_OUT" | grep -q "map.bin: its descriptors were made by eigen features, 7 values, not by $tmp/m.bin" \
+  || { echo "FAIL: eigen map text: $LAST_OUT"; fail=1; }
+check 0 "another random model" "$segmap" model random --out "$tmp/m2.bin" --descriptor 32 --seed 2
+check 1 "reconstruct with another model" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m2.bin" --ply "$tmp/rec3.ply"
+echo "$LAST_OUT" | grep -q "cnn.map: its descriptors were made by cnn, 32 values, model crc 0x[0-9a-f]\{8\}, 1 turn, not by $tmp/m2.bin" \
+  || { echo "FAIL: other model text: $LAST_OUT"; fail=1; }
+check 1 "replay against a map of another model" "$segmap" replay "$tmp/sim/robot_0" --map-in "$tmp/cnn.map" --out "$tmp/replay3"
+expect_text "replay names both descriptors" "cnn.map: its descriptors were made by cnn, 32 values, model crc 0x[0-9a-f]\{8\}, 1 turn, this process describes with eigen features, 7 values"
 printf '[description]\ndescriptor = "cnn"\nmodel = "%s"\n' "$tmp/absent.bin" > "$tmp/cnn_bad.toml"
 check 1 "replay with a missing model" "$segmap" replay "$tmp/sim/robot_0" --config "$tmp/cnn_bad.toml" --out "$tmp/replay_cnn"
 echo "$LAST_OUT" | grep -q "absent.bin: cannot open" || { echo "FAIL: missing model text: $LAST_OUT"; fail=1; }

@@ -66,6 +66,15 @@ kill -INT $pid; wait $pid; rc=$?
 LAST_OUT=$(cat "$tmp/log2")
 [[ $rc -eq 0 ]] || { echo "FAIL: SIGINT exit $rc"; fail=1; }
 expect_text "restart loads the snapshot" "map loaded from $tmp/state/snapshot-00000001.segmap"
+# The state holds eigen features: a config describing with the CNN refuses it,
+# exit 2 (the unit's RestartPreventExitStatus), and leaves the snapshots alone.
+{ printf '[description]\ndescriptor = "cnn"\nmodel = "%s/models/segmap64.segmapnn"\n' "$src"; cat "$tmp/run.toml"; } > "$tmp/cnn.toml"
+ls -l "$tmp/state"/snapshot-* > "$tmp/before"
+check 1 "--check-state of another descriptor's map" "$segmapd" --config "$tmp/cnn.toml" --check-state
+expect_text "check-state names it" "foreign: $tmp/state/snapshot-00000002.segmap: its descriptors were made by eigen features"
+check 2 "start on another descriptor's map" "$segmapd" --config "$tmp/cnn.toml" --rate fast
+expect_text "start names the way out" "move the snapshots out of $tmp/state to begin a new map"
+ls -l "$tmp/state"/snapshot-* | cmp -s - "$tmp/before" || { echo "FAIL: the snapshots changed"; fail=1; }
 
 # The unit, pointed at this build's binary.
 if command -v systemd-analyze > /dev/null; then

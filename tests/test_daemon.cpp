@@ -22,6 +22,7 @@
 #include "core/io/kitti.hpp"
 #include "core/io/ply.hpp"
 #include "core/pipeline/replay.hpp"
+#include "core/pipeline/robot.hpp"
 #include "daemon/daemon.hpp"
 #include "daemon/drop_queue.hpp"
 #include "daemon/frame.hpp"
@@ -106,8 +107,8 @@ TEST(DropQueue, ConcurrentProducerAndConsumerLoseNothingUncounted) {
 
 // ---------------------------------------------------------------- snapshots
 
-std::string small_map(int scans) {
-  Localizer loc{LocalizerParams{}};
+std::string small_map(int scans, const DescriptorIdentity& made_by = {}) {
+  Localizer loc{LocalizerParams{}, made_by};
   for (int i = 0; i < scans; ++i) {
     SegmentBatch b;
     b.time = 0.1 * i;
@@ -170,8 +171,9 @@ TEST(Snapshots, ACycleOfComponentRootsIsRefusedNotFollowed) {
     loc.process(b);
   }
   std::string bytes = loc.serialize();
-  // magic 8, version 4, robot count 4; per robot: id, root, keyframe count, 160 bytes per keyframe.
-  const size_t robot0 = 16, robot1 = robot0 + 12 + 160;
+  // magic 8, version 4, descriptor identity 13 (method 1, model crc 4, size 4, turns 4), robot count 4;
+  // per robot: id, root, keyframe count, 160 bytes per keyframe.
+  const size_t robot0 = 29, robot1 = robot0 + 12 + 160;
   int32_t id0, id1, one = 1, zero = 0;
   std::memcpy(&id0, bytes.data() + robot0, 4);
   std::memcpy(&id1, bytes.data() + robot1, 4);
@@ -330,6 +332,50 @@ const HistogramSnapshot* stage(const daemon::DaemonReport& r, const std::string&
   for (const auto& h : r.histograms)
     if (h.stage == name && h.robot == robot) return &h.data;
   return nullptr;
+}
+
+// A model swapped under a running service: the newest intact snapshot holds
+// descriptors another descriptor made. The start stops (a configuration
+// error) and no snapshot is touched; under the settings that made it, it loads.
+TEST(Snapshots, AMapOfAnotherDescriptorStopsTheStartAndStaysOnDisk) {
+  const std::string dir = test::temp_dir("snapshots_foreign");
+  daemon::SnapshotStore store(dir, 3);
+  ASSERT_TRUE(store.open().ok());
+  const DescriptorIdentity eigen{"eigen", 0, kEigenFeatureCount, 1};
+  for (int i = 1; i <= 3; ++i) ASSERT_TRUE(store.write(small_map(i, eigen)).ok());
+  auto files = store.list();
+  auto newest = read_file(files[0].path);
+  ASSERT_TRUE(write_file_atomically(files[0].path, newest->substr(0, newest->size() / 2)).ok());  // damaged
+  std::vector<std::string> before;
+  for (const auto& f : files) before.push_back(*read_file(f.path));
+
+  auto cnn = load_descriptor(parse_config(kCnn, "cnn.toml")->front_end.description);
+  ASSERT_TRUE(cnn.ok()) << cnn.error();
+  Localizer loc{LocalizerParams{}, cnn->identity};
+  auto loaded = store.load_newest(&loc);
+  EXPECT_FALSE(loaded.found);
+  ASSERT_EQ(loaded.rejected.size(), 1u);  // the damaged one: skipped as before
+  EXPECT_THAT(loaded.foreign, testing::HasSubstr("snapshot-00000002.segmap: its descriptors were made by eigen features, 7 values, "
+                                                 "this configuration describes with cnn, 64 values"));
+  EXPECT_EQ(loc.graph().robots().size(), 0u);
+
+  const std::string daemon_toml = "[daemon]\nstate_dir = \"" + dir + "\"\nsocket = \"" + dir + "/s.sock\"\n";
+  std::ostringstream log_text;
+  auto d = Daemon::create(*parse_config(std::string(kCnn) + daemon_toml, "cnn.toml"), "cnn.toml", capture_log(&log_text, "foreign"));
+  ASSERT_TRUE(d.ok()) << d.error();
+  auto s = (*d)->start();
+  ASSERT_FALSE(s.ok());
+  EXPECT_TRUE((*d)->state_conflict());
+  EXPECT_THAT(s.error(), testing::HasSubstr("restore the [description] settings that made it, or move the snapshots out of " + dir));
+  for (size_t i = 0; i < files.size(); ++i) EXPECT_EQ(*read_file(files[i].path), before[i]) << files[i].path;
+  EXPECT_EQ(store.list().size(), files.size());
+
+  auto e = Daemon::create(*parse_config(daemon_toml, "eigen.toml"), "eigen.toml", capture_log(&log_text, "eigen"));
+  ASSERT_TRUE(e.ok()) << e.error();
+  ASSERT_TRUE((*e)->start().ok());
+  EXPECT_FALSE((*e)->state_conflict());
+  ASSERT_TRUE((*e)->stop().ok());
+  EXPECT_THAT(log_text.str(), testing::HasSubstr("map loaded from " + files[1].path));
 }
 
 TEST(Daemon, FiveRobotsAtTenHertzAreLinkedWithTrueLocalizationsAndCountEveryDrop) {

@@ -40,6 +40,11 @@ class ByteReader {
     pos_ += n;
     return true;
   }
+  bool skip(size_t n, const char* what) {
+    if (n > end_ - pos_) return fail(what);
+    pos_ += n;
+    return true;
+  }
   // A count that must fit the remaining bytes at `min_item_bytes` each.
   bool get_count(uint32_t* n, size_t min_item_bytes, const char* what) {
     if (!get(n, what)) return false;

@@ -6,6 +6,7 @@
 
 #include "core/common/binary.hpp"
 #include "core/common/files.hpp"
+#include "core/description/turns.hpp"
 #include "core/recognition/refine.hpp"
 #include "segmap/kernels/model.hpp"
 
@@ -15,7 +16,8 @@ bool LocalizerParams::IsValid(std::string* error) const {
   return matching.IsValid(error) && recognition.IsValid(error) && backend.IsValid(error);
 }
 
-Localizer::Localizer(const LocalizerParams& params) : params_(params), map_(params.matching), graph_(params.backend) {}
+Localizer::Localizer(const LocalizerParams& params, DescriptorIdentity descriptor)
+    : params_(params), descriptor_(std::move(descriptor)), map_(params.matching), graph_(params.backend) {}
 
 Eigen::Vector3f Localizer::world_centroid(SegmentId id) const {
   auto it = placed_.find(id);
@@ -180,8 +182,49 @@ namespace segmap {
 namespace {
 constexpr char kMapMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'M', 'P'};
 // Version 2 adds each segment's alignment and local_T_odometry (reconstruction);
-// version 3 its descriptor as aligned when the map's is the mean over turns.
-constexpr uint32_t kMapVersion = 3;
+// version 3 its descriptor as aligned when the map's is the mean over turns;
+// version 4 what made the descriptors (DescriptorIdentity) after the version.
+constexpr uint32_t kMapVersion = 4;
+constexpr const char* kMethods[] = {"", "eigen", "cnn"};  // DescriptorIdentity::method by its code in the file
+
+void put_identity(ByteWriter* w, const DescriptorIdentity& d) {
+  uint8_t code = 0;
+  for (uint8_t c = 1; c < 3; ++c)
+    if (d.method == kMethods[c]) code = c;
+  w->put(code);
+  w->put(d.model_crc);
+  w->put(static_cast<uint32_t>(d.size));
+  w->put(static_cast<uint32_t>(d.turns));
+}
+
+bool get_identity(ByteReader* r, DescriptorIdentity* d) {
+  uint8_t code = 0;
+  uint32_t size = 0, turns = 0;
+  if (!r->get(&code, "descriptor method") || !r->get(&d->model_crc, "model crc") || !r->get(&size, "descriptor size") ||
+      !r->get(&turns, "turns"))
+    return false;
+  if (code > 2) return r->fail("descriptor method code " + std::to_string(code));
+  if (size > 4096 || turns < 1 || turns > static_cast<uint32_t>(kMaxTurns))
+    return r->fail("descriptor size " + std::to_string(size) + " or turns " + std::to_string(turns) + " out of range");
+  d->method = kMethods[code];
+  d->size = static_cast<int>(size);
+  d->turns = static_cast<int>(turns);
+  return true;
+}
+
+// Magic, version and checksum of a map file's bytes; a reader over the rest
+// (the checksum left out) positioned after the version.
+Result<uint32_t> check_header(const std::string& b, const std::string& path) {
+  if (b.size() < 16 || std::memcmp(b.data(), kMapMagic, 8) != 0) return Error{path + ": not a segmap map file (bad magic at offset 0)"};
+  uint32_t version, crc;
+  std::memcpy(&version, b.data() + 8, 4);
+  if (version < 1 || version > kMapVersion)
+    return Error{path + ": map format version " + std::to_string(version) + " (this build reads versions 1 to " +
+                 std::to_string(kMapVersion) + ")"};
+  std::memcpy(&crc, b.data() + b.size() - 4, 4);
+  if (crc != kernels::crc32(b.data(), b.size() - 4)) return Error{path + ": checksum mismatch (file truncated or corrupt)"};
+  return version;
+}
 
 void put_alignment(ByteWriter* w, const Alignment& a, const Eigen::Isometry3f& T) {
   w->put(a.angle);
@@ -230,6 +273,7 @@ std::string Localizer::serialize() const {
   ByteWriter w;
   w.put_bytes(kMapMagic, 8);
   w.put(kMapVersion);
+  put_identity(&w, descriptor_);
   graph_.serialize(&w);
   w.put(static_cast<uint32_t>(map_.size()));
   for (const auto& [id, s] : map_.segments()) {
@@ -256,20 +300,27 @@ std::string Localizer::serialize() const {
   return w.str();
 }
 
-Status Localizer::deserialize(const std::string& b, const std::string& path) {
-  if (b.size() < 16 || std::memcmp(b.data(), kMapMagic, 8) != 0) return Error{path + ": not a segmap map file (bad magic at offset 0)"};
-  uint32_t version, crc;
-  std::memcpy(&version, b.data() + 8, 4);
-  if (version < 1 || version > kMapVersion)
-    return Error{path + ": map format version " + std::to_string(version) + " (this build reads versions 1 to " +
-                 std::to_string(kMapVersion) + ")"};
-  std::memcpy(&crc, b.data() + b.size() - 4, 4);
-  if (crc != kernels::crc32(b.data(), b.size() - 4)) return Error{path + ": checksum mismatch (file truncated or corrupt)"};
+Result<DescriptorIdentity> read_map_descriptor(const std::string& b, const std::string& path) {
+  auto version = check_header(b, path);
+  if (!version) return Error{version.error()};
+  DescriptorIdentity d;
   ByteReader r(b, b.size() - 4, path);
-  uint32_t skip;
-  r.get_bytes(&skip, 4, "magic");
-  r.get_bytes(&skip, 4, "magic");
-  r.get(&skip, "version");
+  if (!r.skip(12, "header")) return Error{r.error()};
+  if (*version >= 4 && !get_identity(&r, &d)) return Error{r.error()};
+  return d;
+}
+
+Status Localizer::deserialize(const std::string& b, const std::string& path) {
+  auto version_read = check_header(b, path);
+  if (!version_read) return Error{version_read.error()};
+  const uint32_t version = *version_read;
+  ByteReader r(b, b.size() - 4, path);
+  if (!r.skip(12, "header")) return Error{r.error()};
+  DescriptorIdentity made_by;  // unknown before version 4
+  if (version >= 4 && !get_identity(&r, &made_by)) return Error{r.error()};
+  if (const std::string why = identity_mismatch(made_by, descriptor_); !why.empty())
+    return Error{path + ": its descriptors were made by " + made_by.describe() + ", this process describes with " +
+                 descriptor_.describe() + " (" + why + "): they would match each other silently worse, if at all"};
   PoseGraph graph(params_.backend);
   if (!graph.deserialize(&r)) return Error{r.error()};
   TargetMap map(params_.matching);
@@ -286,6 +337,9 @@ Status Localizer::deserialize(const std::string& b, const std::string& path) {
     if (!r.get(&id, "segment id") || !r.get(&robot, "segment robot") || !r.get(&s.time, "segment time") ||
         !r.get_bytes(s.centroid.data(), 12, "segment centroid") || !r.get_count(&dim, 4, "descriptor size"))
       return Error{r.error()};
+    if (made_by.known() && dim != static_cast<uint32_t>(made_by.size))
+      return Error{path + ": segment " + std::to_string(id) + " has a descriptor of " + std::to_string(dim) +
+                   " values in a map of " + made_by.describe()};
     s.descriptor.resize(dim);
     if (!r.get_bytes(s.descriptor.data(), dim * 4u, "descriptor") || !r.get(&semantic, "semantic") ||
         !r.get(&points, "points") || !r.get(&link_robot, "link robot") || !r.get(&link_index, "link keyframe") ||
@@ -323,6 +377,7 @@ Status Localizer::deserialize(const std::string& b, const std::string& path) {
   graph_ = std::move(graph);
   map_ = std::move(map);
   placed_ = std::move(placed);
+  if (!descriptor_.known()) descriptor_ = made_by;
   sources_.clear();
   recognizers_.clear();
   return Status::Ok();

@@ -14,6 +14,7 @@
 
 #include "core/backend/pose_graph.hpp"
 #include "core/common/result.hpp"
+#include "core/description/descriptor_identity.hpp"
 #include "core/description/preprocess.hpp"
 #include "core/matching/target_map.hpp"
 #include "core/recognition/recognition.hpp"
@@ -76,9 +77,17 @@ struct LocalizerTimes {
   double match_ms = 0, verify_ms = 0, optimise_ms = 0;
 };
 
+// What made the descriptors of a map file's bytes (unknown for versions
+// before 4), after its magic, version and checksum are checked: lets the
+// daemon tell a map of another model from a damaged one.
+Result<DescriptorIdentity> read_map_descriptor(const std::string& bytes, const std::string& name);
+
 class Localizer {
  public:
-  explicit Localizer(const LocalizerParams& params);
+  // `descriptor`: what describes the batches this localizer gets (the
+  // process's DescriptorModel::identity); recorded in saved maps and checked
+  // against a loaded one's. Unknown (the default) takes a loaded map's.
+  explicit Localizer(const LocalizerParams& params, DescriptorIdentity descriptor = {});
   const std::vector<Localization>& process(const SegmentBatch& batch);
   const LocalizerTimes& last_times() const { return times_; }
   // defer_optimisation: closures added since the last job; a copy of the
@@ -95,12 +104,15 @@ class Localizer {
   const PoseGraph& graph() const { return graph_; }
   const TargetMap& map() const { return map_; }
   const std::vector<Localization>& all() const { return all_; }
+  const DescriptorIdentity& descriptor() const { return descriptor_; }
   Eigen::Vector3f world_centroid(SegmentId id) const;
 
   // The target map and the pose graph, versioned and checksummed, written
   // atomically (temp file, fsync, rename, fsync of the folder).
   Status save(const std::string& path, size_t* bytes = nullptr) const;
   // Replaces the map and graph by a file's; on any error nothing changes.
+  // A map whose descriptors another method, model file or turn count made is
+  // refused (identity_mismatch); maps before version 4 record none and load.
   Status load(const std::string& path);
   // The bytes save() writes, and their inverse (`name` is used in errors):
   // the daemon serialises on the localization thread and writes elsewhere.
@@ -138,6 +150,7 @@ class Localizer {
   };
 
   LocalizerParams params_;
+  DescriptorIdentity descriptor_;
   TargetMap map_;
   PoseGraph graph_;
   std::map<SegmentId, Placed> placed_;                    // map segments

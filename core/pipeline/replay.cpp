@@ -35,15 +35,15 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
                  std::to_string(dirs.size()) + " robots"};
   LocalizerParams lp = config.localization;
   lp.localization_only = !options.map_in.empty();
-  Localizer localizer(lp);
+  auto model = load_descriptor(config.front_end.description);
+  if (!model) return Error{model.error()};
+  Localizer localizer(lp, model->identity);
   int first = 0;  // robot ids continue after a loaded map's robots
   if (!options.map_in.empty()) {
     auto s = localizer.load(options.map_in);
     if (!s) return Error{s.error()};
     for (int r : localizer.graph().robots()) first = std::max(first, r + 1);
   }
-  auto model = load_descriptor(config.front_end.description);
-  if (!model) return Error{model.error()};
   std::vector<Robot> robots(dirs.size());
   for (size_t r = 0; r < dirs.size(); ++r) {
     auto seq = io::open_kitti_sequence(dirs[r]);

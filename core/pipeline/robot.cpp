@@ -11,10 +11,15 @@ const char* DescriptorModel::name() const {
 
 Result<DescriptorModel> load_descriptor(const DescriptionParams& dp) {
   DescriptorModel m;
-  if (dp.descriptor != DescriptionParams::Descriptor::kCnn) return m;
+  if (dp.descriptor != DescriptionParams::Descriptor::kCnn) {
+    m.identity = {"eigen", 0, kEigenFeatureCount, 1};
+    return m;
+  }
   kernels::Model model;
   std::string error;
-  if (!kernels::load_model(dp.model, &model, &error)) return Error{error};
+  uint32_t crc = 0;
+  if (!kernels::load_model(dp.model, &model, &error, &crc)) return Error{error};
+  m.identity = {"cnn", crc, model.descriptor_size, dp.turns};
   m.network = std::make_unique<kernels::Network>(std::move(model));
   if (!kernels::select_isa(&m.isa, &error)) return Error{error};
   m.precision = dp.int8 && m.network->has_int8() ? kernels::Precision::kInt8 : kernels::Precision::kFp32;

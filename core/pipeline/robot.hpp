@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "core/config/config.hpp"
+#include "core/description/descriptor_identity.hpp"
 #include "core/pipeline/batch.hpp"
 
 namespace segmap {
@@ -15,6 +16,7 @@ struct DescriptorModel {
   std::unique_ptr<kernels::Network> network;
   kernels::Isa isa = kernels::Isa::kScalar;
   kernels::Precision precision = kernels::Precision::kFp32;
+  DescriptorIdentity identity;  // what the map records of these descriptors
   const char* name() const;  // "eigen", "fp32" or "int8"
 };
 Result<DescriptorModel> load_descriptor(const DescriptionParams& params);

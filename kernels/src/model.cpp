@@ -293,7 +293,7 @@ bool save_model(const Model& model, const std::string& path, std::string* error)
   return true;
 }
 
-bool load_model(const std::string& path, Model* m, std::string* error) {
+bool load_model(const std::string& path, Model* m, std::string* error, uint32_t* file_crc) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) { *error = path + ": cannot open: " + std::strerror(errno); return false; }
   struct stat st {};
@@ -308,10 +308,10 @@ bool load_model(const std::string& path, Model* m, std::string* error) {
   }
   ::close(fd);
   if (done != bytes.size()) { *error = path + ": read failed at offset " + std::to_string(done); return false; }
-  return parse_model(bytes, path, m, error);
+  return parse_model(bytes, path, m, error, file_crc);
 }
 
-bool parse_model(const std::string& bytes, const std::string& name, Model* out, std::string* error) {
+bool parse_model(const std::string& bytes, const std::string& name, Model* out, std::string* error, uint32_t* file_crc) {
   auto fail = [&](const std::string& why) { *error = name + ": " + why; return false; };
   if (bytes.size() < 20) return fail("file of " + std::to_string(bytes.size()) + " bytes is too short for a model");
   if (std::memcmp(bytes.data(), kMagic, 8) != 0) return fail("not a segmap model (bad magic at offset 0)");
@@ -409,6 +409,7 @@ bool parse_model(const std::string& bytes, const std::string& name, Model* out, 
   if (!validate(m, error)) return fail(*error);
   if (m.has_int8) prepare_int8(&m);
   *out = std::move(m);
+  if (file_crc) *file_crc = stored_crc;
   return true;
 }
 

@@ -60,13 +60,14 @@ int run_model(const std::vector<std::string>& args, const std::map<std::string, 
     if (args.size() != 2) return usage_error("model", "info takes one model file");
     kernels::Model m;
     std::string error;
-    if (!kernels::load_model(args[1], &m, &error)) { std::fprintf(stderr, "segmap model: %s\n", error.c_str()); return 1; }
+    uint32_t crc = 0;
+    if (!kernels::load_model(args[1], &m, &error, &crc)) { std::fprintf(stderr, "segmap model: %s\n", error.c_str()); return 1; }
     size_t params = 0;
     for (const auto* l : {&m.dense1, &m.dense2, &m.sem1, &m.sem2, &m.dec_dense}) params += l->w.size() + l->b.size();
     for (const auto* l : {&m.conv1, &m.conv2, &m.conv3, &m.deconv1, &m.deconv2, &m.deconv3}) params += l->w.size() + l->b.size();
-    std::printf("%s: descriptor %d, %zu fp32 parameters, int8 encoder layers: %s, standardised descriptor: %s\n",
+    std::printf("%s: descriptor %d, %zu fp32 parameters, int8 encoder layers: %s, standardised descriptor: %s, crc 0x%08x\n",
                 args[1].c_str(), m.descriptor_size, params, m.has_int8 ? "yes" : "no",
-                m.descriptor_mean.empty() ? "no" : "yes");
+                m.descriptor_mean.empty() ? "no" : "yes", crc);
     return 0;
   }
   if (verb != "random") return usage_error("model", "unknown verb '" + verb + "' (random, info, standardize)");

@@ -24,10 +24,19 @@ int run_reconstruct(const std::vector<std::string>& args, const std::map<std::st
   if (model_path.empty()) return usage_error("reconstruct", "needs --model M (or a config whose description.model is set)");
   kernels::Model model;
   std::string why;
-  if (!kernels::load_model(model_path, &model, &why)) { std::fprintf(stderr, "segmap reconstruct: %s\n", why.c_str()); return 1; }
+  uint32_t model_crc = 0;
+  if (!kernels::load_model(model_path, &model, &why, &model_crc)) { std::fprintf(stderr, "segmap reconstruct: %s\n", why.c_str()); return 1; }
   const kernels::Network net(std::move(model));
-  Localizer localizer(config.localization);
+  Localizer localizer(config.localization);  // takes the map's descriptor identity
   if (Status s = localizer.load(args[0]); !s) { std::fprintf(stderr, "segmap reconstruct: %s\n", s.error().c_str()); return 1; }
+  // Only the model that described a map decodes it (the turn count does not
+  // matter: the decoder reads each view's descriptor as aligned).
+  const DescriptorIdentity& made_by = localizer.descriptor();
+  if (made_by.known() && (made_by.method != "cnn" || made_by.model_crc != model_crc)) {
+    std::fprintf(stderr, "segmap reconstruct: %s: its descriptors were made by %s, not by %s\n", args[0].c_str(),
+                 made_by.describe().c_str(), model_path.c_str());
+    return 1;
+  }
   float threshold = 0.75f;
   if (opt.count("--threshold")) threshold = std::stof(opt.at("--threshold"));
   ReconstructionStats stats;

@@ -90,9 +90,13 @@ Model random_model(uint64_t seed, int descriptor_size = 64);
 bool validate(const Model& m, std::string* error);
 
 bool save_model(const Model& m, const std::string& path, std::string* error);
-bool load_model(const std::string& path, Model* m, std::string* error);
+// `file_crc`, when given, gets the CRC-32 the file ends with: the model's
+// identity (a map records it beside its descriptors). A CRC over the whole
+// file including that checksum would be the same constant for every file.
+bool load_model(const std::string& path, Model* m, std::string* error, uint32_t* file_crc = nullptr);
 // The same parser over bytes in memory; `name` labels the errors.
-bool parse_model(const std::string& bytes, const std::string& name, Model* m, std::string* error);
+bool parse_model(const std::string& bytes, const std::string& name, Model* m, std::string* error,
+                 uint32_t* file_crc = nullptr);
 
 uint32_t crc32(const void* data, size_t n, uint32_t crc = 0);
 
