@@ -530,11 +530,11 @@ Status Daemon::start() {
   auto s = d.snapshots.open();
   if (!s) return s;
   const LoadedSnapshot loaded = d.snapshots.load_newest(d.localizer.get());
+  for (const auto& why : loaded.rejected) d.log->warn("snapshot not loaded: {}", why);
   d.state_conflict = !loaded.foreign.empty();
   if (d.state_conflict)
     return Error{loaded.foreign + ": restore the [description] settings that made it, or move the snapshots out of " +
                  d.config.daemon.state_dir + " to begin a new map"};
-  for (const auto& why : loaded.rejected) d.log->warn("snapshot not loaded: {}", why);
   if (loaded.found) {
     d.log->info("map loaded from {} ({} segments, robots {})", loaded.file.path, d.localizer->map().size(),
                 d.localizer->graph().robots().size());

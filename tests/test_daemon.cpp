@@ -367,6 +367,7 @@ TEST(Snapshots, AMapOfAnotherDescriptorStopsTheStartAndStaysOnDisk) {
   ASSERT_FALSE(s.ok());
   EXPECT_TRUE((*d)->state_conflict());
   EXPECT_THAT(s.error(), testing::HasSubstr("restore the [description] settings that made it, or move the snapshots out of " + dir));
+  EXPECT_THAT(log_text.str(), testing::HasSubstr("snapshot not loaded: " + files[0].path));  // the damaged one, still said
   for (size_t i = 0; i < files.size(); ++i) EXPECT_EQ(*read_file(files[i].path), before[i]) << files[i].path;
   EXPECT_EQ(store.list().size(), files.size());
 

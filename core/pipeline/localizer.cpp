@@ -212,8 +212,7 @@ bool get_identity(ByteReader* r, DescriptorIdentity* d) {
   return true;
 }
 
-// Magic, version and checksum of a map file's bytes; a reader over the rest
-// (the checksum left out) positioned after the version.
+// Magic, version and checksum of a map file's bytes checked; its version.
 Result<uint32_t> check_header(const std::string& b, const std::string& path) {
   if (b.size() < 16 || std::memcmp(b.data(), kMapMagic, 8) != 0) return Error{path + ": not a segmap map file (bad magic at offset 0)"};
   uint32_t version, crc;
