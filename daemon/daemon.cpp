@@ -529,6 +529,8 @@ Status Daemon::start() {
   Impl& d = *impl_;
   auto s = d.snapshots.open();
   if (!s) return s;
+  d.log->info("descriptor: {}{}", d.model.identity.describe(),
+              d.model.network ? std::string(", ") + d.model.name() + " inference" : std::string());
   const LoadedSnapshot loaded = d.snapshots.load_newest(d.localizer.get());
   for (const auto& why : loaded.rejected) d.log->warn("snapshot not loaded: {}", why);
   d.state_conflict = !loaded.foreign.empty();

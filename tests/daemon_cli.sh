@@ -51,6 +51,7 @@ kill -TERM $pid; wait $pid; rc=$?
 LAST_OUT=$(cat "$tmp/log1")
 [[ $rc -eq 0 ]] && echo "ok: SIGTERM exits 0" || { echo "FAIL: SIGTERM exit $rc: $LAST_OUT"; fail=1; }
 expect_text "ready" "ready: 3 robots"
+expect_text "descriptor named" "descriptor: eigen features, 7 values$"
 expect_text "ICP robot" "robot_1: $tmp/sim/robot_1, 60 scans (ICP odometry"
 expect_text "reload" "reload: daemon.report_interval_s applied"
 expect_text "export with eigen features" "export: the map holds eigen features"
