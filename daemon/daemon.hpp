@@ -58,7 +58,7 @@ class Daemon {
 
   // Loads the newest valid snapshot (saying which, and which newer ones did
   // not load), opens the socket, starts the threads. A newest intact snapshot
-  // described by another model, method or turn count stops the start
+  // described by another model or method stops the start
   // (state_conflict(): a configuration error, not worth a restart).
   Status start();
   bool state_conflict() const;

@@ -22,8 +22,8 @@ struct LoadedSnapshot {
   bool found = false;                 // false: no valid snapshot (a first start)
   SnapshotFile file;
   std::vector<std::string> rejected;  // newer ones that did not load, with the reason
-  // The newest intact snapshot holds descriptors another method, model file or
-  // turn count made (identity_mismatch with the localizer's): nothing was
+  // The newest intact snapshot holds descriptors another method or model file
+  // made (identity_mismatch with the localizer's): nothing was
   // loaded and no older one tried. Starting anyway would match new segments
   // against them silently worse, and later snapshots would push this map out.
   std::string foreign;

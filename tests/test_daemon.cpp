@@ -337,6 +337,7 @@ const HistogramSnapshot* stage(const daemon::DaemonReport& r, const std::string&
 // A model swapped under a running service: the newest intact snapshot holds
 // descriptors another descriptor made. The start stops (a configuration
 // error) and no snapshot is touched; under the settings that made it, it loads.
+// Another turn count is not another descriptor.
 TEST(Snapshots, AMapOfAnotherDescriptorStopsTheStartAndStaysOnDisk) {
   const std::string dir = test::temp_dir("snapshots_foreign");
   daemon::SnapshotStore store(dir, 3);
@@ -377,6 +378,17 @@ TEST(Snapshots, AMapOfAnotherDescriptorStopsTheStartAndStaysOnDisk) {
   EXPECT_FALSE((*e)->state_conflict());
   ASSERT_TRUE((*e)->stop().ok());
   EXPECT_THAT(log_text.str(), testing::HasSubstr("map loaded from " + files[1].path));
+
+  // A map of the same model described with 8 turns loads under a 1-turn config: turn counts match each other.
+  DescriptorIdentity eight = cnn->identity;
+  eight.turns = 8;
+  ASSERT_EQ(cnn->identity.turns, 1);
+  auto written = store.write(small_map(2, eight));
+  ASSERT_TRUE(written.ok());
+  Localizer again{LocalizerParams{}, cnn->identity};
+  loaded = store.load_newest(&again);
+  EXPECT_TRUE(loaded.found) << loaded.foreign;
+  EXPECT_EQ(loaded.file.seq, written->seq);
 }
 
 TEST(Daemon, FiveRobotsAtTenHertzAreLinkedWithTrueLocalizationsAndCountEveryDrop) {

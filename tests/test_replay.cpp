@@ -283,10 +283,14 @@ TEST(MapFile, DescriptorIdentityIsRecordedAndAMapOfAnotherIsRefused) {
                                                   ", this process describes with " + ours.describe() + " (" + why + ")"));
       EXPECT_EQ(loc.map().size(), 4u);  // the held map, not a mix
       EXPECT_EQ(loc.map().segments().begin()->second.descriptor.size(), static_cast<size_t>(ours.size));
+    } else {
+      EXPECT_EQ(loc.descriptor().describe(), ours.describe());  // the process's own (turns too) goes on
     }
   }
-  EXPECT_GT(refused, 20u);
-  EXPECT_THAT(identity_mismatch(shipped, {"cnn", 0x5e6a0064u, 8, 1}), ::testing::HasSubstr("turns 8 vs 1"));
+  EXPECT_GT(refused, 10u);
+  EXPECT_LT(refused, 50u);
+  // Turn counts describe alike (descriptor_identity.hpp): not a mismatch.
+  EXPECT_EQ(identity_mismatch(shipped, {"cnn", 0x5e6a0064u, 8, 1}), "");
   EXPECT_THAT(identity_mismatch(shipped, {"cnn", 1, 8, 8}), ::testing::HasSubstr("another model file"));
   EXPECT_THAT(identity_mismatch(shipped, {"eigen", 0, 7, 1}), ::testing::HasSubstr("method cnn vs eigen; descriptor size 8 vs 7"));
 

@@ -19,10 +19,7 @@ std::string identity_mismatch(const DescriptorIdentity& a, const DescriptorIdent
   const auto add = [&](const std::string& what) { why += (why.empty() ? "" : "; ") + what; };
   if (a.method != b.method) add("method " + a.method + " vs " + b.method);
   if (a.size != b.size) add("descriptor size " + std::to_string(a.size) + " vs " + std::to_string(b.size));
-  if (a.method == "cnn" && b.method == "cnn") {
-    if (a.model_crc != b.model_crc) add("another model file");
-    if (a.turns != b.turns) add("turns " + std::to_string(a.turns) + " vs " + std::to_string(b.turns));
-  }
+  if (a.method == "cnn" && b.method == "cnn" && a.model_crc != b.model_crc) add("another model file");
   return why;
 }
 

@@ -111,7 +111,7 @@ class Localizer {
   // atomically (temp file, fsync, rename, fsync of the folder).
   Status save(const std::string& path, size_t* bytes = nullptr) const;
   // Replaces the map and graph by a file's; on any error nothing changes.
-  // A map whose descriptors another method, model file or turn count made is
+  // A map whose descriptors another method or model file made is
   // refused (identity_mismatch); maps before version 4 record none and load.
   Status load(const std::string& path);
   // The bytes save() writes, and their inverse (`name` is used in errors):
