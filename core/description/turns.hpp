@@ -6,7 +6,8 @@
 // averaging moves the descriptor towards what an invariant one would be, at
 // `turns` times the encoder's cost. The standardisation folded into a model is
 // affine, so the mean of standardised descriptors is the standardised mean.
-// A map's descriptors must all come from one model and one turn count.
+// A map's descriptors must all come from one model; turn counts may differ
+// (descriptor_identity.hpp: views of different counts match each other).
 #include <vector>
 
 #include <Eigen/Core>
