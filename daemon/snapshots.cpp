@@ -79,21 +79,16 @@ LoadedSnapshot SnapshotStore::load_newest(Localizer* localizer) {
       out.rejected.push_back(bytes.error());
       continue;
     }
-    auto made_by = read_map_descriptor(*bytes, f.path);
-    if (!made_by) {
-      out.rejected.push_back(made_by.error());
-      continue;
-    }
-    if (const std::string why = identity_mismatch(*made_by, localizer->descriptor()); !why.empty()) {
-      out.foreign = f.path + ": its descriptors were made by " + made_by->describe() + ", this configuration describes with " +
-                    localizer->descriptor().describe() + " (" + why + ")";
-      return out;
-    }
     auto s = localizer->deserialize(*bytes, f.path);
     if (s) {
       out.found = true;
       out.file = f;
       return out;
+    }
+    // Only a refused load asks whether another descriptor made it (a start checksums each file once).
+    if (auto made_by = read_map_descriptor(*bytes, f.path); made_by) {
+      out.foreign = identity_refusal(f.path, *made_by, localizer->descriptor(), "this configuration");
+      if (!out.foreign.empty()) return out;
     }
     out.rejected.push_back(s.error());
   }

@@ -23,4 +23,12 @@ std::string identity_mismatch(const DescriptorIdentity& a, const DescriptorIdent
   return why;
 }
 
+std::string identity_refusal(const std::string& name, const DescriptorIdentity& made_by, const DescriptorIdentity& ours,
+                             const char* ours_are) {
+  const std::string why = identity_mismatch(made_by, ours);
+  if (why.empty()) return {};
+  return name + ": its descriptors were made by " + made_by.describe() + ", " + ours_are + " describes with " +
+         ours.describe() + " (" + why + ")";
+}
+
 }  // namespace segmap

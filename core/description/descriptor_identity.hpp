@@ -29,5 +29,9 @@ struct DescriptorIdentity {
 // (above) nor fp32 vs int8 inference of one model (AUC difference 0.0000,
 // models/MODEL_CARD.md) parts them.
 std::string identity_mismatch(const DescriptorIdentity& a, const DescriptorIdentity& b);
+// Empty when compatible; else "NAME: its descriptors were made by MADE_BY,
+// OURS_ARE describes with OURS (what differs)", the refusal every loader gives.
+std::string identity_refusal(const std::string& name, const DescriptorIdentity& made_by, const DescriptorIdentity& ours,
+                             const char* ours_are);
 
 }  // namespace segmap

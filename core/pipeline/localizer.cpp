@@ -317,9 +317,8 @@ Status Localizer::deserialize(const std::string& b, const std::string& path) {
   if (!r.skip(12, "header")) return Error{r.error()};
   DescriptorIdentity made_by;  // unknown before version 4
   if (version >= 4 && !get_identity(&r, &made_by)) return Error{r.error()};
-  if (const std::string why = identity_mismatch(made_by, descriptor_); !why.empty())
-    return Error{path + ": its descriptors were made by " + made_by.describe() + ", this process describes with " +
-                 descriptor_.describe() + " (" + why + "): they would match each other silently worse, if at all"};
+  if (const std::string no = identity_refusal(path, made_by, descriptor_, "this process"); !no.empty())
+    return Error{no + ": they would match each other silently worse, if at all"};
   PoseGraph graph(params_.backend);
   if (!graph.deserialize(&r)) return Error{r.error()};
   TargetMap map(params_.matching);
