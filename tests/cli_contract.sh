@@ -105,6 +105,17 @@ assert d['auc_by_size']['16']['segmap'] == d['auc']['ae'], d['auc_by_size']  # o
 assert set(d['reconstruction']) == {'16', '32'} and d['reconstruction']['16']['segmap'] == d['reconstruction']['16']['ae']
 assert 'semantics_accuracy' in d and d['size']['descriptors_int8_bytes'] > 0 and d['size']['raw_clouds_bytes'] > 0
 assert 0 <= d['auc']['eigen_within_classes'] <= 1 and 'auc_gain_over_eigen_within_classes' in d, d['auc']
+# The threshold sweep: its 0.75 row is the headline; a higher threshold decodes
+# a subset of the voxels, so it can never cover more of the original.
+t = d['reconstruction_threshold']
+for kind, size in (('segmap', '32'), ('ae', '16')):
+    rows = d['reconstruction_by_threshold'][kind]
+    assert [r['threshold'] for r in rows] == sorted(r['threshold'] for r in rows) and len(rows) > 5, rows
+    at = [r for r in rows if r['threshold'] == t]
+    assert len(at) == 1 and at[0]['score'] == d['reconstruction'][size][kind], (at, d['reconstruction'])
+    covered = [r['original_covered'] for r in rows]
+    assert all(a >= b for a, b in zip(covered, covered[1:])), covered
+    assert all(abs(r['score'] - (r['original_covered'] + r['decoded_supported']) / 2) < 1e-5 for r in rows), rows  # 6 digits in the JSON
 " "$tmp/eval.json" || { echo "FAIL: eval JSON"; fail=1; }
 check 0 "eval with descriptors the mean over 3 turns" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --turns 3 \
   --json "$tmp/eval3.json"

@@ -183,25 +183,33 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   // 3. Reconstruction on evenly spread views, per model and descriptor size.
   // The same score with the input occupancy as the "decoded" grid is the
   // ceiling that the 32x32x16 grid itself allows (clipped points, one-voxel
-  // radius), so the network's share of a shortfall can be read off.
+  // radius), so the network's share of a shortfall can be read off. The
+  // headline reads the reference's threshold; the main models are also
+  // scored at others, which is what choosing `reconstruct --threshold` needs
+  // (the weighted loss leans the decoder's probabilities towards occupied).
+  constexpr double kThreshold = 0.75;
+  const std::vector<double> sweep = {0.3, 0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9};
   std::map<int, std::map<std::string, eval::ReconstructionMatch>> reconstruction;
+  std::map<std::string, std::vector<eval::ReconstructionMatch>> reconstruction_sweep;  // main models only
   std::vector<size_t> views;
   const size_t step = std::max<size_t>(1, data.observations.size() / max_views);
   for (size_t i = 0; i < data.observations.size(); i += step) views.push_back(i);
-  // Mean over the views of the match of decoder(i)'s grid with view i.
-  auto mean_match = [&](const std::function<void(size_t, float*)>& decoder) {
+  // Mean over the views of the match of decoder(i)'s grid with view i, one per threshold.
+  auto mean_match = [&](const std::function<void(size_t, float*)>& decoder, const std::vector<double>& thresholds) {
     const Eigen::Vector3f voxels(kernels::kGridX - 1, kernels::kGridY - 1, kernels::kGridZ - 1);
     std::vector<float> prob(kernels::kGridVoxels);
     std::vector<Eigen::Vector3f> decoded;
-    eval::ReconstructionMatch sum;
+    std::vector<eval::ReconstructionMatch> sum(thresholds.size());
     for (size_t i : views) {
       decoder(i, prob.data());
       const Alignment& a = inputs_grid.alignments[i];
-      decoded_points(a, prob.data(), 0.75f, &decoded);
       const float radius = a.fit.cwiseQuotient(voxels).maxCoeff();  // one voxel
-      const auto m = eval::reconstruction_match(data.observations[i].points, decoded, radius);
-      sum.original_covered += m.original_covered / double(views.size());
-      sum.decoded_supported += m.decoded_supported / double(views.size());
+      for (size_t t = 0; t < thresholds.size(); ++t) {
+        decoded_points(a, prob.data(), static_cast<float>(thresholds[t]), &decoded);
+        const auto m = eval::reconstruction_match(data.observations[i].points, decoded, radius);
+        sum[t].original_covered += m.original_covered / double(views.size());
+        sum[t].decoded_supported += m.decoded_supported / double(views.size());
+      }
     }
     return sum;
   };
@@ -212,21 +220,38 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   };
   // The main model's aligned descriptors serve reconstruction and semantics both.
   const eval::Descriptors main_aligned = aligned(*models[0].net, named[0].desc);
-  auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors& desc) {
+  auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors& desc, const std::vector<double>& thresholds) {
     kernels::Isa isa = kernels::Isa::kScalar;
     std::string why;
     if (!kernels::select_isa(&isa, &why)) isa = kernels::Isa::kScalar;
     kernels::Workspace ws(net, 1);
-    return mean_match([&](size_t i, float* prob) { net.decode(isa, desc.row(i), 1, prob, &ws); });
+    return mean_match([&](size_t i, float* prob) { net.decode(isa, desc.row(i), 1, prob, &ws); }, thresholds);
   };
   const eval::ReconstructionMatch ceiling = mean_match([&](size_t i, float* prob) {
     const auto& occ = inputs_grid.grids[i].occupancy;
     std::copy(occ.begin(), occ.end(), prob);
-  });
-  for (size_t k = 0; k < models.size(); ++k)
-    reconstruction[models[k].net->descriptor_size()]["segmap"] = reconstruct(*models[k].net, k == 0 ? main_aligned : aligned(*models[k].net, models[k].desc));
-  for (size_t k = 0; k < aes.size(); ++k)
-    reconstruction[aes[k].net->descriptor_size()]["ae"] = reconstruct(*aes[k].net, aligned(*aes[k].net, k == 0 ? find("ae")->desc : aes[k].desc));
+  }, {kThreshold})[0];
+  auto at_threshold = [&](const std::vector<eval::ReconstructionMatch>& s) {
+    return s[std::find(sweep.begin(), sweep.end(), kThreshold) - sweep.begin()];
+  };
+  for (size_t k = 0; k < models.size(); ++k) {
+    const int size = models[k].net->descriptor_size();
+    if (k == 0) {
+      reconstruction_sweep["segmap"] = reconstruct(*models[0].net, main_aligned, sweep);
+      reconstruction[size]["segmap"] = at_threshold(reconstruction_sweep["segmap"]);
+    } else {
+      reconstruction[size]["segmap"] = reconstruct(*models[k].net, aligned(*models[k].net, models[k].desc), {kThreshold})[0];
+    }
+  }
+  for (size_t k = 0; k < aes.size(); ++k) {
+    const int size = aes[k].net->descriptor_size();
+    if (k == 0) {
+      reconstruction_sweep["ae"] = reconstruct(*aes[0].net, aligned(*aes[0].net, find("ae")->desc), sweep);
+      reconstruction[size]["ae"] = at_threshold(reconstruction_sweep["ae"]);
+    } else {
+      reconstruction[size]["ae"] = reconstruct(*aes[k].net, aligned(*aes[k].net, aes[k].desc), {kThreshold})[0];
+    }
+  }
   std::fprintf(stderr, "segmap eval: reconstruction ceiling (input occupancy decoded) %.4f\n", ceiling.score());
 
   // 4. Semantics on views with a known object.
@@ -364,6 +389,21 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   j.key("score").value(ceiling.score());
   parts(ceiling);
   j.end_object();
+  // {"segmap": [{"threshold": 0.3, "score": s, "original_covered": a, "decoded_supported": b}, ...], "ae": [...]}
+  j.key("reconstruction_by_threshold").begin_object();
+  for (const auto& [k, list] : reconstruction_sweep) {
+    j.key(k).begin_array();
+    for (size_t t = 0; t < sweep.size(); ++t) {
+      j.begin_object();
+      j.key("threshold").value(sweep[t]);
+      j.key("score").value(list[t].score());
+      parts(list[t]);
+      j.end_object();
+    }
+    j.end_array();
+  }
+  j.end_object();
+  j.key("reconstruction_threshold").value(kThreshold);
   j.key("reconstruction_views").value(static_cast<uint64_t>(views.size()));
   j.key("semantics_accuracy").value(sem_total ? double(sem_right) / double(sem_total) : 0.0);
   j.key("semantics_confusion").begin_array();  // rows: truth other, vehicle, building
