@@ -1,6 +1,7 @@
 #pragma once
 // Command-line plumbing shared by the subcommands: options declared up front,
 // parsed in one pass; misuse ends with one line on stderr and exit code 2.
+#include <charconv>
 #include <map>
 #include <optional>
 #include <string>
@@ -32,6 +33,18 @@ struct Parsed {
 std::optional<Parsed> parse(const Command& cmd, int argc, char** argv);
 void print_help(const Command& cmd);
 int usage_error(const std::string& command, const std::string& reason);
+
+// True when option `key` is absent (*out untouched) or its whole value reads
+// as a T ("12x", "", "1e999" for a float are not numbers). Range checks are
+// the caller's, so that its message can name the range.
+template <typename T>
+bool number(const std::map<std::string, std::string>& options, const std::string& key, T* out) {
+  const auto it = options.find(key);
+  if (it == options.end()) return true;
+  const std::string& s = it->second;
+  auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), *out);
+  return ec == std::errc() && p == s.data() + s.size();
+}
 
 // "a:b" (either side may be empty) -> [a, b) clipped to [0, n).
 std::optional<std::pair<size_t, size_t>> parse_range(const std::string& text, size_t n);

@@ -89,6 +89,13 @@ std::optional<uint64_t> folder_bytes(const std::string& dir) {
 int run_eval(const std::vector<std::string>& inputs, const std::map<std::string, std::string>& opt) {
   if (inputs.empty()) return usage_error("eval", "expected evaluation datasets or labelled robot folders");
   if (!opt.count("--model")) return usage_error("eval", "needs --model M (the SegMap model)");
+  int turns = 1;
+  if (!number(opt, "--turns", &turns) || turns < 1 || turns > kMaxTurns)
+    return usage_error("eval", "--turns expects an integer in [1, " + std::to_string(kMaxTurns) + "], got '" + opt.at("--turns") + "'");
+  size_t max_views = 1000;
+  if (!number(opt, "--reconstruction-views", &max_views) || max_views < 1)
+    return usage_error("eval", "--reconstruction-views expects an integer >= 1, got '" + opt.at("--reconstruction-views") + "'");
+
   std::vector<LoadedModel> models, aes;
   if (!load_models(opt.at("--model"), &models)) return 1;
   if (opt.count("--ae") && !load_models(opt.at("--ae"), &aes)) return 1;
@@ -98,16 +105,6 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     if (!t) { std::fprintf(stderr, "segmap eval: %s\n", t.error().c_str()); return 1; }
     training = std::move(*t);
   }
-  int turns = 1;
-  if (opt.count("--turns")) {
-    const std::string& t = opt.at("--turns");
-    auto [p, ec] = std::from_chars(t.data(), t.data() + t.size(), turns);
-    if (ec != std::errc() || p != t.data() + t.size() || turns < 1 || turns > kMaxTurns)
-      return usage_error("eval", "--turns expects an integer in [1, " + std::to_string(kMaxTurns) + "], got '" + t + "'");
-  }
-  size_t max_views = 1000;
-  if (opt.count("--reconstruction-views")) max_views = std::stoul(opt.at("--reconstruction-views"));
-
   dataset::Dataset data;
   for (const auto& in : inputs) {
     std::fprintf(stderr, "segmap eval: reading %s\n", in.c_str());

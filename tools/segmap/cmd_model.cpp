@@ -21,11 +21,7 @@ int run_standardize(const std::vector<std::string>& args, const std::map<std::st
   if (args.size() != 2) return usage_error("model", "standardize takes one model file");
   if (!opt.count("--on") || !opt.count("--out")) return usage_error("model", "standardize needs --on DATASET and --out FILE");
   size_t max_views = dataset::kStandardizationViews;
-  if (opt.count("--views")) {
-    const std::string& s = opt.at("--views");
-    auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), max_views);
-    if (ec != std::errc() || p != s.data() + s.size() || max_views < 2) return usage_error("model", "--views expects an integer >= 2");
-  }
+  if (!number(opt, "--views", &max_views) || max_views < 2) return usage_error("model", "--views expects an integer >= 2");
   const std::string spread = opt.count("--spread") ? opt.at("--spread") : "within";
   if (spread != "within" && spread != "all") return usage_error("model", "--spread must be within or all, not '" + spread + "'");
   dataset::ClassBy by = dataset::ClassBy::segment;
@@ -75,14 +71,8 @@ int run_model(const std::vector<std::string>& args, const std::map<std::string, 
   if (!opt.count("--out")) return usage_error("model", "random needs --out FILE");
   uint64_t seed = 1;
   int size = 64;
-  auto num = [&](const char* key, auto* v) {
-    if (!opt.count(key)) return true;
-    const std::string& s = opt.at(key);
-    auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), *v);
-    return ec == std::errc() && p == s.data() + s.size();
-  };
-  if (!num("--seed", &seed)) return usage_error("model", "--seed expects an integer");
-  if (!num("--descriptor", &size) || size < 1 || size > 4096) return usage_error("model", "--descriptor expects 1..4096");
+  if (!number(opt, "--seed", &seed)) return usage_error("model", "--seed expects an integer");
+  if (!number(opt, "--descriptor", &size) || size < 1 || size > 4096) return usage_error("model", "--descriptor expects 1..4096");
   kernels::Model m = kernels::random_model(seed, size);
   if (opt.count("--calibrate")) {
     // Calibration grids: the front end's network inputs on the given scans.

@@ -14,6 +14,9 @@ namespace {
 int run_reconstruct(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
   if (args.size() != 1) return usage_error("reconstruct", "expected one map file");
   if (!opt.count("--ply") && !opt.count("--png")) return usage_error("reconstruct", "needs --ply FILE and/or --png FILE");
+  float threshold = 0.75f;
+  if (!number(opt, "--threshold", &threshold) || !(threshold > 0.f && threshold <= 1.f))
+    return usage_error("reconstruct", "--threshold expects a probability in (0, 1], got '" + opt.at("--threshold") + "'");
   Config config;
   if (opt.count("--config")) {
     auto c = load_config(opt.at("--config"));
@@ -37,8 +40,6 @@ int run_reconstruct(const std::vector<std::string>& args, const std::map<std::st
                  made_by.describe().c_str(), model_path.c_str());
     return 1;
   }
-  float threshold = 0.75f;
-  if (opt.count("--threshold")) threshold = std::stof(opt.at("--threshold"));
   ReconstructionStats stats;
   auto cloud = reconstruct_map(localizer, net, threshold, &stats);
   if (!cloud) { std::fprintf(stderr, "segmap reconstruct: %s: %s\n", args[0].c_str(), cloud.error().c_str()); return 1; }

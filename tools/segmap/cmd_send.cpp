@@ -36,14 +36,8 @@ int run_send(const std::vector<std::string>& positional, const std::map<std::str
   if (!opt.count("--robot")) return usage_error("send", "--robot is required (the daemon's [[robot]] index)");
   unsigned robot = 0;
   double rate = 10.0;
-  const std::string& rs = opt.at("--robot");
-  if (auto [p, ec] = std::from_chars(rs.data(), rs.data() + rs.size(), robot); ec != std::errc() || p != rs.data() + rs.size() || robot > 65535)
-    return usage_error("send", "--robot expects an integer in [0, 65535]");
-  if (opt.count("--rate")) {
-    const std::string& v = opt.at("--rate");
-    auto [p, ec] = std::from_chars(v.data(), v.data() + v.size(), rate);
-    if (ec != std::errc() || p != v.data() + v.size() || rate < 0) return usage_error("send", "--rate expects Hz >= 0 (0: as fast as the socket takes)");
-  }
+  if (!number(opt, "--robot", &robot) || robot > 65535) return usage_error("send", "--robot expects an integer in [0, 65535]");
+  if (!number(opt, "--rate", &rate) || !(rate >= 0)) return usage_error("send", "--rate expects Hz >= 0 (0: as fast as the socket takes)");
   auto seq = io::open_kitti_sequence(positional[0]);
   if (!seq) { std::fprintf(stderr, "segmap send: %s\n", seq.error().c_str()); return 1; }
   const auto& poses = !seq->odometry.empty() ? seq->odometry : seq->poses;

@@ -11,14 +11,6 @@
 namespace segmap::cli {
 namespace {
 
-template <typename T>
-bool number(const std::map<std::string, std::string>& opt, const std::string& key, T* out) {
-  if (!opt.count(key)) return true;
-  const std::string& s = opt.at(key);
-  auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), *out);
-  return ec == std::errc() && p == s.data() + s.size();
-}
-
 int run_sim(const std::vector<std::string>& positional, const std::map<std::string, std::string>& opt) {
   if (!positional.empty()) return usage_error("sim", "unexpected argument '" + positional[0] + "'");
   if (!opt.count("--route")) return usage_error("sim", "--route is required (a KITTI/TUM poses file or loop:N)");

@@ -12,21 +12,13 @@ namespace {
 
 using namespace segmap;
 
-template <typename T>
-bool number(const std::map<std::string, std::string>& opt, const char* key, T* v) {
-  if (!opt.count(key)) return true;
-  const std::string& s = opt.at(key);
-  auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), *v);
-  return ec == std::errc() && p == s.data() + s.size();
-}
-
 int run(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
   if (args.size() != 1) return cli::usage_error("train", "expected one dataset file");
   if (!opt.count("--out")) return cli::usage_error("train", "needs --out DIR");
   train::TrainParams p;
-  if (!number(opt, "--epochs", &p.epochs) || !number(opt, "--descriptor", &p.descriptor_size) ||
-      !number(opt, "--batch", &p.batch) || !number(opt, "--threads", &p.threads) || !number(opt, "--seed", &p.seed) ||
-      !number(opt, "--semantics-epochs", &p.semantics_epochs) || !number(opt, "--learning-rate", &p.learning_rate))
+  if (!cli::number(opt, "--epochs", &p.epochs) || !cli::number(opt, "--descriptor", &p.descriptor_size) ||
+      !cli::number(opt, "--batch", &p.batch) || !cli::number(opt, "--threads", &p.threads) || !cli::number(opt, "--seed", &p.seed) ||
+      !cli::number(opt, "--semantics-epochs", &p.semantics_epochs) || !cli::number(opt, "--learning-rate", &p.learning_rate))
     return cli::usage_error("train", "a numeric option has a value that is not a number");
   p.autoencoder = opt.count("--autoencoder") > 0;
   if (opt.count("--schedule") && !train::parse_schedule(opt.at("--schedule"), &p.schedule))
