@@ -211,6 +211,26 @@ TEST(Ply, RoundTripWithColoursAndLabels) {
   auto bytes = read_file(dir + "/p.ply");
   write(dir, "short.ply", bytes->substr(0, bytes->size() - 1));
   EXPECT_THAT(read_ply(dir + "/short.ply").error(), HasSubstr("header declares 2 vertices"));
+  // A count that is no number is refused, and so is one so large that count x
+  // record size wraps around to the file's size (16-byte records: x, y, z,
+  // label; 2 + 2^60 of them "fill" 32 bytes), which would read past the end.
+  PlyPoints labelled;
+  labelled.positions = pts.positions;
+  labelled.labels = pts.labels;
+  ASSERT_TRUE(write_ply(dir + "/l.ply", labelled).ok());
+  const auto lbytes = read_file(dir + "/l.ply");
+  ASSERT_TRUE(read_ply(dir + "/l.ply").ok());
+  auto with_count = [&](const std::string& count) {
+    std::string b = *lbytes;
+    const std::string two = "element vertex 2";
+    return b.replace(b.find(two), two.size(), "element vertex " + count);
+  };
+  write(dir, "nan.ply", with_count("two"));
+  EXPECT_THAT(read_ply(dir + "/nan.ply").error(), HasSubstr("vertex count 'two' is not a number"));
+  for (const uint64_t n : {(uint64_t(1) << 60) + 2, ~uint64_t(0), uint64_t(3)}) {
+    write(dir, "huge.ply", with_count(std::to_string(n)));
+    EXPECT_THAT(read_ply(dir + "/huge.ply").error(), HasSubstr("header declares " + std::to_string(n) + " vertices")) << n;
+  }
 }
 
 TEST(ScanSource, FolderOfPcdFilesAndUnknownFormats) {

@@ -1,5 +1,6 @@
 #include "core/io/ply.hpp"
 
+#include <charconv>
 #include <cstring>
 #include <sstream>
 
@@ -43,7 +44,10 @@ Result<PlyPoints> read_ply(const std::string& path) {
     std::string a, b, c;
     l >> a >> b >> c;
     if (a == "format") binary = (b == "binary_little_endian");
-    if (a == "element" && b == "vertex") n = std::stoull(c);
+    if (a == "element" && b == "vertex") {
+      auto [q, ec] = std::from_chars(c.data(), c.data() + c.size(), n);
+      if (ec != std::errc() || q != c.data() + c.size()) return Error{path + ": vertex count '" + c + "' is not a number"};
+    }
     if (a == "property") props.push_back(b + " " + c);
   }
   if (!binary) return Error{path + ": only binary_little_endian PLY is read"};
@@ -56,7 +60,8 @@ Result<PlyPoints> read_ply(const std::string& path) {
   if (k != props.size()) return Error{path + ": unsupported vertex property '" + props[k] + "'"};
   const size_t record = 12 + (colours ? 3 : 0) + (labels ? 4 : 0);
   const size_t data = end + std::strlen("end_header\n");
-  if (bytes->size() != data + record * n)
+  // The count is checked by division first: a huge one would wrap the product.
+  if (n > (bytes->size() - data) / record || bytes->size() != data + record * n)
     return Error{path + ": header declares " + std::to_string(n) + " vertices (" + std::to_string(record * n) +
                  " bytes from offset " + std::to_string(data) + ") but the file has " + std::to_string(bytes->size()) +
                  " bytes"};
