@@ -55,6 +55,7 @@ struct Correction {
 struct Control {
   LocalizerParams localization;
   std::string events_path, export_path;
+  double export_threshold = 0.75;
   double snapshot_interval_s = 0;
 };
 
@@ -62,7 +63,8 @@ struct Control {
 struct WriteJob {
   enum class Kind { kSnapshot, kExport } kind = Kind::kSnapshot;
   std::string map_bytes;
-  std::string path;  // export
+  std::string path;         // export
+  float threshold = 0.75f;  // export: decoder probability of a point
 };
 
 struct Histograms {
@@ -178,7 +180,8 @@ struct Daemon::Impl {
 
   Control control_from(const Config& c) const {
     return {c.localization, or_default(c.daemon.events, c.daemon.state_dir, "localizations.jsonl"),
-            or_default(c.daemon.export_ply, c.daemon.state_dir, "map.ply"), c.daemon.snapshot_interval_s};
+            or_default(c.daemon.export_ply, c.daemon.state_dir, "map.ply"), c.daemon.export_threshold,
+            c.daemon.snapshot_interval_s};
   }
 
   // ---- robot thread ----
@@ -266,8 +269,8 @@ struct Daemon::Impl {
     const bool background_optimisation = config.daemon.optimise_in_background;
     const bool strict_order = config.daemon.rate == DaemonParams::Rate::kFast && !socket;
     BatchMsg msg;
-    auto enqueue_job = [&](WriteJob::Kind kind, const std::string& path) {
-      WriteJob job{kind, localizer->serialize(), path};
+    auto enqueue_job = [&](WriteJob::Kind kind, const std::string& path, double threshold) {
+      WriteJob job{kind, localizer->serialize(), path, static_cast<float>(threshold)};
       if (!jobs.push(std::move(job))) log->warn("writer busy: {} skipped", kind == WriteJob::Kind::kSnapshot ? "snapshot" : "export");
     };
     bool optimising = false;
@@ -299,9 +302,9 @@ struct Daemon::Impl {
         }
         ctl = next_ctl;
       }
-      if (export_requested.exchange(false)) enqueue_job(WriteJob::Kind::kExport, ctl.export_path);
+      if (export_requested.exchange(false)) enqueue_job(WriteJob::Kind::kExport, ctl.export_path, ctl.export_threshold);
       if (ctl.snapshot_interval_s > 0 && seconds_between(last_snapshot, now) >= ctl.snapshot_interval_s) {
-        enqueue_job(WriteJob::Kind::kSnapshot, "");
+        enqueue_job(WriteJob::Kind::kSnapshot, "", 0);
         last_snapshot = now;
       }
       // The next batch in time order (ties: lower robot); wait for a robot
@@ -453,7 +456,7 @@ struct Daemon::Impl {
       if (job.kind == WriteJob::Kind::kSnapshot) {
         write_snapshot(job.map_bytes);
       } else {
-        export_map(job.map_bytes, job.path);
+        export_map(job.map_bytes, job.path, job.threshold);
       }
     }
   }
@@ -469,7 +472,7 @@ struct Daemon::Impl {
     }
   }
 
-  void export_map(const std::string& bytes, const std::string& path) {
+  void export_map(const std::string& bytes, const std::string& path, float threshold) {
     if (!model.network) {
       log->error("export: the map holds eigen features; decoding needs description.descriptor = \"cnn\"");
       return;
@@ -478,12 +481,12 @@ struct Daemon::Impl {
     auto s = copy.deserialize(bytes, "map in memory");
     if (!s) return log->error("export: {}", s.error());
     ReconstructionStats stats;
-    auto ply = reconstruct_map(copy, *model.network, 0.75f, &stats);
+    auto ply = reconstruct_map(copy, *model.network, threshold, &stats);
     if (!ply) return log->error("export: {}", ply.error());
     auto w = io::write_ply(path, *ply);
     if (!w) return log->error("export: {}", w.error());
-    log->info("export: {} segments ({} without alignment skipped), {} points -> {}", stats.segments, stats.skipped,
-              stats.points, path);
+    log->info("export: {} segments ({} without alignment skipped), {} points at decoder probability >= {:.2f} -> {}",
+              stats.segments, stats.skipped, stats.points, threshold, path);
   }
 };
 
@@ -647,6 +650,7 @@ void Daemon::reload(const Config& next) {
   c.daemon.latency_json = next.daemon.latency_json;
   c.daemon.prometheus_textfile = next.daemon.prometheus_textfile;
   c.daemon.export_ply = next.daemon.export_ply;
+  c.daemon.export_threshold = next.daemon.export_threshold;
   c.daemon.report_interval_s = next.daemon.report_interval_s;
   c.daemon.snapshot_interval_s = next.daemon.snapshot_interval_s;
   c.localization.matching.knn = next.localization.matching.knn;

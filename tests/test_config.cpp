@@ -51,6 +51,7 @@ TEST(Config, DaemonConfigsParseWithTheirDocumentedValues) {
   EXPECT_EQ(c->daemon.merge_wait_s, defaults.merge_wait_s);
   EXPECT_EQ(c->daemon.snapshot_interval_s, defaults.snapshot_interval_s);
   EXPECT_EQ(c->daemon.drop_policy, defaults.drop_policy);
+  EXPECT_EQ(c->daemon.export_threshold, defaults.export_threshold);
   EXPECT_EQ(c->daemon.socket, "/run/segmap/segmapd.sock");
   ASSERT_EQ(c->robots.size(), 2u);
   EXPECT_TRUE(c->robots[0].dir.empty());
@@ -108,6 +109,7 @@ TEST(Config, MistakesNameFileLineAndKey) {
       {"[description]\nturns = 2.5\n", "t.toml:2: description.turns: expected an integer"},
       {"[recognition]\nmin_cluster_size = 2\n", "t.toml:2: recognition.min_cluster_size: 2 is outside [3, 100000]"},
       {"[backend]\nclosure_sigma_rotation_rad = 0\n", "t.toml:2: backend.closure_sigma_rotation_rad: 0 is outside"},
+      {"[daemon]\nexport_threshold = 1.5\n", "t.toml:2: daemon.export_threshold: 1.5 is outside [0.01, 1]"},
   };
   for (const auto& c : cases) {
     auto r = parse_config(c.text, "t.toml");

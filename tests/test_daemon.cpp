@@ -498,6 +498,26 @@ TEST(Daemon, FastReplayEqualsSegmapReplayAndExportsTheMap) {
   auto points = io::read_ply(ply);
   ASSERT_TRUE(points.ok()) << log_text.str();
   EXPECT_GT(points->positions.size(), 1000u);
+  EXPECT_THAT(log_text.str(), testing::HasSubstr("points at decoder probability >= 0.75 -> " + ply));
+
+  // daemon.export_threshold: a lower one decodes a superset of the voxels.
+  auto cfg3 = parse_config(std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + state +
+                               "/s.sock\"\nexport_ply = \"" + state + "/low.ply\"\nexport_threshold = 0.5\n" +
+                               "[[robot]]\nname = \"idle\"\n",
+                           "low.toml");
+  ASSERT_TRUE(cfg3.ok()) << cfg3.error();
+  std::ostringstream low_log;
+  auto low = Daemon::create(*cfg3, "low.toml", capture_log(&low_log, "low"));
+  ASSERT_TRUE(low.ok()) << low.error();
+  ASSERT_TRUE((*low)->start().ok());
+  (*low)->request_export();
+  const std::string low_ply = state + "/low.ply";
+  for (int i = 0; i < 3000 && !std::filesystem::exists(low_ply); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_TRUE((*low)->stop().ok());
+  auto more = io::read_ply(low_ply);
+  ASSERT_TRUE(more.ok()) << low_log.str();
+  EXPECT_THAT(low_log.str(), testing::HasSubstr("points at decoder probability >= 0.50 -> " + low_ply));
+  EXPECT_GT(more->positions.size(), points->positions.size());
 }
 
 // Recorded rate: scans are handed over at their time stamps, a robot's start

@@ -264,6 +264,7 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     s.string("latency_json", &p.latency_json);
     s.string("prometheus_textfile", &p.prometheus_textfile);
     s.string("export_ply", &p.export_ply);
+    s.number("export_threshold", &p.export_threshold, 0.01, 1.0);
     std::string e;
     if (!p.IsValid(&e)) s.invalid(e);
   };
@@ -337,7 +338,7 @@ bool DaemonParams::IsValid(std::string* error) const {
 bool reloadable_key(const std::string& k) {
   static const std::set<std::string> live = {
       "daemon.log_level", "daemon.events", "daemon.latency_json", "daemon.prometheus_textfile",
-      "daemon.export_ply", "daemon.report_interval_s", "daemon.snapshot_interval_s",
+      "daemon.export_ply", "daemon.export_threshold", "daemon.report_interval_s", "daemon.snapshot_interval_s",
       "matching.knn", "matching.min_map_segments", "matching.min_time_between_segments_s",
       "matching.exclude_vehicles", "recognition.min_time_between_localizations_s"};
   return live.count(k) > 0;

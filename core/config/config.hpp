@@ -61,6 +61,10 @@ struct DaemonParams {
   std::string latency_json;                   // default state_dir/latency.json
   std::string prometheus_textfile;            // empty: none (e.g. /var/lib/node_exporter/segmap.prom)
   std::string export_ply;                     // SIGUSR1's map reconstruction; default state_dir/map.ply
+  // Decoder probability at which a voxel of the export becomes a point: the
+  // reference's 0.75; lower decodes more of each segment and invents more
+  // (docs/training.md, the evaluation's reconstruction_by_threshold).
+  double export_threshold = 0.75;
   bool IsValid(std::string* error) const;
 };
 
