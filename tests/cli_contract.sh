@@ -54,6 +54,8 @@ printf '[description]\ndescriptor = "cnn"\nmodel = "%s"\nint8 = true\n' "$tmp/m.
 check 0 "replay with the CNN descriptor" "$segmap" replay "$tmp/sim/robot_0" --config "$tmp/cnn.toml" --out "$tmp/replay_cnn" \
   --map-out "$tmp/cnn.map"
 check 0 "reconstruct a CNN map" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m.bin" --ply "$tmp/rec.ply" --png "$tmp/rec.png"
+points_of() { echo "$LAST_OUT" | sed -n 's/.* decoded into \([0-9]*\) points at decoder probability >= \([0-9.]*\) .*/\1 \2/p'; }
+read -r n75 t75 <<< "$(points_of)"
 head -c 3 "$tmp/rec.ply" | grep -q ply || { echo "FAIL: no reconstruction PLY"; fail=1; }
 [[ -s $tmp/rec.png ]] || { echo "FAIL: no reconstruction PNG"; fail=1; }
 check 1 "reconstruct an eigen map" "$segmap" reconstruct "$tmp/map.bin" --model "$tmp/m.bin" --ply "$tmp/rec2.ply"
@@ -63,6 +65,13 @@ check 0 "another random model" "$segmap" model random --out "$tmp/m2.bin" --desc
 check 1 "reconstruct with another model" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m2.bin" --ply "$tmp/rec3.ply"
 echo "$LAST_OUT" | grep -q "cnn.map: its descriptors were made by cnn, 32 values, model crc 0x[0-9a-f]\{8\}, 1 turn, not by $tmp/m2.bin" \
   || { echo "FAIL: other model text: $LAST_OUT"; fail=1; }
+printf '[daemon]\nexport_threshold = 0.5\n' > "$tmp/low.toml"
+check 0 "reconstruct at the config's export threshold" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m.bin" --ply "$tmp/rec5.ply" --config "$tmp/low.toml"
+read -r n50 t50 <<< "$(points_of)"
+check 0 "reconstruct with --threshold over the config's" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m.bin" --ply "$tmp/rec6.ply" --config "$tmp/low.toml" --threshold 0.75
+read -r n75b t75b <<< "$(points_of)"
+[[ $t75 == 0.75 && $t50 == 0.50 && $t75b == 0.75 && $n75b == "$n75" && $n50 -gt $n75 ]] \
+  || { echo "FAIL: reconstruct thresholds: 0.75 -> '$n75 $t75', config 0.5 -> '$n50 $t50', --threshold 0.75 -> '$n75b $t75b'"; fail=1; }
 check 2 "reconstruct with a threshold that is not a number" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m.bin" --ply "$tmp/rec4.ply" --threshold abc
 echo "$LAST_OUT" | grep -q "threshold expects a probability in (0, 1\], got 'abc'" || { echo "FAIL: threshold text: $LAST_OUT"; fail=1; }
 check 2 "reconstruct with a threshold above 1" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m.bin" --ply "$tmp/rec4.ply" --threshold 1.5

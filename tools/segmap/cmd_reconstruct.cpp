@@ -14,8 +14,8 @@ namespace {
 int run_reconstruct(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
   if (args.size() != 1) return usage_error("reconstruct", "expected one map file");
   if (!opt.count("--ply") && !opt.count("--png")) return usage_error("reconstruct", "needs --ply FILE and/or --png FILE");
-  float threshold = 0.75f;
-  if (!number(opt, "--threshold", &threshold) || !(threshold > 0.f && threshold <= 1.f))
+  float threshold = 0;
+  if (!number(opt, "--threshold", &threshold) || (opt.count("--threshold") && !(threshold > 0.f && threshold <= 1.f)))
     return usage_error("reconstruct", "--threshold expects a probability in (0, 1], got '" + opt.at("--threshold") + "'");
   Config config;
   if (opt.count("--config")) {
@@ -23,6 +23,8 @@ int run_reconstruct(const std::vector<std::string>& args, const std::map<std::st
     if (!c) { std::fprintf(stderr, "segmap reconstruct: %s\n", c.error().c_str()); return 2; }
     config = *c;
   }
+  // Without --threshold the config's, so that a service's map decodes here as its SIGUSR1 export does.
+  if (!opt.count("--threshold")) threshold = static_cast<float>(config.daemon.export_threshold);
   std::string model_path = opt.count("--model") ? opt.at("--model") : config.front_end.description.model;
   if (model_path.empty()) return usage_error("reconstruct", "needs --model M (or a config whose description.model is set)");
   kernels::Model model;
@@ -43,8 +45,8 @@ int run_reconstruct(const std::vector<std::string>& args, const std::map<std::st
   ReconstructionStats stats;
   auto cloud = reconstruct_map(localizer, net, threshold, &stats);
   if (!cloud) { std::fprintf(stderr, "segmap reconstruct: %s: %s\n", args[0].c_str(), cloud.error().c_str()); return 1; }
-  std::printf("%zu segments decoded into %zu points (%zu without an alignment skipped)\n", stats.segments, stats.points,
-              stats.skipped);
+  std::printf("%zu segments decoded into %zu points at decoder probability >= %.2f (%zu without an alignment skipped)\n",
+              stats.segments, stats.points, threshold, stats.skipped);
   if (opt.count("--ply")) {
     if (Status s = io::write_ply(opt.at("--ply"), *cloud); !s) { std::fprintf(stderr, "segmap reconstruct: %s\n", s.error().c_str()); return 1; }
     std::printf("wrote %s\n", opt.at("--ply").c_str());
@@ -81,13 +83,13 @@ const Command& reconstruct_command() {
   static const Command cmd{
       "reconstruct",
       "reconstruct MAP_FILE --model M [--ply out.ply] [--png view.png] [--threshold P] [--config F]",
-      "Decode every segment of a saved map (descriptor -> decoder -> voxels with probability >= 0.75 -> back\n"
+      "Decode every segment of a saved map (descriptor -> decoder -> voxels with probability >= P -> back\n"
       "through the segment's alignment into the world frame) into a PLY coloured by semantic class (labels =\n"
       "segment ids), and draw it from above.",
       {{"--model", true, "model file whose descriptor built the map (default: the config's description.model)"},
        {"--ply", true, "write the points here"},
        {"--png", true, "draw the bird's-eye view here (gnuplot)"},
-       {"--threshold", true, "decoder probability threshold (default 0.75)"},
+       {"--threshold", true, "decoder probability threshold P (default: the config's daemon.export_threshold, 0.75)"},
        {"--config", true, "TOML configuration (the map's back-end parameters)"}},
       run_reconstruct};
   return cmd;
