@@ -702,15 +702,18 @@ TEST(Daemon, ReloadAppliesLiveKeysAndNamesThoseThatNeedARestart) {
   auto d = Daemon::create(*cfg, "a.toml", capture_log(&log_text, "reload"));
   ASSERT_TRUE(d.ok()) << d.error();
   ASSERT_TRUE((*d)->start().ok());
-  auto next = parse_config(base + "log_level = \"warn\"\ncpus = [0]\n[matching]\nknn = 10\n[[robot]]\nname = \"live\"\n",
+  auto next = parse_config(base + "log_level = \"warn\"\ncpus = [0]\nexport_threshold = 0.6\n[matching]\nknn = 10\n" +
+                               "[[robot]]\nname = \"live\"\n",
                            "a.toml");
   ASSERT_TRUE(next.ok()) << next.error();
   (*d)->reload(*next);
   EXPECT_EQ((*d)->config().localization.matching.knn, 10);
+  EXPECT_EQ((*d)->config().daemon.export_threshold, 0.6);
   EXPECT_TRUE((*d)->config().daemon.cpus.empty());
   ASSERT_TRUE((*d)->stop().ok());
   EXPECT_THAT(log_text.str(), testing::HasSubstr("reload: matching.knn applied"));
   EXPECT_THAT(log_text.str(), testing::HasSubstr("reload: daemon.log_level applied"));
+  EXPECT_THAT(log_text.str(), testing::HasSubstr("reload: daemon.export_threshold applied"));
   EXPECT_THAT(log_text.str(), testing::HasSubstr("reload: daemon.cpus changed but needs a restart"));
 }
 
