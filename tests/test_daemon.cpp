@@ -456,6 +456,27 @@ TEST(Daemon, FiveRobotsAtTenHertzAreLinkedWithTrueLocalizationsAndCountEveryDrop
               testing::HasSubstr("\"end_to_end\":{\"count\":" + std::to_string(batches)));
 }
 
+// An idle CNN daemon on `state` (more [daemon] keys in `extra`) asked for
+// SIGUSR1's export: the PLY it wrote to `ply`, its log in *log_text.
+Result<io::PlyPoints> export_once(const std::string& state, const std::string& extra, const std::string& ply,
+                                  std::string* log_text) {
+  auto cfg = parse_config(std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + state +
+                              "/s.sock\"\n" + extra + "[[robot]]\nname = \"idle\"\n",
+                          "export.toml");
+  if (!cfg) return Error{cfg.error()};
+  std::ostringstream log;
+  auto d = Daemon::create(*cfg, "export.toml", capture_log(&log, "export"));
+  if (!d) return Error{d.error()};
+  if (auto s = (*d)->start(); !s) return Error{s.error()};
+  (*d)->request_export();
+  for (int i = 0; i < 3000 && !std::filesystem::exists(ply); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  if (auto s = (*d)->stop(); !s) return Error{s.error()};
+  *log_text = log.str();
+  auto points = io::read_ply(ply);
+  if (!points) return Error{points.error() + "\n" + *log_text};
+  return points;
+}
+
 // The fast replay is the deterministic twin of `segmap replay`: same order,
 // same localizations, bit for bit. It also exports the map on request.
 TEST(Daemon, FastReplayEqualsSegmapReplayAndExportsTheMap) {
@@ -482,41 +503,18 @@ TEST(Daemon, FastReplayEqualsSegmapReplayAndExportsTheMap) {
   EXPECT_EQ(run.report.map_segments, expected->map_segments);
 
   // Restart on the same state: the snapshot loads, and SIGUSR1's export decodes it.
-  auto cfg2 = parse_config(std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + state +
-                               "/s.sock\"\n[[robot]]\nname = \"idle\"\n",
-                           "restart.toml");
-  ASSERT_TRUE(cfg2.ok()) << cfg2.error();
-  std::ostringstream log_text;
-  auto d = Daemon::create(*cfg2, "restart.toml", capture_log(&log_text, "restart"));
-  ASSERT_TRUE(d.ok()) << d.error();
-  ASSERT_TRUE((*d)->start().ok());
-  (*d)->request_export();
-  const std::string ply = state + "/map.ply";
-  for (int i = 0; i < 3000 && !std::filesystem::exists(ply); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  ASSERT_TRUE((*d)->stop().ok());
-  EXPECT_THAT(log_text.str(), testing::HasSubstr("map loaded from " + state + "/snapshot-00000001.segmap"));
-  auto points = io::read_ply(ply);
-  ASSERT_TRUE(points.ok()) << log_text.str();
+  std::string log_text;
+  auto points = export_once(state, "", state + "/map.ply", &log_text);
+  ASSERT_TRUE(points.ok()) << points.error();
+  EXPECT_THAT(log_text, testing::HasSubstr("map loaded from " + state + "/snapshot-00000001.segmap"));
   EXPECT_GT(points->positions.size(), 1000u);
-  EXPECT_THAT(log_text.str(), testing::HasSubstr("points at decoder probability >= 0.75 -> " + ply));
+  EXPECT_THAT(log_text, testing::HasSubstr("points at decoder probability >= 0.75 -> " + state + "/map.ply"));
 
   // daemon.export_threshold: a lower one decodes a superset of the voxels.
-  auto cfg3 = parse_config(std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + state +
-                               "/s.sock\"\nexport_ply = \"" + state + "/low.ply\"\nexport_threshold = 0.5\n" +
-                               "[[robot]]\nname = \"idle\"\n",
-                           "low.toml");
-  ASSERT_TRUE(cfg3.ok()) << cfg3.error();
-  std::ostringstream low_log;
-  auto low = Daemon::create(*cfg3, "low.toml", capture_log(&low_log, "low"));
-  ASSERT_TRUE(low.ok()) << low.error();
-  ASSERT_TRUE((*low)->start().ok());
-  (*low)->request_export();
-  const std::string low_ply = state + "/low.ply";
-  for (int i = 0; i < 3000 && !std::filesystem::exists(low_ply); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  ASSERT_TRUE((*low)->stop().ok());
-  auto more = io::read_ply(low_ply);
-  ASSERT_TRUE(more.ok()) << low_log.str();
-  EXPECT_THAT(low_log.str(), testing::HasSubstr("points at decoder probability >= 0.50 -> " + low_ply));
+  auto more = export_once(state, "export_ply = \"" + state + "/low.ply\"\nexport_threshold = 0.5\n", state + "/low.ply",
+                          &log_text);
+  ASSERT_TRUE(more.ok()) << more.error();
+  EXPECT_THAT(log_text, testing::HasSubstr("points at decoder probability >= 0.50 -> " + state + "/low.ply"));
   EXPECT_GT(more->positions.size(), points->positions.size());
 }
 
