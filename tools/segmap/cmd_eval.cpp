@@ -228,27 +228,17 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     const auto& occ = inputs_grid.grids[i].occupancy;
     std::copy(occ.begin(), occ.end(), prob);
   }, {kThreshold})[0];
-  auto at_threshold = [&](const std::vector<eval::ReconstructionMatch>& s) {
-    return s[std::find(sweep.begin(), sweep.end(), kThreshold) - sweep.begin()];
+  // Each size's score at the headline threshold; the main model of each kind (k == 0) over the sweep too.
+  auto score = [&](const char* kind, size_t k, const kernels::Network& net, const eval::Descriptors& desc) {
+    const auto matches = reconstruct(net, desc, k == 0 ? sweep : std::vector<double>{kThreshold});
+    const size_t at = k == 0 ? std::find(sweep.begin(), sweep.end(), kThreshold) - sweep.begin() : 0;
+    reconstruction[net.descriptor_size()][kind] = matches[at];
+    if (k == 0) reconstruction_sweep[kind] = matches;
   };
-  for (size_t k = 0; k < models.size(); ++k) {
-    const int size = models[k].net->descriptor_size();
-    if (k == 0) {
-      reconstruction_sweep["segmap"] = reconstruct(*models[0].net, main_aligned, sweep);
-      reconstruction[size]["segmap"] = at_threshold(reconstruction_sweep["segmap"]);
-    } else {
-      reconstruction[size]["segmap"] = reconstruct(*models[k].net, aligned(*models[k].net, models[k].desc), {kThreshold})[0];
-    }
-  }
-  for (size_t k = 0; k < aes.size(); ++k) {
-    const int size = aes[k].net->descriptor_size();
-    if (k == 0) {
-      reconstruction_sweep["ae"] = reconstruct(*aes[0].net, aligned(*aes[0].net, find("ae")->desc), sweep);
-      reconstruction[size]["ae"] = at_threshold(reconstruction_sweep["ae"]);
-    } else {
-      reconstruction[size]["ae"] = reconstruct(*aes[k].net, aligned(*aes[k].net, aes[k].desc), {kThreshold})[0];
-    }
-  }
+  for (size_t k = 0; k < models.size(); ++k)
+    score("segmap", k, *models[k].net, k == 0 ? main_aligned : aligned(*models[k].net, models[k].desc));
+  for (size_t k = 0; k < aes.size(); ++k)
+    score("ae", k, *aes[k].net, aligned(*aes[k].net, k == 0 ? find("ae")->desc : aes[k].desc));
   std::fprintf(stderr, "segmap eval: reconstruction ceiling (input occupancy decoded) %.4f\n", ceiling.score());
 
   // 4. Semantics on views with a known object.

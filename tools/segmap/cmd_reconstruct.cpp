@@ -14,9 +14,6 @@ namespace {
 int run_reconstruct(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
   if (args.size() != 1) return usage_error("reconstruct", "expected one map file");
   if (!opt.count("--ply") && !opt.count("--png")) return usage_error("reconstruct", "needs --ply FILE and/or --png FILE");
-  float threshold = 0;
-  if (!number(opt, "--threshold", &threshold) || (opt.count("--threshold") && !(threshold > 0.f && threshold <= 1.f)))
-    return usage_error("reconstruct", "--threshold expects a probability in (0, 1], got '" + opt.at("--threshold") + "'");
   Config config;
   if (opt.count("--config")) {
     auto c = load_config(opt.at("--config"));
@@ -24,7 +21,9 @@ int run_reconstruct(const std::vector<std::string>& args, const std::map<std::st
     config = *c;
   }
   // Without --threshold the config's, so that a service's map decodes here as its SIGUSR1 export does.
-  if (!opt.count("--threshold")) threshold = static_cast<float>(config.daemon.export_threshold);
+  float threshold = static_cast<float>(config.daemon.export_threshold);
+  if (!number(opt, "--threshold", &threshold) || !(threshold > 0.f && threshold <= 1.f))
+    return usage_error("reconstruct", "--threshold expects a probability in (0, 1], got '" + opt.at("--threshold") + "'");
   std::string model_path = opt.count("--model") ? opt.at("--model") : config.front_end.description.model;
   if (model_path.empty()) return usage_error("reconstruct", "needs --model M (or a config whose description.model is set)");
   kernels::Model model;
