@@ -4,11 +4,13 @@
 #include <cmath>
 #include <random>
 
+#include "core/common/files.hpp"
 #include "core/description/preprocess.hpp"
 #include "segmap/kernels/inference.hpp"
 #include "test_support.hpp"
 #include "tools/dataset/dataset.hpp"
 #include "sim_dataset.hpp"
+#include "tools/train/decoder.hpp"
 #include "tools/train/export.hpp"
 #include "tools/train/trainer.hpp"
 
@@ -135,6 +137,17 @@ const dataset::Dataset& small_dataset() {
   return d->data;
 }
 
+// The views of the first 1/fraction of a dataset's sequences.
+dataset::Dataset first_sequences(const dataset::Dataset& data, uint32_t fraction) {
+  dataset::Dataset part;
+  part.sources = data.sources;
+  uint32_t sequences = 0;
+  for (const auto& o : data.observations) sequences = std::max(sequences, o.sequence + 1);
+  for (const auto& o : data.observations)
+    if (o.sequence < sequences / fraction) part.observations.push_back(o);
+  return part;
+}
+
 TEST(Train, LearnsAndResumes) {
   const auto& data = small_dataset();
   ASSERT_GT(data.observations.size(), 200u);
@@ -234,12 +247,7 @@ TEST(Train, LearnsAndResumes) {
 
   // A cosine run is drawn over its epochs: lengthening it on resume is
   // refused. Any cosine checkpoint shows it: a quarter of the sequences.
-  dataset::Dataset quarter;
-  quarter.sources = data.sources;
-  uint32_t sequences = 0;
-  for (const auto& o : data.observations) sequences = std::max(sequences, o.sequence + 1);
-  for (const auto& o : data.observations)
-    if (o.sequence < sequences / 4) quarter.observations.push_back(o);
+  const dataset::Dataset quarter = first_sequences(data, 4);
   p.epochs = 1;
   p.semantics_epochs = 1;
   auto cosine = train(quarter, p, dir + "/cosine", false, {});
@@ -248,6 +256,117 @@ TEST(Train, LearnsAndResumes) {
   auto longer = train(quarter, p, dir + "/cosine", true, {});
   ASSERT_FALSE(longer.ok());
   EXPECT_THAT(longer.error(), ::testing::HasSubstr("spans 1 epochs"));
+}
+
+// A model's decoder goes into the network and back unchanged, bit for bit.
+TEST(Train, DecoderImportIsTheInverseOfItsExport) {
+  for (int descriptor : {16, 64, 128}) {
+    const kernels::Model m = kernels::random_model(40 + descriptor, descriptor);
+    SegMapNet net(descriptor, 0);
+    import_decoder(m, net.get());
+    kernels::Model back;
+    export_decoder(*net, &back);
+    EXPECT_EQ(back.dec_dense.w, m.dec_dense.w) << descriptor;
+    EXPECT_EQ(back.dec_dense.b, m.dec_dense.b) << descriptor;
+    EXPECT_EQ(back.deconv1.w, m.deconv1.w) << descriptor;
+    EXPECT_EQ(back.deconv2.w, m.deconv2.w) << descriptor;
+    EXPECT_EQ(back.deconv3.w, m.deconv3.w) << descriptor;
+    EXPECT_EQ(back.deconv3.cin, m.deconv3.cin);
+    EXPECT_EQ(back.deconv3.cout, m.deconv3.cout);
+  }
+}
+
+// Refining the decoder trains it on the descriptor as the kernels compute it
+// and leaves everything else of the model as it was: the same descriptors,
+// the same semantics; the validation L_r falls, and the decoder that ships
+// decodes (through the kernels) what the trained network decodes.
+TEST(Train, DecoderRefinementLowersLrAndLeavesTheDescriptorAlone) {
+  const auto& data = small_dataset();
+  kernels::Model model = kernels::random_model(7);
+  const kernels::Model before = model;
+  const dataset::Classes classes = dataset::assign_classes(data, 2, dataset::ClassBy::object);
+  const dataset::Split split = dataset::split_by_sequence(data, classes, 0.3, 1);
+  ASSERT_GT(split.validation.size(), 20u);
+  DecoderParams p;
+  p.epochs = 2;
+  p.batch = 32;
+  p.learning_rate = 1e-3;
+  std::vector<DecoderProgress> reported;
+  auto r = refine_decoder(data, split.train, split.validation, &model, p,
+                          [&](const DecoderProgress& g) { reported.push_back(g); });
+  ASSERT_TRUE(r.ok()) << r.error();
+  ASSERT_EQ(r->epochs.size(), 2u);
+  ASSERT_EQ(reported.size(), 2 * (split.train.size() / 32));
+  std::cout << "[measured] decoder validation Lr " << r->start_val_lr << " -> " << r->epochs[0].val_lr << " -> "
+            << r->epochs[1].val_lr << "\n";
+  EXPECT_LT(r->epochs[1].val_lr, 0.7 * r->start_val_lr) << "a random decoder is far from the views";
+  EXPECT_LT(r->epochs[1].lr, r->epochs[0].lr);
+  EXPECT_GT(r->epochs[0].rate, r->epochs[1].rate) << "the cosine falls";
+  std::string why;
+  ASSERT_TRUE(kernels::validate(model, &why)) << why;
+  EXPECT_NE(model.dec_dense.w, before.dec_dense.w);
+  EXPECT_NE(model.deconv3.w, before.deconv3.w);
+  // Nothing but the decoder moved.
+  EXPECT_EQ(model.conv1.w, before.conv1.w);
+  EXPECT_EQ(model.conv2.w, before.conv2.w);
+  EXPECT_EQ(model.conv3.w, before.conv3.w);
+  EXPECT_EQ(model.dense1.w, before.dense1.w);
+  EXPECT_EQ(model.dense2.w, before.dense2.w);
+  EXPECT_EQ(model.dense2.b, before.dense2.b);
+  EXPECT_EQ(model.sem1.w, before.sem1.w);
+  EXPECT_EQ(model.sem2.b, before.sem2.b);
+  EXPECT_EQ(model.descriptor_mean, before.descriptor_mean);
+  EXPECT_EQ(model.descriptor_scale, before.descriptor_scale);
+
+  // The kept decoder through the kernels has the validation L_r the log gives.
+  const kernels::Network net(model);
+  kernels::Workspace ws(net, 32);
+  const std::vector<size_t>& val = split.validation;
+  std::vector<kernels::SegmentGrid> grids(val.size());
+  std::vector<Eigen::Vector3f> scratch;
+  for (size_t k = 0; k < val.size(); ++k) dataset::make_grid(data.observations[val[k]].points, {}, nullptr, &scratch, &grids[k]);
+  const int n = static_cast<int>(val.size());
+  std::vector<float> d(size_t(n) * 64), o(size_t(n) * kernels::kGridVoxels);
+  net.describe(kernels::Isa::kScalar, kernels::Precision::kFp32, grids.data(), n, d.data(), &ws);
+  net.decode(kernels::Isa::kScalar, d.data(), n, o.data(), &ws);
+  double lr = 0;
+  for (int k = 0; k < n; ++k)
+    for (int v = 0; v < kernels::kGridVoxels; ++v) {
+      const double t = grids[k].occupancy[v], q = std::clamp<double>(o[size_t(k) * kernels::kGridVoxels + v], 1e-7, 1 - 1e-7);
+      lr -= 0.9 * t * std::log(q) + 0.1 * (1 - t) * std::log(1 - q);
+    }
+  lr /= double(n) * kernels::kGridVoxels;
+  double best = r->start_val_lr;
+  for (const auto& e : r->epochs) best = std::min(best, e.val_lr);
+  EXPECT_NEAR(lr, best, 1e-3 * best);
+}
+
+// The refinement of a model file: the same split as the training, the model
+// and its log written; a model that is not there is named.
+TEST(Train, RefinesTheDecoderOfAModelFile) {
+  const dataset::Dataset data = first_sequences(small_dataset(), 4);
+  const std::string dir = test::temp_dir("refine_decoder");
+  std::string why;
+  ASSERT_TRUE(kernels::save_model(kernels::random_model(8), dir + "/in.segmapnn", &why)) << why;
+  TrainParams p;
+  p.decoder.epochs = 1;
+  p.decoder.batch = 32;
+  auto r = refine_model_decoder(data, p, dir + "/in.segmapnn", dir + "/out", {});
+  ASSERT_TRUE(r.ok()) << r.error();
+  kernels::Model m;
+  ASSERT_TRUE(kernels::load_model(dir + "/out/model.segmapnn", &m, &why)) << why;
+  auto text = read_file(dir + "/out/decoder.json");
+  ASSERT_TRUE(text.ok()) << text.error();
+  const std::string& log = *text;
+  EXPECT_THAT(log, ::testing::HasSubstr("\"start_val_lr\":"));
+  EXPECT_THAT(log, ::testing::HasSubstr("\"val_lr\":"));
+  auto missing = refine_model_decoder(data, p, dir + "/none.segmapnn", dir + "/out2", {});
+  ASSERT_FALSE(missing.ok());
+  EXPECT_THAT(missing.error(), ::testing::HasSubstr("none.segmapnn"));
+  p.decoder.epochs = 0;
+  auto nothing = refine_model_decoder(data, p, dir + "/in.segmapnn", dir + "/out3", {});
+  ASSERT_FALSE(nothing.ok());
+  EXPECT_THAT(nothing.error(), ::testing::HasSubstr("decoder epochs >= 1"));
 }
 
 TEST(Train, CosineScheduleFallsFromTheRateToItsFloor) {

@@ -38,6 +38,7 @@ target_link_libraries(segmap PRIVATE segmap_core segmap_sim segmap_dataset segma
 # binaries never load libtorch; 'segmap train' runs it from beside itself.
 if(SEGMAP_HAVE_TORCH)
   add_library(segmap_train STATIC
+    train/decoder.cpp
     train/export.cpp
     train/net.cpp
     train/trainer.cpp

@@ -53,11 +53,33 @@ kernels::Model to_model(SegMapNetImpl& net, SemanticsNetImpl* semantics) {
     m.sem1 = dense(torch::zeros({64, net.descriptor_size}), torch::zeros({64}));
     m.sem2 = dense(torch::zeros({3, 64}), torch::zeros({3}));
   }
-  m.dec_dense = dense(net.dec_dense->weight, net.dec_dense->bias);
-  m.deconv1 = conv(net.deconv1->weight, {}, true);
-  m.deconv2 = conv(net.deconv2->weight, {}, true);
-  m.deconv3 = conv(net.deconv3->weight, {}, true);
+  export_decoder(net, &m);
   return m;
+}
+
+void export_decoder(SegMapNetImpl& net, kernels::Model* m) {
+  torch::NoGradGuard no_grad;
+  m->dec_dense = dense(net.dec_dense->weight, net.dec_dense->bias);
+  m->deconv1 = conv(net.deconv1->weight, {}, true);
+  m->deconv2 = conv(net.deconv2->weight, {}, true);
+  m->deconv3 = conv(net.deconv3->weight, {}, true);
+}
+
+void import_decoder(const kernels::Model& m, SegMapNetImpl* net) {
+  torch::NoGradGuard no_grad;
+  auto tensor = [](const std::vector<float>& v, std::vector<int64_t> shape) {
+    return torch::from_blob(const_cast<float*>(v.data()), shape, torch::kFloat32).clone();
+  };
+  const auto& d = m.dec_dense;  // kernels [in][out] -> torch [out][in]
+  net->dec_dense->weight.copy_(tensor(d.w, {d.in, d.out}).t());
+  net->dec_dense->bias.copy_(tensor(d.b, {d.out}));
+  // kernels [kx][ky][kz][cin][cout] -> ConvTranspose3d [cin][cout][kx][ky][kz]
+  auto deconv = [&](const kernels::ConvLayer& l, torch::nn::ConvTranspose3d& t) {
+    t->weight.copy_(tensor(l.w, {3, 3, 3, l.cin, l.cout}).permute({3, 4, 0, 1, 2}));
+  };
+  deconv(m.deconv1, net->deconv1);
+  deconv(m.deconv2, net->deconv2);
+  deconv(m.deconv3, net->deconv3);
 }
 
 }  // namespace segmap::train

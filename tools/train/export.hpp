@@ -12,4 +12,10 @@ namespace segmap::train {
 // segment "other"), as for a model exported before that head is trained.
 kernels::Model to_model(SegMapNetImpl& net, SemanticsNetImpl* semantics);
 
+// The decoder layers (dec_dense, deconv1..3) alone, both ways: from the
+// network into a model, and from a model back into the network (the inverse
+// transposes), so that a shipped model's decoder can be trained further.
+void export_decoder(SegMapNetImpl& net, kernels::Model* m);
+void import_decoder(const kernels::Model& m, SegMapNetImpl* net);
+
 }  // namespace segmap::train

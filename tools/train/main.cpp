@@ -12,15 +12,29 @@ namespace {
 
 using namespace segmap;
 
+void print_decoder(const train::DecoderReport& r) {
+  std::printf("decoder: validation Lr %.5f before refinement\n", r.start_val_lr);
+  for (const auto& e : r.epochs)
+    std::printf("decoder epoch %d: %.1f s, rate %.2g, Lr %.5f; validation Lr %.5f\n", e.epoch, e.seconds, e.rate, e.lr,
+                e.val_lr);
+}
+
 int run(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
   if (args.size() != 1) return cli::usage_error("train", "expected one dataset file");
   if (!opt.count("--out")) return cli::usage_error("train", "needs --out DIR");
   train::TrainParams p;
   if (!cli::number(opt, "--epochs", &p.epochs) || !cli::number(opt, "--descriptor", &p.descriptor_size) ||
       !cli::number(opt, "--batch", &p.batch) || !cli::number(opt, "--threads", &p.threads) || !cli::number(opt, "--seed", &p.seed) ||
-      !cli::number(opt, "--semantics-epochs", &p.semantics_epochs) || !cli::number(opt, "--learning-rate", &p.learning_rate))
+      !cli::number(opt, "--semantics-epochs", &p.semantics_epochs) || !cli::number(opt, "--learning-rate", &p.learning_rate) ||
+      !cli::number(opt, "--decoder-epochs", &p.decoder.epochs) ||
+      !cli::number(opt, "--decoder-learning-rate", &p.decoder.learning_rate))
     return cli::usage_error("train", "a numeric option has a value that is not a number");
   p.autoencoder = opt.count("--autoencoder") > 0;
+  p.decoder.augment = opt.count("--decoder-plain") == 0;
+  p.decoder.threads = p.threads;
+  p.decoder.seed = p.seed;
+  if (opt.count("--decoder-of") && p.decoder.epochs < 1)
+    return cli::usage_error("train", "--decoder-of needs --decoder-epochs N (N >= 1)");
   if (opt.count("--schedule") && !train::parse_schedule(opt.at("--schedule"), &p.schedule))
     return cli::usage_error("train", "--schedule must be constant or cosine, not '" + opt.at("--schedule") + "'");
   if (opt.count("--classes") && !dataset::parse_class_by(opt.at("--classes"), &p.class_by))
@@ -40,15 +54,27 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
                    g.epochs, std::string(done, '=').c_str(), std::string(width - done, ' ').c_str(), g.step, g.steps,
                    g.loss, g.accuracy, left / 60, left % 60);
       if (g.step == g.steps) std::fprintf(stderr, "\n");
+    } else if (g.phase == "decoder") {
+      if (!tty && g.step != g.steps) return;
+      std::fprintf(stderr, "\rdecoder epoch %d/%d %zu/%zu Lr %.5f ", g.epoch, g.epochs, g.step, g.steps, g.loss);
+      if (g.step == g.steps) std::fprintf(stderr, "\n");
     } else if (g.phase == "semantics" && (g.epoch == g.epochs || tty)) {
       std::fprintf(stderr, "\rsemantics head: epoch %d/%d%s", g.epoch, g.epochs, g.epoch == g.epochs ? "\n" : "");
     }
   };
+  if (opt.count("--decoder-of")) {
+    auto refined = train::refine_model_decoder(*data, p, opt.at("--decoder-of"), opt.at("--out"), progress);
+    if (!refined) { std::fprintf(stderr, "segmap train: %s\n", refined.error().c_str()); return 1; }
+    print_decoder(*refined);
+    std::printf("wrote %s/model.segmapnn\n", opt.at("--out").c_str());
+    return 0;
+  }
   auto report = train::train(*data, p, opt.at("--out"), opt.count("--resume") > 0, progress);
   if (!report) { std::fprintf(stderr, "segmap train: %s\n", report.error().c_str()); return 1; }
   for (const auto& e : report->epochs)
     std::printf("epoch %d: %.1f s, loss %.4f (Lc %.4f, Lr %.5f), accuracy %.3f; validation accuracy %.3f, Lr %.5f\n",
                 e.epoch, e.seconds, e.loss, e.lc, e.lr, e.accuracy, e.val_accuracy, e.val_lr);
+  if (!report->decoder.epochs.empty()) print_decoder(report->decoder);
   std::printf("%d classes, %zu training / %zu validation views on %s; semantics head %.3f train / %.3f validation "
               "(%zu / %zu views)\nwrote %s/model.segmapnn\n",
               report->classes, report->train_observations, report->validation_observations, report->device.c_str(),

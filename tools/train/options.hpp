@@ -9,11 +9,14 @@ namespace segmap::train {
 
 inline const char* kTrainSynopsis =
     "train DATASET --out DIR [--epochs N] [--descriptor D] [--autoencoder] [--resume] [--threads T] [--seed S]\n"
-    "      [--learning-rate R] [--schedule constant|cosine] [--classes object|segment]";
+    "      [--learning-rate R] [--schedule constant|cosine] [--classes object|segment]\n"
+    "      [--decoder-epochs N [--decoder-learning-rate R] [--decoder-plain] [--decoder-of MODEL]]";
 inline const char* kTrainSummary =
     "Train the SegMap descriptor (L = Lc + 200 Lr, Adam 1e-4, augmentation) on a 'segmap dataset' file, then\n"
     "its semantics head; writes DIR/checkpoint.pt every epoch (--resume continues), DIR/train.json and\n"
-    "DIR/model.segmapnn (batch norm folded, int8 layers calibrated). Needs the optional libtorch build.";
+    "DIR/model.segmapnn (batch norm folded, int8 layers calibrated). --decoder-epochs then trains the decoder\n"
+    "alone on the frozen descriptor (descriptor and semantics unchanged); with --decoder-of only that, on MODEL.\n"
+    "Needs the optional libtorch build.";
 
 inline std::vector<cli::OptionSpec> train_options() {
   return {{"--out", true, "output folder (checkpoint, log, model)"},
@@ -27,7 +30,11 @@ inline std::vector<cli::OptionSpec> train_options() {
           {"--semantics-epochs", true, "epochs of the semantics head (default 60)"},
           {"--learning-rate", true, "Adam's learning rate (default 1e-4, the reference's)"},
           {"--classes", true, "object (default: a ground-truth object, all passes and parts) or segment (the reference's: a segment and those it overlaps)"},
-          {"--schedule", true, "constant (default, the reference) or cosine: from the rate down to 1 % of it over the epochs"}};
+          {"--schedule", true, "constant (default, the reference) or cosine: from the rate down to 1 % of it over the epochs"},
+          {"--decoder-epochs", true, "then train the decoder alone on the frozen descriptor for N epochs (default 0)"},
+          {"--decoder-learning-rate", true, "its Adam rate, falling by a cosine to 1 % (default 3e-4)"},
+          {"--decoder-plain", false, "its views without augmentation"},
+          {"--decoder-of", true, "refine the decoder of this model file only (same DATASET, --classes and --seed as its training)"}};
 }
 
 }  // namespace segmap::train

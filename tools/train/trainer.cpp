@@ -54,6 +54,29 @@ Batch make_batch(const Dataset& d, const std::vector<size_t>& idx, size_t begin,
   return b;
 }
 
+std::function<void(const DecoderProgress&)> decoder_progress(const std::function<void(const Progress&)>& progress) {
+  if (!progress) return {};
+  return [progress](const DecoderProgress& g) {
+    progress({.phase = "decoder", .epoch = g.epoch, .epochs = g.epochs, .step = g.step, .steps = g.steps, .loss = g.lr});
+  };
+}
+
+void decoder_json(const DecoderReport& r, const DecoderParams& p, JsonWriter* j) {
+  j->begin_object();
+  j->key("learning_rate").value(p.learning_rate).key("schedule").value("cosine");
+  j->key("final_rate_fraction").value(p.final_rate_fraction).key("augment").value(p.augment);
+  j->key("start_val_lr").value(r.start_val_lr);
+  j->key("epochs").begin_array();
+  for (const auto& e : r.epochs) {
+    j->begin_object();
+    j->key("epoch").value(e.epoch).key("seconds").value(e.seconds).key("rate").value(e.rate);
+    j->key("lr").value(e.lr).key("val_lr").value(e.val_lr);
+    j->end_object();
+  }
+  j->end_array();
+  j->end_object();
+}
+
 // SegMap's descriptor is standardised by its spread within the training
 // classes (a diagonal metric learned from the same labels as Lc); the
 // autoencoder, which never learns from the classes, by its spread over all views.
@@ -92,6 +115,10 @@ std::string log_json(const TrainReport& r, const TrainParams& p) {
   j.key("train").value(static_cast<uint64_t>(r.semantics_train));
   j.key("validation").value(static_cast<uint64_t>(r.semantics_validation));
   j.end_object();
+  if (!r.decoder.epochs.empty()) {
+    j.key("decoder");
+    decoder_json(r.decoder, p.decoder, &j);
+  }
   j.end_object();
   return j.str() + "\n";
 }
@@ -254,11 +281,14 @@ bool parse_schedule(const std::string& name, TrainParams::Schedule* s) {
   return false;
 }
 
+double cosine_rate(double rate, double m, double t) {
+  return rate * (m + (1 - m) * 0.5 * (1 + std::cos(std::numbers::pi * std::clamp(t, 0.0, 1.0))));
+}
+
 double learning_rate_at(const TrainParams& p, int epoch, size_t step, size_t steps) {
   if (p.schedule == TrainParams::Schedule::constant) return p.learning_rate;
   const double t = (double(epoch) + double(step) / double(std::max<size_t>(1, steps))) / double(p.epochs);
-  const double m = p.final_rate_fraction;
-  return p.learning_rate * (m + (1 - m) * 0.5 * (1 + std::cos(std::numbers::pi * std::clamp(t, 0.0, 1.0))));
+  return cosine_rate(p.learning_rate, p.final_rate_fraction, t);
 }
 
 bool TrainParams::IsValid(std::string* error) const {
@@ -275,7 +305,7 @@ bool TrainParams::IsValid(std::string* error) const {
   if (!(validation_fraction >= 0 && validation_fraction < 1)) { *error = "validation_fraction must be in [0, 1)"; return false; }
   if (threads < 1) { *error = "threads must be at least 1"; return false; }
   if (standardization_views < 2) { *error = "standardization_views must be at least 2"; return false; }
-  return augment.IsValid(error);
+  return augment.IsValid(error) && decoder.IsValid(error);
 }
 
 Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::string& out_dir, bool resume,
@@ -412,9 +442,44 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
       standardized_within_classes(p) ? dataset::classes_of(classes, spread) : std::vector<int>{};
   if (!kernels::standardize_descriptor(&model, dataset::spread_grids(data, spread), spread_classes, &why))
     return Error{"train: " + why};
+  if (p.decoder.epochs > 0) {
+    auto refined = refine_decoder(data, split.train, split.validation, &model, p.decoder, decoder_progress(progress));
+    if (!refined) return Error{refined.error()};
+    report.decoder = std::move(*refined);
+  }
   if (!kernels::save_model(model, out_dir + "/model.segmapnn", &why)) return Error{why};
   if (Status s = write_file_atomically(out_dir + "/train.json", log_json(report, p)); !s) return Error{s.error()};
   return report;
+}
+
+Result<DecoderReport> refine_model_decoder(const Dataset& data, const TrainParams& p, const std::string& model_path,
+                                           const std::string& out_dir,
+                                           const std::function<void(const Progress&)>& progress) {
+  std::string why;
+  if (!p.IsValid(&why)) return Error{"train: " + why};
+  if (p.decoder.epochs < 1) return Error{"train: refining a model's decoder needs decoder epochs >= 1"};
+  kernels::Model model;
+  if (!kernels::load_model(model_path, &model, &why)) return Error{why};
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec) return Error{out_dir + ": " + ec.message()};
+  const Classes classes = dataset::assign_classes(data, p.min_class_size, p.class_by);
+  const dataset::Split split = dataset::split_by_sequence(data, classes, p.validation_fraction, p.seed);
+  auto refined = refine_decoder(data, split.train, split.validation, &model, p.decoder, decoder_progress(progress));
+  if (!refined) return Error{refined.error()};
+  if (!kernels::save_model(model, out_dir + "/model.segmapnn", &why)) return Error{why};
+  JsonWriter j;
+  j.begin_object();
+  j.key("model").value(model_path);
+  j.key("classes_by").value(dataset::class_by_name(p.class_by));
+  j.key("train_observations").value(static_cast<uint64_t>(split.train.size()));
+  j.key("validation_observations").value(static_cast<uint64_t>(split.validation.size()));
+  j.key("threads").value(p.decoder.threads);
+  j.key("decoder");
+  decoder_json(*refined, p.decoder, &j);
+  j.end_object();
+  if (Status s = write_file_atomically(out_dir + "/decoder.json", j.str() + "\n"); !s) return Error{s.error()};
+  return refined;
 }
 
 }  // namespace segmap::train

@@ -11,6 +11,7 @@
 #include "segmap/kernels/model.hpp"
 #include "tools/dataset/augment.hpp"
 #include "tools/dataset/dataset.hpp"
+#include "tools/train/decoder.hpp"
 
 namespace segmap::train {
 
@@ -45,9 +46,14 @@ struct TrainParams {
   int threads = 2;                  // libtorch intra-op threads (CPU)
   uint64_t seed = 1;
   dataset::AugmentParams augment;
+  // After the export, the decoder alone trained further on the frozen
+  // descriptor (decoder.hpp); epochs 0 (the default) ships the joint decoder.
+  DecoderParams decoder;
   bool IsValid(std::string* error) const;
 };
 
+// A cosine from `rate` at t = 0 down to rate * final_fraction at t = 1 (t clamped).
+double cosine_rate(double rate, double final_fraction, double t);
 // The rate of step `step` of `steps` per epoch in epoch `epoch` (from 0).
 double learning_rate_at(const TrainParams& p, int epoch, size_t step, size_t steps);
 const char* schedule_name(TrainParams::Schedule s);
@@ -66,6 +72,7 @@ struct TrainReport {
   std::vector<EpochLog> epochs;
   double semantics_train_accuracy = 0, semantics_validation_accuracy = 0;
   size_t semantics_train = 0, semantics_validation = 0;
+  DecoderReport decoder;  // empty epochs: not refined
   std::string device;
 };
 
@@ -86,5 +93,15 @@ struct Progress {
 // out_dir/checkpoint.pt (same dataset and parameters expected; checked).
 Result<TrainReport> train(const dataset::Dataset& data, const TrainParams& params, const std::string& out_dir,
                           bool resume, const std::function<void(const Progress&)>& progress);
+
+// Only the decoder refinement (p.decoder) of an exported model file: the
+// classes and the training/validation split are drawn again from `data` and
+// `p` as train() draws them, so with the dataset, --classes and --seed of the
+// model's training the validation views are ones it never trained on. Writes
+// out_dir/model.segmapnn (the input's encoder, semantics head and int8 layers
+// unchanged) and out_dir/decoder.json (the log).
+Result<DecoderReport> refine_model_decoder(const dataset::Dataset& data, const TrainParams& p,
+                                           const std::string& model_path, const std::string& out_dir,
+                                           const std::function<void(const Progress&)>& progress);
 
 }  // namespace segmap::train

@@ -1,0 +1,156 @@
+#include "tools/train/decoder.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <random>
+
+#include "segmap/kernels/inference.hpp"
+#include "tools/train/export.hpp"
+#include "tools/train/net.hpp"
+#include "tools/train/trainer.hpp"
+
+namespace segmap::train {
+namespace {
+
+// The decoder's inputs and targets for views idx[b0, b1): each view's grid
+// (augmented when rng is given) and its descriptor as the kernels compute it.
+struct DecoderBatch {
+  torch::Tensor descriptors, targets;
+};
+
+class Inputs {
+ public:
+  Inputs(const dataset::Dataset& d, const kernels::Model& m, kernels::Isa isa, int batch,
+         const dataset::AugmentParams& augment)
+      : data_(d), encoder_(m), ws_(encoder_, batch), isa_(isa), augment_(augment) {}
+
+  DecoderBatch make(const std::vector<size_t>& idx, size_t b0, size_t b1, std::mt19937_64* rng, torch::Device device) {
+    const int n = static_cast<int>(b1 - b0);
+    grids_.resize(n);
+    for (int k = 0; k < n; ++k) dataset::make_grid(data_.observations[idx[b0 + k]].points, augment_, rng, &scratch_, &grids_[k]);
+    DecoderBatch b;
+    b.descriptors = torch::empty({n, encoder_.descriptor_size()});
+    encoder_.describe(isa_, kernels::Precision::kFp32, grids_.data(), n, b.descriptors.data_ptr<float>(), &ws_);
+    b.targets = torch::empty({n, kernels::kGridVoxels});
+    float* t = b.targets.data_ptr<float>();
+    for (int k = 0; k < n; ++k)
+      for (int v = 0; v < kernels::kGridVoxels; ++v) t[int64_t(k) * kernels::kGridVoxels + v] = grids_[k].occupancy[v];
+    if (device != torch::kCPU) {
+      b.descriptors = b.descriptors.to(device);
+      b.targets = b.targets.to(device);
+    }
+    return b;
+  }
+
+ private:
+  const dataset::Dataset& data_;
+  kernels::Network encoder_;
+  kernels::Workspace ws_;
+  kernels::Isa isa_;
+  dataset::AugmentParams augment_;
+  std::vector<kernels::SegmentGrid> grids_;
+  std::vector<Eigen::Vector3f> scratch_;
+};
+
+struct DecoderLayers {
+  kernels::DenseLayer dec_dense;
+  kernels::ConvLayer deconv1, deconv2, deconv3;
+};
+
+DecoderLayers decoder_of(const kernels::Model& m) { return {m.dec_dense, m.deconv1, m.deconv2, m.deconv3}; }
+
+}  // namespace
+
+bool DecoderParams::IsValid(std::string* error) const {
+  if (epochs < 0) { *error = "decoder epochs must be >= 0"; return false; }
+  if (batch < 1) { *error = "decoder batch must be at least 1"; return false; }
+  if (!(learning_rate > 0)) { *error = "decoder learning rate must be positive"; return false; }
+  if (!(final_rate_fraction > 0 && final_rate_fraction <= 1)) {
+    *error = "decoder final_rate_fraction must be in (0, 1]";
+    return false;
+  }
+  if (!(gamma > 0 && gamma < 1)) { *error = "decoder gamma must be in (0, 1)"; return false; }
+  if (threads < 1) { *error = "threads must be at least 1"; return false; }
+  return augmentation.IsValid(error);
+}
+
+Result<DecoderReport> refine_decoder(const dataset::Dataset& data, const std::vector<size_t>& train,
+                                     const std::vector<size_t>& validation, kernels::Model* model,
+                                     const DecoderParams& p,
+                                     const std::function<void(const DecoderProgress&)>& progress) {
+  std::string why;
+  if (!p.IsValid(&why)) return Error{"refine decoder: " + why};
+  if (!kernels::validate(*model, &why)) return Error{"refine decoder: " + why};
+  if (train.size() < static_cast<size_t>(p.batch))
+    return Error{"refine decoder: " + std::to_string(train.size()) + " training views, fewer than one batch of " +
+                 std::to_string(p.batch)};
+  kernels::Isa isa;
+  if (!kernels::select_isa(&isa, &why)) return Error{"refine decoder: " + why};
+  torch::manual_seed(p.seed);
+  torch::set_num_threads(p.threads);
+  const torch::Device device = torch::cuda::is_available() ? torch::kCUDA : torch::kCPU;
+
+  SegMapNet net(model->descriptor_size, 0);  // only its decoder is read and trained
+  import_decoder(*model, net.get());
+  net->to(device);
+  std::vector<torch::Tensor> parameters = net->dec_dense->parameters();
+  for (auto* l : {&net->deconv1, &net->deconv2, &net->deconv3})
+    for (auto& t : (*l)->parameters()) parameters.push_back(t);
+  torch::optim::Adam opt(parameters, torch::optim::AdamOptions(p.learning_rate));
+  Inputs inputs(data, *model, isa, p.batch, p.augmentation);
+
+  auto validation_lr = [&] {
+    torch::NoGradGuard no_grad;
+    double sum = 0;
+    for (size_t b0 = 0; b0 < validation.size(); b0 += p.batch) {
+      const size_t b1 = std::min(validation.size(), b0 + p.batch);
+      DecoderBatch b = inputs.make(validation, b0, b1, nullptr, device);
+      sum += double(b1 - b0) * weighted_bce(net->decode_logits(b.descriptors), b.targets, p.gamma).item<double>();
+    }
+    return validation.empty() ? 0.0 : sum / double(validation.size());
+  };
+
+  DecoderReport report;
+  report.start_val_lr = validation_lr();
+  double best = report.start_val_lr;
+  DecoderLayers kept = decoder_of(*model);
+  const size_t steps = train.size() / p.batch;
+  for (int epoch = 0; epoch < p.epochs; ++epoch) {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::mt19937_64 rng(p.seed * 1000003 + epoch + 0xdec0de);
+    std::vector<size_t> order = train;
+    std::shuffle(order.begin(), order.end(), rng);
+    DecoderEpochLog log;
+    log.epoch = epoch + 1;
+    log.rate = cosine_rate(p.learning_rate, p.final_rate_fraction, double(epoch) / p.epochs);
+    for (size_t s = 0; s < steps; ++s) {
+      DecoderBatch b = inputs.make(order, s * p.batch, (s + 1) * p.batch, p.augment ? &rng : nullptr, device);
+      const double rate = cosine_rate(p.learning_rate, p.final_rate_fraction, (epoch + double(s) / steps) / p.epochs);
+      for (auto& group : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(rate);
+      opt.zero_grad();
+      auto lr = weighted_bce(net->decode_logits(b.descriptors), b.targets, p.gamma);
+      lr.backward();
+      opt.step();
+      log.lr += lr.item<double>();
+      if (progress) progress({epoch + 1, p.epochs, s + 1, steps, log.lr / double(s + 1)});
+    }
+    log.lr /= double(steps);
+    log.val_lr = validation_lr();
+    log.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    report.epochs.push_back(log);
+    // Without validation views every epoch counts as better: the last is kept.
+    if (validation.empty() || log.val_lr < best) {
+      best = log.val_lr;
+      kernels::Model m;
+      export_decoder(*net, &m);  // copies to the CPU
+      kept = decoder_of(m);
+    }
+  }
+  model->dec_dense = std::move(kept.dec_dense);
+  model->deconv1 = std::move(kept.deconv1);
+  model->deconv2 = std::move(kept.deconv2);
+  model->deconv3 = std::move(kept.deconv3);
+  return report;
+}
+
+}  // namespace segmap::train
