@@ -157,6 +157,11 @@ if [[ -x "$(dirname "$segmap")/segmap-train" ]]; then
   check 1 "train on too small a dataset" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --epochs 1
   echo "$LAST_OUT" | grep -q "need at least one batch" || { echo "FAIL: small dataset text: $LAST_OUT"; fail=1; }
   check 2 "train with a bad number" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --epochs x
+  check 2 "train --decoder-of without decoder epochs" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --decoder-of "$tmp/m.bin"
+  echo "$LAST_OUT" | grep -q "needs --decoder-epochs" || { echo "FAIL: decoder-of text: $LAST_OUT"; fail=1; }
+  check 2 "train with a decoder rate of 0" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --decoder-epochs 1 --decoder-learning-rate 0
+  check 1 "train --decoder-of a missing model" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --decoder-epochs 1 --decoder-of "$tmp/absent.bin"
+  echo "$LAST_OUT" | grep -q "absent.bin" || { echo "FAIL: missing model text: $LAST_OUT"; fail=1; }
 else
   check 1 "train without the trainer built" "$segmap" train "$tmp/sim.ds" --out "$tmp/train"
   echo "$LAST_OUT" | grep -q "install-deps --train" || { echo "FAIL: no-trainer text: $LAST_OUT"; fail=1; }

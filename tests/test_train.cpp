@@ -351,6 +351,7 @@ TEST(Train, RefinesTheDecoderOfAModelFile) {
   TrainParams p;
   p.decoder.epochs = 1;
   p.decoder.batch = 32;
+  p.decoder.augment = true;  // the other way to draw the views (the test above: plain)
   auto r = refine_model_decoder(data, p, dir + "/in.segmapnn", dir + "/out", {});
   ASSERT_TRUE(r.ok()) << r.error();
   kernels::Model m;
@@ -360,6 +361,7 @@ TEST(Train, RefinesTheDecoderOfAModelFile) {
   const std::string& log = *text;
   EXPECT_THAT(log, ::testing::HasSubstr("\"start_val_lr\":"));
   EXPECT_THAT(log, ::testing::HasSubstr("\"val_lr\":"));
+  EXPECT_THAT(log, ::testing::HasSubstr("\"augment\":true"));
   auto missing = refine_model_decoder(data, p, dir + "/none.segmapnn", dir + "/out2", {});
   ASSERT_FALSE(missing.ok());
   EXPECT_THAT(missing.error(), ::testing::HasSubstr("none.segmapnn"));

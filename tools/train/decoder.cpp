@@ -24,8 +24,30 @@ class Inputs {
          const dataset::AugmentParams& augment)
       : data_(d), encoder_(m), ws_(encoder_, batch), isa_(isa), augment_(augment) {}
 
+  // The plain views `views` described once: make() then reads them from
+  // here (a fifth of an epoch's time went to describing them again).
+  void keep_plain(const std::vector<size_t>& views) {
+    row_of_.assign(data_.observations.size(), -1);
+    kept_descriptors_.resize(views.size() * size_t(encoder_.descriptor_size()));
+    kept_occupancy_.resize(views.size() * size_t(kernels::kGridVoxels));
+    for (size_t b0 = 0; b0 < views.size(); b0 += size_t(ws_.max_batch())) {
+      const size_t b1 = std::min(views.size(), b0 + size_t(ws_.max_batch()));
+      const int n = static_cast<int>(b1 - b0);
+      grids_.resize(n);
+      for (int k = 0; k < n; ++k) dataset::make_grid(data_.observations[views[b0 + k]].points, augment_, nullptr, &scratch_, &grids_[k]);
+      encoder_.describe(isa_, kernels::Precision::kFp32, grids_.data(), n,
+                        kept_descriptors_.data() + b0 * size_t(encoder_.descriptor_size()), &ws_);
+      for (int k = 0; k < n; ++k) {
+        row_of_[views[b0 + k]] = static_cast<int64_t>(b0 + k);
+        std::copy(grids_[k].occupancy.begin(), grids_[k].occupancy.end(),
+                  kept_occupancy_.begin() + (b0 + k) * size_t(kernels::kGridVoxels));
+      }
+    }
+  }
+
   DecoderBatch make(const std::vector<size_t>& idx, size_t b0, size_t b1, std::mt19937_64* rng, torch::Device device) {
     const int n = static_cast<int>(b1 - b0);
+    if (rng == nullptr && all_kept(idx, b0, b1)) return kept(idx, b0, b1, device);
     grids_.resize(n);
     for (int k = 0; k < n; ++k) dataset::make_grid(data_.observations[idx[b0 + k]].points, augment_, rng, &scratch_, &grids_[k]);
     DecoderBatch b;
@@ -43,6 +65,33 @@ class Inputs {
   }
 
  private:
+  bool all_kept(const std::vector<size_t>& idx, size_t b0, size_t b1) const {
+    if (row_of_.empty()) return false;
+    for (size_t k = b0; k < b1; ++k)
+      if (row_of_[idx[k]] < 0) return false;
+    return true;
+  }
+
+  DecoderBatch kept(const std::vector<size_t>& idx, size_t b0, size_t b1, torch::Device device) {
+    const int64_t n = static_cast<int64_t>(b1 - b0), dim = encoder_.descriptor_size();
+    DecoderBatch b;
+    b.descriptors = torch::empty({n, dim});
+    b.targets = torch::empty({n, kernels::kGridVoxels});
+    float* d = b.descriptors.data_ptr<float>();
+    float* t = b.targets.data_ptr<float>();
+    for (int64_t k = 0; k < n; ++k) {
+      const int64_t row = row_of_[idx[b0 + k]];
+      std::copy_n(kept_descriptors_.data() + row * dim, dim, d + k * dim);
+      const uint8_t* o = kept_occupancy_.data() + row * kernels::kGridVoxels;
+      for (int v = 0; v < kernels::kGridVoxels; ++v) t[k * kernels::kGridVoxels + v] = o[v];
+    }
+    if (device != torch::kCPU) {
+      b.descriptors = b.descriptors.to(device);
+      b.targets = b.targets.to(device);
+    }
+    return b;
+  }
+
   const dataset::Dataset& data_;
   kernels::Network encoder_;
   kernels::Workspace ws_;
@@ -50,6 +99,9 @@ class Inputs {
   dataset::AugmentParams augment_;
   std::vector<kernels::SegmentGrid> grids_;
   std::vector<Eigen::Vector3f> scratch_;
+  std::vector<int64_t> row_of_;  // per observation: its row in the kept views, or -1
+  std::vector<float> kept_descriptors_;
+  std::vector<uint8_t> kept_occupancy_;
 };
 
 struct DecoderLayers {
@@ -98,6 +150,12 @@ Result<DecoderReport> refine_decoder(const dataset::Dataset& data, const std::ve
     for (auto& t : (*l)->parameters()) parameters.push_back(t);
   torch::optim::Adam opt(parameters, torch::optim::AdamOptions(p.learning_rate));
   Inputs inputs(data, *model, isa, p.batch, p.augmentation);
+  {
+    // Plain views are the same every epoch: described once (validation's always plain).
+    std::vector<size_t> plain = validation;
+    if (!p.augment) plain.insert(plain.end(), train.begin(), train.end());
+    inputs.keep_plain(plain);
+  }
 
   auto validation_lr = [&] {
     torch::NoGradGuard no_grad;

@@ -24,9 +24,11 @@ struct DecoderParams {
   double learning_rate = 3e-4;    // Adam, falling by a cosine to 1 % of it over the epochs
   double final_rate_fraction = 0.01;
   double gamma = 0.9;             // L_r's weight of occupied voxels (reference)
-  // Augmented views (the joint training's augmentation, described afresh by
-  // the kernels each epoch), or only the plain views the product decodes.
-  bool augment = true;
+  // The plain views, as the product describes and decodes them, or augmented
+  // ones (the joint training's augmentation, described afresh by the kernels
+  // each epoch). Plain reconstructs the evaluation world better: 0.899 vs 0.883
+  // after 5 epochs from 1e-3 on the shipped model (models/MODEL_CARD.md).
+  bool augment = false;
   dataset::AugmentParams augmentation;
   int threads = 2;                // libtorch threads
   uint64_t seed = 1;

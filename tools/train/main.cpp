@@ -30,7 +30,7 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
       !cli::number(opt, "--decoder-learning-rate", &p.decoder.learning_rate))
     return cli::usage_error("train", "a numeric option has a value that is not a number");
   p.autoencoder = opt.count("--autoencoder") > 0;
-  p.decoder.augment = opt.count("--decoder-plain") == 0;
+  p.decoder.augment = opt.count("--decoder-augment") > 0;
   p.decoder.threads = p.threads;
   p.decoder.seed = p.seed;
   if (opt.count("--decoder-of") && p.decoder.epochs < 1)
