@@ -70,7 +70,9 @@ TEST(ShippedModel, RetrievesObjectsOfAnUnseenWorldBetterThanEigenFeatures) {
   std::printf("[measured] unseen world: semantics %.3f on %zu views, reconstruction %.3f on %zu views\n", semantics,
               known, recon, decoded_views);
   EXPECT_GT(semantics, 0.8);
-  EXPECT_GT(recon, 0.65);
+  // The refined decoder (session 23) reads 0.893 here, the joint one it
+  // replaced 0.849: a model shipped with an unrefined decoder fails.
+  EXPECT_GT(recon, 0.87);
 }
 
 }  // namespace

@@ -21,7 +21,7 @@ namespace segmap::train {
 struct DecoderParams {
   int epochs = 0;                 // 0: the decoder of the joint training, as the reference ships it
   int batch = 64;
-  double learning_rate = 3e-4;    // Adam, falling by a cosine to 1 % of it over the epochs
+  double learning_rate = 3e-3;    // Adam, falling by a cosine to 1 % of it over the epochs (1e-3, 3e-4: worse)
   double final_rate_fraction = 0.01;
   double gamma = 0.9;             // L_r's weight of occupied voxels (reference)
   // The plain views, as the product describes and decodes them, or augmented

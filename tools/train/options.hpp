@@ -32,7 +32,7 @@ inline std::vector<cli::OptionSpec> train_options() {
           {"--classes", true, "object (default: a ground-truth object, all passes and parts) or segment (the reference's: a segment and those it overlaps)"},
           {"--schedule", true, "constant (default, the reference) or cosine: from the rate down to 1 % of it over the epochs"},
           {"--decoder-epochs", true, "then train the decoder alone on the frozen descriptor for N epochs (default 0)"},
-          {"--decoder-learning-rate", true, "its Adam rate, falling by a cosine to 1 % (default 3e-4)"},
+          {"--decoder-learning-rate", true, "its Adam rate, falling by a cosine to 1 % (default 3e-3)"},
           {"--decoder-augment", false, "its views augmented as the joint training's (default: plain, as decoded at run time)"},
           {"--decoder-of", true, "refine the decoder of this model file only (same DATASET, --classes and --seed as its training)"}};
 }
