@@ -250,8 +250,17 @@ TEST(Train, LearnsAndResumes) {
   const dataset::Dataset quarter = first_sequences(data, 4);
   p.epochs = 1;
   p.semantics_epochs = 1;
+  p.decoder.epochs = 1;  // and the decoder refined at the end of the run, logged with it
   auto cosine = train(quarter, p, dir + "/cosine", false, {});
   ASSERT_TRUE(cosine.ok()) << cosine.error();
+  ASSERT_EQ(cosine->decoder.epochs.size(), 1u);
+  // The exported decoder on the kernels' standardised descriptors computes
+  // what the trained network computed on the same validation views.
+  EXPECT_NEAR(cosine->decoder.start_val_lr, cosine->epochs[0].val_lr, 1e-3 * cosine->epochs[0].val_lr);
+  auto log = read_file(dir + "/cosine/train.json");
+  ASSERT_TRUE(log.ok()) << log.error();
+  EXPECT_THAT(*log, ::testing::HasSubstr("\"decoder\":{"));
+  p.decoder.epochs = 0;
   p.epochs = 2;
   auto longer = train(quarter, p, dir + "/cosine", true, {});
   ASSERT_FALSE(longer.ok());

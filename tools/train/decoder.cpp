@@ -12,12 +12,12 @@
 namespace segmap::train {
 namespace {
 
-// The decoder's inputs and targets for views idx[b0, b1): each view's grid
-// (augmented when rng is given) and its descriptor as the kernels compute it.
 struct DecoderBatch {
-  torch::Tensor descriptors, targets;
+  torch::Tensor descriptors, targets;  // N x D, N x kGridVoxels (occupancy 0/1)
 };
 
+// The decoder's inputs and targets for views idx[b0, b1): each view's grid
+// (augmented when rng is given) and its descriptor as the kernels compute it.
 class Inputs {
  public:
   Inputs(const dataset::Dataset& d, const kernels::Model& m, kernels::Isa isa, int batch,
