@@ -47,21 +47,20 @@ class Inputs {
 
   DecoderBatch make(const std::vector<size_t>& idx, size_t b0, size_t b1, std::mt19937_64* rng, torch::Device device) {
     const int n = static_cast<int>(b1 - b0);
-    if (rng == nullptr && all_kept(idx, b0, b1)) return kept(idx, b0, b1, device);
+    if (rng == nullptr && all_kept(idx, b0, b1)) {
+      const int64_t dim = encoder_.descriptor_size();
+      return batch(n, device, [&](int k) {
+        const int64_t row = row_of_[idx[b0 + k]];
+        return std::pair{kept_descriptors_.data() + row * dim, kept_occupancy_.data() + row * kernels::kGridVoxels};
+      });
+    }
     grids_.resize(n);
     for (int k = 0; k < n; ++k) dataset::make_grid(data_.observations[idx[b0 + k]].points, augment_, rng, &scratch_, &grids_[k]);
-    DecoderBatch b;
-    b.descriptors = torch::empty({n, encoder_.descriptor_size()});
-    encoder_.describe(isa_, kernels::Precision::kFp32, grids_.data(), n, b.descriptors.data_ptr<float>(), &ws_);
-    b.targets = torch::empty({n, kernels::kGridVoxels});
-    float* t = b.targets.data_ptr<float>();
-    for (int k = 0; k < n; ++k)
-      for (int v = 0; v < kernels::kGridVoxels; ++v) t[int64_t(k) * kernels::kGridVoxels + v] = grids_[k].occupancy[v];
-    if (device != torch::kCPU) {
-      b.descriptors = b.descriptors.to(device);
-      b.targets = b.targets.to(device);
-    }
-    return b;
+    fresh_descriptors_.resize(size_t(n) * size_t(encoder_.descriptor_size()));
+    encoder_.describe(isa_, kernels::Precision::kFp32, grids_.data(), n, fresh_descriptors_.data(), &ws_);
+    return batch(n, device, [&](int k) {
+      return std::pair{fresh_descriptors_.data() + int64_t(k) * encoder_.descriptor_size(), grids_[k].occupancy.data()};
+    });
   }
 
  private:
@@ -72,18 +71,19 @@ class Inputs {
     return true;
   }
 
-  DecoderBatch kept(const std::vector<size_t>& idx, size_t b0, size_t b1, torch::Device device) {
-    const int64_t n = static_cast<int64_t>(b1 - b0), dim = encoder_.descriptor_size();
+  // The tensors of n views, view k's descriptor and occupancy given by rows(k).
+  template <typename Rows>
+  DecoderBatch batch(int n, torch::Device device, const Rows& rows) const {
+    const int64_t dim = encoder_.descriptor_size();
     DecoderBatch b;
     b.descriptors = torch::empty({n, dim});
     b.targets = torch::empty({n, kernels::kGridVoxels});
     float* d = b.descriptors.data_ptr<float>();
     float* t = b.targets.data_ptr<float>();
-    for (int64_t k = 0; k < n; ++k) {
-      const int64_t row = row_of_[idx[b0 + k]];
-      std::copy_n(kept_descriptors_.data() + row * dim, dim, d + k * dim);
-      const uint8_t* o = kept_occupancy_.data() + row * kernels::kGridVoxels;
-      for (int v = 0; v < kernels::kGridVoxels; ++v) t[k * kernels::kGridVoxels + v] = o[v];
+    for (int k = 0; k < n; ++k) {
+      const auto [descriptor, occupancy] = rows(k);
+      std::copy_n(descriptor, dim, d + k * dim);
+      std::copy_n(occupancy, kernels::kGridVoxels, t + int64_t(k) * kernels::kGridVoxels);
     }
     if (device != torch::kCPU) {
       b.descriptors = b.descriptors.to(device);
@@ -99,17 +99,11 @@ class Inputs {
   dataset::AugmentParams augment_;
   std::vector<kernels::SegmentGrid> grids_;
   std::vector<Eigen::Vector3f> scratch_;
+  std::vector<float> fresh_descriptors_;
   std::vector<int64_t> row_of_;  // per observation: its row in the kept views, or -1
   std::vector<float> kept_descriptors_;
   std::vector<uint8_t> kept_occupancy_;
 };
-
-struct DecoderLayers {
-  kernels::DenseLayer dec_dense;
-  kernels::ConvLayer deconv1, deconv2, deconv3;
-};
-
-DecoderLayers decoder_of(const kernels::Model& m) { return {m.dec_dense, m.deconv1, m.deconv2, m.deconv3}; }
 
 }  // namespace
 
@@ -138,7 +132,6 @@ Result<DecoderReport> refine_decoder(const dataset::Dataset& data, const std::ve
                  std::to_string(p.batch)};
   kernels::Isa isa;
   if (!kernels::select_isa(&isa, &why)) return Error{"refine decoder: " + why};
-  torch::manual_seed(p.seed);
   torch::set_num_threads(p.threads);
   const torch::Device device = torch::cuda::is_available() ? torch::kCUDA : torch::kCPU;
 
@@ -149,6 +142,7 @@ Result<DecoderReport> refine_decoder(const dataset::Dataset& data, const std::ve
   for (auto* l : {&net->deconv1, &net->deconv2, &net->deconv3})
     for (auto& t : (*l)->parameters()) parameters.push_back(t);
   torch::optim::Adam opt(parameters, torch::optim::AdamOptions(p.learning_rate));
+  // Its own copy of the model: the kept decoder is written into *model as training goes.
   Inputs inputs(data, *model, isa, p.batch, p.augmentation);
   {
     // Plain views are the same every epoch: described once (validation's always plain).
@@ -171,7 +165,6 @@ Result<DecoderReport> refine_decoder(const dataset::Dataset& data, const std::ve
   DecoderReport report;
   report.start_val_lr = validation_lr();
   double best = report.start_val_lr;
-  DecoderLayers kept = decoder_of(*model);
   const size_t steps = train.size() / p.batch;
   for (int epoch = 0; epoch < p.epochs; ++epoch) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -199,15 +192,9 @@ Result<DecoderReport> refine_decoder(const dataset::Dataset& data, const std::ve
     // Without validation views every epoch counts as better: the last is kept.
     if (validation.empty() || log.val_lr < best) {
       best = log.val_lr;
-      kernels::Model m;
-      export_decoder(*net, &m);  // copies to the CPU
-      kept = decoder_of(m);
+      export_decoder(*net, model);  // copies to the CPU
     }
   }
-  model->dec_dense = std::move(kept.dec_dense);
-  model->deconv1 = std::move(kept.deconv1);
-  model->deconv2 = std::move(kept.deconv2);
-  model->deconv3 = std::move(kept.deconv3);
   return report;
 }
 

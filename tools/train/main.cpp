@@ -31,8 +31,6 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
     return cli::usage_error("train", "a numeric option has a value that is not a number");
   p.autoencoder = opt.count("--autoencoder") > 0;
   p.decoder.augment = opt.count("--decoder-augment") > 0;
-  p.decoder.threads = p.threads;
-  p.decoder.seed = p.seed;
   if (opt.count("--decoder-of") && p.decoder.epochs < 1)
     return cli::usage_error("train", "--decoder-of needs --decoder-epochs N (N >= 1)");
   if (opt.count("--schedule") && !train::parse_schedule(opt.at("--schedule"), &p.schedule))

@@ -54,6 +54,27 @@ Batch make_batch(const Dataset& d, const std::vector<size_t>& idx, size_t begin,
   return b;
 }
 
+// The classes and the training/validation split a run draws from its
+// dataset: one function, so that a refinement of a model file draws the
+// split its training drew.
+struct RunSplit {
+  Classes classes;
+  dataset::Split split;
+};
+RunSplit draw_split(const Dataset& data, const TrainParams& p) {
+  RunSplit r{dataset::assign_classes(data, p.min_class_size, p.class_by), {}};
+  r.split = dataset::split_by_sequence(data, r.classes, p.validation_fraction, p.seed);
+  return r;
+}
+
+// The decoder refinement runs on the run's threads and seed.
+DecoderParams decoder_params(const TrainParams& p) {
+  DecoderParams d = p.decoder;
+  d.threads = p.threads;
+  d.seed = p.seed;
+  return d;
+}
+
 std::function<void(const DecoderProgress&)> decoder_progress(const std::function<void(const Progress&)>& progress) {
   if (!progress) return {};
   return [progress](const DecoderProgress& g) {
@@ -316,8 +337,7 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
   std::filesystem::create_directories(out_dir, ec);
   if (ec) return Error{out_dir + ": " + ec.message()};
 
-  const Classes classes = dataset::assign_classes(data, p.min_class_size, p.class_by);
-  const dataset::Split split = dataset::split_by_sequence(data, classes, p.validation_fraction, p.seed);
+  const auto [classes, split] = draw_split(data, p);
   TrainReport report;
   report.classes = p.autoencoder ? 0 : classes.count;
   report.train_observations = split.train.size();
@@ -443,7 +463,7 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
   if (!kernels::standardize_descriptor(&model, dataset::spread_grids(data, spread), spread_classes, &why))
     return Error{"train: " + why};
   if (p.decoder.epochs > 0) {
-    auto refined = refine_decoder(data, split.train, split.validation, &model, p.decoder, decoder_progress(progress));
+    auto refined = refine_decoder(data, split.train, split.validation, &model, decoder_params(p), decoder_progress(progress));
     if (!refined) return Error{refined.error()};
     report.decoder = std::move(*refined);
   }
@@ -463,9 +483,9 @@ Result<DecoderReport> refine_model_decoder(const Dataset& data, const TrainParam
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
   if (ec) return Error{out_dir + ": " + ec.message()};
-  const Classes classes = dataset::assign_classes(data, p.min_class_size, p.class_by);
-  const dataset::Split split = dataset::split_by_sequence(data, classes, p.validation_fraction, p.seed);
-  auto refined = refine_decoder(data, split.train, split.validation, &model, p.decoder, decoder_progress(progress));
+  const dataset::Split split = draw_split(data, p).split;
+  const DecoderParams decoder = decoder_params(p);
+  auto refined = refine_decoder(data, split.train, split.validation, &model, decoder, decoder_progress(progress));
   if (!refined) return Error{refined.error()};
   if (!kernels::save_model(model, out_dir + "/model.segmapnn", &why)) return Error{why};
   JsonWriter j;
@@ -474,9 +494,9 @@ Result<DecoderReport> refine_model_decoder(const Dataset& data, const TrainParam
   j.key("classes_by").value(dataset::class_by_name(p.class_by));
   j.key("train_observations").value(static_cast<uint64_t>(split.train.size()));
   j.key("validation_observations").value(static_cast<uint64_t>(split.validation.size()));
-  j.key("threads").value(p.decoder.threads);
+  j.key("threads").value(decoder.threads);
   j.key("decoder");
-  decoder_json(*refined, p.decoder, &j);
+  decoder_json(*refined, decoder, &j);
   j.end_object();
   if (Status s = write_file_atomically(out_dir + "/decoder.json", j.str() + "\n"); !s) return Error{s.error()};
   return refined;

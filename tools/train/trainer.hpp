@@ -48,6 +48,7 @@ struct TrainParams {
   dataset::AugmentParams augment;
   // After the export, the decoder alone trained further on the frozen
   // descriptor (decoder.hpp); epochs 0 (the default) ships the joint decoder.
+  // It runs on this run's threads and seed (its own are not read).
   DecoderParams decoder;
   bool IsValid(std::string* error) const;
 };
