@@ -160,6 +160,8 @@ if [[ -x "$(dirname "$segmap")/segmap-train" ]]; then
   check 2 "train --decoder-of without decoder epochs" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --decoder-of "$tmp/m.bin"
   echo "$LAST_OUT" | grep -q "needs --decoder-epochs" || { echo "FAIL: decoder-of text: $LAST_OUT"; fail=1; }
   check 2 "train with a decoder rate of 0" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --decoder-epochs 1 --decoder-learning-rate 0
+  check 2 "train with a decoder gamma of 1" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --decoder-epochs 1 --decoder-gamma 1
+  echo "$LAST_OUT" | grep -q "gamma" || { echo "FAIL: decoder gamma text: $LAST_OUT"; fail=1; }
   check 1 "train --decoder-of a missing model" "$segmap" train "$tmp/sim.ds" --out "$tmp/train" --decoder-epochs 1 --decoder-of "$tmp/absent.bin"
   echo "$LAST_OUT" | grep -q "absent.bin" || { echo "FAIL: missing model text: $LAST_OUT"; fail=1; }
 else

@@ -27,7 +27,8 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
       !cli::number(opt, "--batch", &p.batch) || !cli::number(opt, "--threads", &p.threads) || !cli::number(opt, "--seed", &p.seed) ||
       !cli::number(opt, "--semantics-epochs", &p.semantics_epochs) || !cli::number(opt, "--learning-rate", &p.learning_rate) ||
       !cli::number(opt, "--decoder-epochs", &p.decoder.epochs) ||
-      !cli::number(opt, "--decoder-learning-rate", &p.decoder.learning_rate))
+      !cli::number(opt, "--decoder-learning-rate", &p.decoder.learning_rate) ||
+      !cli::number(opt, "--decoder-gamma", &p.decoder.gamma))
     return cli::usage_error("train", "a numeric option has a value that is not a number");
   p.autoencoder = opt.count("--autoencoder") > 0;
   p.decoder.augment = opt.count("--decoder-augment") > 0;

@@ -10,7 +10,7 @@ namespace segmap::train {
 inline const char* kTrainSynopsis =
     "train DATASET --out DIR [--epochs N] [--descriptor D] [--autoencoder] [--resume] [--threads T] [--seed S]\n"
     "      [--learning-rate R] [--schedule constant|cosine] [--classes object|segment]\n"
-    "      [--decoder-epochs N [--decoder-learning-rate R] [--decoder-augment] [--decoder-of MODEL]]";
+    "      [--decoder-epochs N [--decoder-learning-rate R] [--decoder-gamma G] [--decoder-augment] [--decoder-of MODEL]]";
 inline const char* kTrainSummary =
     "Train the SegMap descriptor (L = Lc + 200 Lr, Adam 1e-4, augmentation) on a 'segmap dataset' file, then\n"
     "its semantics head; writes DIR/checkpoint.pt every epoch (--resume continues), DIR/train.json and\n"
@@ -33,6 +33,7 @@ inline std::vector<cli::OptionSpec> train_options() {
           {"--schedule", true, "constant (default, the reference) or cosine: from the rate down to 1 % of it over the epochs"},
           {"--decoder-epochs", true, "then train the decoder alone on the frozen descriptor for N epochs (default 0)"},
           {"--decoder-learning-rate", true, "its Adam rate, falling by a cosine to 1 % (default 3e-3)"},
+          {"--decoder-gamma", true, "its L_r weight of occupied voxels (default 0.9, the reference's)"},
           {"--decoder-augment", false, "its views augmented as the joint training's (default: plain, as decoded at run time)"},
           {"--decoder-of", true, "refine the decoder of this model file only (same DATASET, --classes and --seed as its training)"}};
 }

@@ -85,7 +85,7 @@ std::function<void(const DecoderProgress&)> decoder_progress(const std::function
 void decoder_json(const DecoderReport& r, const DecoderParams& p, JsonWriter* j) {
   j->begin_object();
   j->key("learning_rate").value(p.learning_rate).key("schedule").value("cosine");
-  j->key("final_rate_fraction").value(p.final_rate_fraction).key("augment").value(p.augment);
+  j->key("final_rate_fraction").value(p.final_rate_fraction).key("gamma").value(p.gamma).key("augment").value(p.augment);
   j->key("start_val_lr").value(r.start_val_lr);
   j->key("epochs").begin_array();
   for (const auto& e : r.epochs) {
