@@ -70,9 +70,10 @@ TEST(ShippedModel, RetrievesObjectsOfAnUnseenWorldBetterThanEigenFeatures) {
   std::printf("[measured] unseen world: semantics %.3f on %zu views, reconstruction %.3f on %zu views\n", semantics,
               known, recon, decoded_views);
   EXPECT_GT(semantics, 0.8);
-  // The refined decoder (session 23) reads 0.893 here, the joint one it
-  // replaced 0.849: a model shipped with an unrefined decoder fails.
-  EXPECT_GT(recon, 0.87);
+  // The shipped decoder (session 24: four worlds, gamma 0.95) reads 0.913
+  // here, session 23's (two worlds, gamma 0.9) 0.893, the joint one 0.849:
+  // a model shipped with either of the older decoders fails.
+  EXPECT_GT(recon, 0.90);
 }
 
 }  // namespace
