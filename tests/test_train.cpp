@@ -289,6 +289,28 @@ TEST(Train, DecoderImportIsTheInverseOfItsExport) {
 // and leaves everything else of the model as it was: the same descriptors,
 // the same semantics; the validation L_r falls, and the decoder that ships
 // decodes (through the kernels) what the trained network decodes.
+// The views' grids and their decoder probabilities, described and decoded by
+// the kernels as the product does (plain views, fp32).
+struct Decoded {
+  std::vector<kernels::SegmentGrid> grids;
+  std::vector<float> probabilities;  // grids.size() x kGridVoxels
+};
+Decoded decode_views(const kernels::Model& model, const dataset::Dataset& data, const std::vector<size_t>& views) {
+  const kernels::Network net(model);
+  kernels::Workspace ws(net, 32);
+  Decoded out;
+  out.grids.resize(views.size());
+  std::vector<Eigen::Vector3f> scratch;
+  for (size_t k = 0; k < views.size(); ++k)
+    dataset::make_grid(data.observations[views[k]].points, {}, nullptr, &scratch, &out.grids[k]);
+  const int n = static_cast<int>(views.size());
+  std::vector<float> d(size_t(n) * model.descriptor_size);
+  out.probabilities.resize(size_t(n) * kernels::kGridVoxels);
+  net.describe(kernels::Isa::kScalar, kernels::Precision::kFp32, out.grids.data(), n, d.data(), &ws);
+  net.decode(kernels::Isa::kScalar, d.data(), n, out.probabilities.data(), &ws);
+  return out;
+}
+
 TEST(Train, DecoderRefinementLowersLrAndLeavesTheDescriptorAlone) {
   const auto& data = small_dataset();
   kernels::Model model = kernels::random_model(7);
@@ -328,23 +350,15 @@ TEST(Train, DecoderRefinementLowersLrAndLeavesTheDescriptorAlone) {
   EXPECT_EQ(model.descriptor_scale, before.descriptor_scale);
 
   // The kept decoder through the kernels has the validation L_r the log gives.
-  const kernels::Network net(model);
-  kernels::Workspace ws(net, 32);
-  const std::vector<size_t>& val = split.validation;
-  std::vector<kernels::SegmentGrid> grids(val.size());
-  std::vector<Eigen::Vector3f> scratch;
-  for (size_t k = 0; k < val.size(); ++k) dataset::make_grid(data.observations[val[k]].points, {}, nullptr, &scratch, &grids[k]);
-  const int n = static_cast<int>(val.size());
-  std::vector<float> d(size_t(n) * 64), o(size_t(n) * kernels::kGridVoxels);
-  net.describe(kernels::Isa::kScalar, kernels::Precision::kFp32, grids.data(), n, d.data(), &ws);
-  net.decode(kernels::Isa::kScalar, d.data(), n, o.data(), &ws);
+  const Decoded dec = decode_views(model, data, split.validation);
   double lr = 0;
-  for (int k = 0; k < n; ++k)
+  for (size_t k = 0; k < dec.grids.size(); ++k)
     for (int v = 0; v < kernels::kGridVoxels; ++v) {
-      const double t = grids[k].occupancy[v], q = std::clamp<double>(o[size_t(k) * kernels::kGridVoxels + v], 1e-7, 1 - 1e-7);
+      const double t = dec.grids[k].occupancy[v];
+      const double q = std::clamp<double>(dec.probabilities[k * kernels::kGridVoxels + v], 1e-7, 1 - 1e-7);
       lr -= 0.9 * t * std::log(q) + 0.1 * (1 - t) * std::log(1 - q);
     }
-  lr /= double(n) * kernels::kGridVoxels;
+  lr /= double(dec.grids.size()) * kernels::kGridVoxels;
   double best = r->start_val_lr;
   for (const auto& e : r->epochs) best = std::min(best, e.val_lr);
   EXPECT_NEAR(lr, best, 1e-3 * best);
@@ -352,6 +366,42 @@ TEST(Train, DecoderRefinementLowersLrAndLeavesTheDescriptorAlone) {
 
 // The refinement of a model file: the same split as the training, the model
 // and its log written; a model that is not there is named.
+// gamma weighs the occupied voxels against the empty ones: from the same
+// start and views, a larger one leaves more voxels above the reference's
+// threshold, covering more of the occupied ones and inventing more.
+TEST(Train, AHigherDecoderGammaDecodesMoreOfTheViews) {
+  const auto& data = small_dataset();
+  const dataset::Classes classes = dataset::assign_classes(data, 2, dataset::ClassBy::object);
+  const dataset::Split split = dataset::split_by_sequence(data, classes, 0.3, 1);
+  struct Count {
+    size_t kept = 0, occupied_kept = 0;
+  };
+  auto refined = [&](double gamma) {
+    kernels::Model model = kernels::random_model(7);
+    DecoderParams p;
+    p.epochs = 2;
+    p.batch = 32;
+    p.learning_rate = 1e-3;
+    p.gamma = gamma;
+    auto r = refine_decoder(data, split.train, split.validation, &model, p, {});
+    EXPECT_TRUE(r.ok()) << r.error();
+    const Decoded dec = decode_views(model, data, split.validation);
+    Count c;
+    for (size_t k = 0; k < dec.grids.size(); ++k)
+      for (int v = 0; v < kernels::kGridVoxels; ++v)
+        if (dec.probabilities[k * kernels::kGridVoxels + v] >= 0.75f) {
+          ++c.kept;
+          c.occupied_kept += dec.grids[k].occupancy[v] != 0;
+        }
+    return c;
+  };
+  const Count low = refined(0.8), high = refined(0.97);
+  std::cout << "[measured] voxels >= 0.75 on the validation views: gamma 0.8 " << low.kept << " (" << low.occupied_kept
+            << " occupied), gamma 0.97 " << high.kept << " (" << high.occupied_kept << ")\n";
+  EXPECT_GT(high.occupied_kept, low.occupied_kept);
+  EXPECT_GT(high.kept - high.occupied_kept, low.kept - low.occupied_kept);
+}
+
 TEST(Train, RefinesTheDecoderOfAModelFile) {
   const dataset::Dataset data = first_sequences(small_dataset(), 4);
   const std::string dir = test::temp_dir("refine_decoder");
