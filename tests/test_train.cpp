@@ -285,10 +285,6 @@ TEST(Train, DecoderImportIsTheInverseOfItsExport) {
   }
 }
 
-// Refining the decoder trains it on the descriptor as the kernels compute it
-// and leaves everything else of the model as it was: the same descriptors,
-// the same semantics; the validation L_r falls, and the decoder that ships
-// decodes (through the kernels) what the trained network decodes.
 // The views' grids and their decoder probabilities, described and decoded by
 // the kernels as the product does (plain views, fp32).
 struct Decoded {
@@ -311,6 +307,10 @@ Decoded decode_views(const kernels::Model& model, const dataset::Dataset& data, 
   return out;
 }
 
+// Refining the decoder trains it on the descriptor as the kernels compute it
+// and leaves everything else of the model as it was: the same descriptors,
+// the same semantics; the validation L_r falls, and the decoder that ships
+// decodes (through the kernels) what the trained network decodes.
 TEST(Train, DecoderRefinementLowersLrAndLeavesTheDescriptorAlone) {
   const auto& data = small_dataset();
   kernels::Model model = kernels::random_model(7);
@@ -364,8 +364,6 @@ TEST(Train, DecoderRefinementLowersLrAndLeavesTheDescriptorAlone) {
   EXPECT_NEAR(lr, best, 1e-3 * best);
 }
 
-// The refinement of a model file: the same split as the training, the model
-// and its log written; a model that is not there is named.
 // gamma weighs the occupied voxels against the empty ones: from the same
 // start and views, a larger one leaves more voxels above the reference's
 // threshold, covering more of the occupied ones and inventing more.
@@ -402,6 +400,8 @@ TEST(Train, AHigherDecoderGammaDecodesMoreOfTheViews) {
   EXPECT_GT(high.kept - high.occupied_kept, low.kept - low.occupied_kept);
 }
 
+// The refinement of a model file: the same split as the training, the model
+// and its log written; a model that is not there is named.
 TEST(Train, RefinesTheDecoderOfAModelFile) {
   const dataset::Dataset data = first_sequences(small_dataset(), 4);
   const std::string dir = test::temp_dir("refine_decoder");
