@@ -285,6 +285,11 @@ TEST(Train, DecoderImportIsTheInverseOfItsExport) {
   }
 }
 
+// The refinement tests' training and validation views: object classes, 30 % validation.
+dataset::Split refinement_split(const dataset::Dataset& data) {
+  return dataset::split_by_sequence(data, dataset::assign_classes(data, 2, dataset::ClassBy::object), 0.3, 1);
+}
+
 // The views' grids and their decoder probabilities, described and decoded by
 // the kernels as the product does (plain views, fp32).
 struct Decoded {
@@ -315,8 +320,7 @@ TEST(Train, DecoderRefinementLowersLrAndLeavesTheDescriptorAlone) {
   const auto& data = small_dataset();
   kernels::Model model = kernels::random_model(7);
   const kernels::Model before = model;
-  const dataset::Classes classes = dataset::assign_classes(data, 2, dataset::ClassBy::object);
-  const dataset::Split split = dataset::split_by_sequence(data, classes, 0.3, 1);
+  const dataset::Split split = refinement_split(data);
   ASSERT_GT(split.validation.size(), 20u);
   DecoderParams p;
   p.epochs = 2;
@@ -356,7 +360,7 @@ TEST(Train, DecoderRefinementLowersLrAndLeavesTheDescriptorAlone) {
     for (int v = 0; v < kernels::kGridVoxels; ++v) {
       const double t = dec.grids[k].occupancy[v];
       const double q = std::clamp<double>(dec.probabilities[k * kernels::kGridVoxels + v], 1e-7, 1 - 1e-7);
-      lr -= 0.9 * t * std::log(q) + 0.1 * (1 - t) * std::log(1 - q);
+      lr -= p.gamma * t * std::log(q) + (1 - p.gamma) * (1 - t) * std::log(1 - q);
     }
   lr /= double(dec.grids.size()) * kernels::kGridVoxels;
   double best = r->start_val_lr;
@@ -369,8 +373,7 @@ TEST(Train, DecoderRefinementLowersLrAndLeavesTheDescriptorAlone) {
 // threshold, covering more of the occupied ones and inventing more.
 TEST(Train, AHigherDecoderGammaDecodesMoreOfTheViews) {
   const auto& data = small_dataset();
-  const dataset::Classes classes = dataset::assign_classes(data, 2, dataset::ClassBy::object);
-  const dataset::Split split = dataset::split_by_sequence(data, classes, 0.3, 1);
+  const dataset::Split split = refinement_split(data);
   struct Count {
     size_t kept = 0, occupied_kept = 0;
   };
