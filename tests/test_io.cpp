@@ -174,6 +174,21 @@ TEST(KittiSequence, PosesAreConvertedToTheLidarFrameWithCalibTr) {
   EXPECT_THAT(open_kitti_sequence(dir).error(), HasSubstr("1 poses for 2 scans"));
 }
 
+TEST(KittiSequence, LabelsForSomeScansOnlyAreAnErrorUnlessAskedFor) {
+  const auto dir = test::temp_dir("kitti_partial");
+  std::filesystem::create_directories(dir + "/velodyne");
+  std::filesystem::create_directories(dir + "/labels");
+  write(dir + "/velodyne", "000000.bin", floats({1, 2, 3, 0}));
+  write(dir + "/velodyne", "000001.bin", floats({1, 2, 3, 0}));
+  write(dir + "/labels", "000000.label", std::string(4, '\0'));
+  EXPECT_THAT(open_kitti_sequence(dir).error(), HasSubstr("000001.label: missing"));
+  auto seq = open_kitti_sequence(dir, /*partial_labels=*/true);
+  ASSERT_TRUE(seq.ok()) << seq.error();
+  ASSERT_EQ(seq->label_files.size(), 2u);
+  EXPECT_THAT(seq->label_files[0], HasSubstr("labels/000000.label"));
+  EXPECT_EQ(seq->label_files[1], "");
+}
+
 TEST(Tum, RoundTripAndErrors) {
   const auto dir = test::temp_dir("tum");
   std::vector<StampedPose> poses(3);

@@ -122,7 +122,7 @@ Result<Eigen::Isometry3d> calib_transform(const std::map<std::string, std::vecto
   return T;
 }
 
-Result<KittiSequence> open_kitti_sequence(const std::string& dir) {
+Result<KittiSequence> open_kitti_sequence(const std::string& dir, bool partial_labels) {
   namespace fs = std::filesystem;
   KittiSequence seq;
   seq.dir = dir;
@@ -138,8 +138,10 @@ Result<KittiSequence> open_kitti_sequence(const std::string& dir) {
   if (fs::is_directory(labels, ec)) {
     for (const auto& s : seq.scan_files) {
       const fs::path l = labels / (fs::path(s).stem().string() + ".label");
-      if (!fs::exists(l)) return Error{l.string() + ": missing (labels/ holds labels for some scans only)"};
-      seq.label_files.push_back(l.string());
+      const bool present = fs::exists(l);
+      if (!present && !partial_labels)
+        return Error{l.string() + ": missing (labels/ holds labels for some scans only)"};
+      seq.label_files.push_back(present ? l.string() : std::string());
     }
   }
   const auto file = [&](const char* name) { return (fs::path(dir) / name).string(); };

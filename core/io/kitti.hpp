@@ -42,6 +42,8 @@ struct KittiSequence {
   std::vector<Eigen::Isometry3d> odometry;  // odometry.txt (simulator), same convention
 };
 
-Result<KittiSequence> open_kitti_sequence(const std::string& dir);
+// A scan without its label file is an error, unless `partial_labels`: then
+// its entry in label_files is empty (real data labelled in part).
+Result<KittiSequence> open_kitti_sequence(const std::string& dir, bool partial_labels = false);
 
 }  // namespace segmap::io
