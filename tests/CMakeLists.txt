@@ -65,6 +65,8 @@ target_compile_definitions(test_daemon PRIVATE SEGMAP_CLI="$<TARGET_FILE:segmap>
 add_dependencies(test_daemon segmap segmapd)
 segmap_test(test_eval)
 target_link_libraries(test_eval PRIVATE segmap_eval)
+segmap_test(test_eval_real)
+target_link_libraries(test_eval_real PRIVATE segmap_eval)
 segmap_test(test_model)
 target_link_libraries(test_model PRIVATE segmap_eval segmap_sim)
 if(SEGMAP_HAVE_TORCH)

@@ -151,6 +151,12 @@ mv "$tmp/sim_moved" "$tmp/sim"
 [[ -s $tmp/evalplots/roc.png && -s $tmp/evalplots/neighbours_vs_completeness.png ]] || { echo "FAIL: eval plots"; fail=1; }
 check 1 "eval without correspondences" "$segmap" eval "$tmp/sim/robot_0" --model "$tmp/m.bin"
 echo "$LAST_OUT" | grep -q "no ground-truth correspondences" || { echo "FAIL: eval text: $LAST_OUT"; fail=1; }
+check 0 "eval-real --help" "$segmap" eval-real --help
+check 2 "eval-real without a model" "$segmap" eval-real "$tmp"
+check 2 "eval-real with --turns 1,x" "$segmap" eval-real "$tmp" --model "$tmp/m.bin" --turns 1,x
+echo "$LAST_OUT" | grep -q "turns expects a comma-separated list of integers in \[1, 32\]" || { echo "FAIL: eval-real --turns text: $LAST_OUT"; fail=1; }
+check 1 "eval-real of a folder without scans" "$segmap" eval-real "$src/config" --model "$tmp/m.bin"
+echo "$LAST_OUT" | grep -q "config: holds no a/ and b/, label_2/, velodyne/, .bin or .pcd scans" || { echo "FAIL: eval-real folder text: $LAST_OUT"; fail=1; }
 check 0 "train --help" "$segmap" train --help
 check 2 "train without --out" "$segmap" train "$tmp/sim.ds"
 if [[ -x "$(dirname "$segmap")/segmap-train" ]]; then
@@ -188,6 +194,28 @@ print("ok: JSON summary has", len(seg), "segments")
 PY
 else
   echo "SKIP: $pcd absent (../shared not beside the project)"
+fi
+revisit="$shared/data/real_semantickitti/kitti08_revisit_000720_001500"
+if [[ -d $revisit ]]; then
+  check 0 "eval-real on the real revisit" "$segmap" eval-real "$revisit" "$shared/data/real_semantickitti/kitti00_far_pair_000088_000850" \
+    --model "$src/models/segmap64.segmapnn" --turns 1 --json "$tmp/real.json" --plots "$tmp/realplots"
+  [[ -s $tmp/realplots/kitti08_revisit_000720_001500_roc.png ]] || { echo "FAIL: eval-real plot"; fail=1; }
+  [[ -z $(ls "$tmp/realplots" | grep -v '\.png$') ]] || { echo "FAIL: eval-real left plot data behind: $(ls "$tmp/realplots")"; fail=1; }
+  python3 - "$tmp/real.json" <<'PY' || fail=1
+import json, sys
+d = json.load(open(sys.argv[1]))
+assert not d["decimate"], d["decimate"]
+revisit = d["sets"][0]
+assert revisit["kind"] == "revisit" and d["sets"][1]["kind"] == "labelled"
+r = revisit["retrieval"]
+assert set(r) == {"segmap_t1", "segmap_int8_t1", "eigen"}, set(r)
+assert len(revisit["queries"]) == r["segmap_t1"]["queries"] == len(r["segmap_t1"]["ranks"]) >= 10
+assert r["segmap_t1"]["auc"] > r["eigen"]["auc"]
+assert "confusion" in d["semantics_semantickitti"] and "building" in d["semantics_semantickitti"]["by_class"]
+print("ok: eval-real JSON,", r["segmap_t1"]["queries"], "queries")
+PY
+else
+  echo "SKIP: $revisit absent (../shared not beside the project)"
 fi
 rm -rf "$tmp"
 exit $fail

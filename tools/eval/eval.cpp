@@ -12,7 +12,6 @@
 #include "tools/dataset/point_index.hpp"
 
 namespace segmap::eval {
-namespace {
 
 float l2(const float* a, const float* b, int n) {
   float s = 0.f;
@@ -22,8 +21,6 @@ float l2(const float* a, const float* b, int n) {
   }
   return std::sqrt(s);
 }
-
-}  // namespace
 
 Inputs network_inputs(const dataset::Dataset& d) {
   Inputs in;
@@ -96,6 +93,31 @@ Descriptors scaled_within_classes(Descriptors d, const Descriptors& training, co
   return d;
 }
 
+void roc_curve(std::vector<float> pos, std::vector<float> neg, int points, std::vector<double>* fpr,
+               std::vector<double>* tpr) {
+  fpr->clear();
+  tpr->clear();
+  if (pos.empty() || neg.empty()) return;
+  // Thresholds at quantiles of both samples (the negatives' squared, where the low false-positive rates are).
+  std::sort(pos.begin(), pos.end());
+  std::sort(neg.begin(), neg.end());
+  std::vector<float> thresholds;
+  for (int k = 0; k <= points; ++k) {
+    const double q = double(k) / points;
+    thresholds.push_back(pos[std::min(pos.size() - 1, size_t(q * double(pos.size())))]);
+    thresholds.push_back(neg[std::min(neg.size() - 1, size_t(q * q * double(neg.size())))]);
+  }
+  std::sort(thresholds.begin(), thresholds.end());
+  fpr->push_back(0);
+  tpr->push_back(0);
+  for (float t : thresholds) {
+    tpr->push_back(double(std::upper_bound(pos.begin(), pos.end(), t) - pos.begin()) / double(pos.size()));
+    fpr->push_back(double(std::upper_bound(neg.begin(), neg.end(), t) - neg.begin()) / double(neg.size()));
+  }
+  fpr->push_back(1);
+  tpr->push_back(1);
+}
+
 double auc_of(std::vector<float> pos, const std::vector<float>& neg) {
   if (pos.empty() || neg.empty()) return 0.0;
   std::sort(pos.begin(), pos.end());
@@ -142,24 +164,7 @@ Roc roc(const dataset::Dataset& d, const Descriptors& desc, const dataset::Seque
   r.negatives = neg.size();
   r.auc = auc_of(pos, neg);
   for (const auto& q : quarter) r.quarter_auc.push_back(auc_of(q, neg));
-  // The curve on thresholds at quantiles of both samples.
-  std::sort(pos.begin(), pos.end());
-  std::sort(neg.begin(), neg.end());
-  std::vector<float> thresholds;
-  for (int k = 0; k <= params.curve_points; ++k) {
-    const double q = double(k) / params.curve_points;
-    thresholds.push_back(pos[std::min(pos.size() - 1, size_t(q * double(pos.size())))]);
-    thresholds.push_back(neg[std::min(neg.size() - 1, size_t(q * q * double(neg.size())))]);
-  }
-  std::sort(thresholds.begin(), thresholds.end());
-  r.fpr.push_back(0);
-  r.tpr.push_back(0);
-  for (float t : thresholds) {
-    r.tpr.push_back(double(std::upper_bound(pos.begin(), pos.end(), t) - pos.begin()) / double(pos.size()));
-    r.fpr.push_back(double(std::upper_bound(neg.begin(), neg.end(), t) - neg.begin()) / double(neg.size()));
-  }
-  r.fpr.push_back(1);
-  r.tpr.push_back(1);
+  roc_curve(std::move(pos), std::move(neg), params.curve_points, &r.fpr, &r.tpr);
   return r;
 }
 

@@ -23,6 +23,9 @@ struct Descriptors {
   const float* row(size_t i) const { return values.data() + i * static_cast<size_t>(dim); }
 };
 
+// The L2 distance of two descriptors of n values.
+float l2(const float* a, const float* b, int n);
+
 // The network inputs of every view (no augmentation), with their alignments.
 struct Inputs {
   std::vector<kernels::SegmentGrid> grids;
@@ -73,6 +76,9 @@ Roc roc(const dataset::Dataset& d, const Descriptors& desc, const dataset::Seque
         const RocParams& params = {});
 // AUC from the two distance samples: P(d_pos < d_neg) + P(equal) / 2.
 double auc_of(std::vector<float> positive, const std::vector<float>& negative);
+// The ROC curve of the two distance samples at `points` thresholds, from (0, 0) to (1, 1).
+void roc_curve(std::vector<float> positive, std::vector<float> negative, int points, std::vector<double>* fpr,
+               std::vector<double>* tpr);
 
 // Reference §12.5: references are the last views of all sequences; for every
 // view of a sequence in `correspondences`, the rank (1 = nearest) of the first

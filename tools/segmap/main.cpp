@@ -13,6 +13,7 @@ const Command& replay_command();
 const Command& dataset_command();
 const Command& train_command();
 const Command& eval_command();
+const Command& eval_real_command();
 const Command& reconstruct_command();
 const Command& send_command();
 }
@@ -20,7 +21,7 @@ const Command& send_command();
 int main(int argc, char** argv) {
   using namespace segmap::cli;
   const Command* commands[] = {&segment_command(), &sim_command(), &model_command(), &replay_command(),
-                              &dataset_command(), &train_command(), &eval_command(),
+                              &dataset_command(), &train_command(), &eval_command(), &eval_real_command(),
                               &reconstruct_command(), &send_command()};
   auto overview = [&](FILE* out) {
     std::fprintf(out, "usage: segmap <command> [options]\n\ncommands:\n");
