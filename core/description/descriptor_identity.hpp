@@ -27,7 +27,7 @@ struct DescriptorIdentity {
 // Empty when descriptors of `a` and `b` may be compared (one method, size and
 // model file, or either unknown); else what differs. Neither the turn count
 // (above) nor fp32 vs int8 inference of one model (AUC difference 0.0000,
-// models/MODEL_CARD.md) parts them.
+// models/segmap64.eval.json) parts them.
 std::string identity_mismatch(const DescriptorIdentity& a, const DescriptorIdentity& b);
 // Empty when compatible; else "NAME: its descriptors were made by MADE_BY,
 // OURS_ARE describes with OURS (what differs)", the refusal every loader gives.

@@ -27,7 +27,7 @@ struct DecoderParams {
   // The plain views, as the product describes and decodes them, or augmented
   // ones (the joint training's augmentation, described afresh by the kernels
   // each epoch). Plain reconstructs the evaluation world better: 0.899 vs 0.883
-  // after 5 epochs from 1e-3 on the shipped model (models/MODEL_CARD.md).
+  // after 5 epochs from 1e-3 on the shipped model (segmap eval on the evaluation world).
   bool augment = false;
   dataset::AugmentParams augmentation;
   int threads = 2;                // libtorch threads
