@@ -157,6 +157,8 @@ check 2 "eval-real with --turns 1,x" "$segmap" eval-real "$tmp" --model "$tmp/m.
 echo "$LAST_OUT" | grep -q "turns expects a comma-separated list of integers in \[1, 32\]" || { echo "FAIL: eval-real --turns text: $LAST_OUT"; fail=1; }
 check 1 "eval-real of a folder without scans" "$segmap" eval-real "$src/config" --model "$tmp/m.bin"
 echo "$LAST_OUT" | grep -q "config: holds no a/ and b/, label_2/, velodyne/, .bin or .pcd scans" || { echo "FAIL: eval-real folder text: $LAST_OUT"; fail=1; }
+check 0 "compare-scans --help" "$segmap" compare-scans --help
+check 2 "compare-scans of one set" "$segmap" compare-scans "$tmp/sim/robot_0"
 check 0 "train --help" "$segmap" train --help
 check 2 "train without --out" "$segmap" train "$tmp/sim.ds"
 if [[ -x "$(dirname "$segmap")/segmap-train" ]]; then
@@ -213,6 +215,19 @@ assert len(revisit["queries"]) == r["segmap_t1"]["queries"] == len(r["segmap_t1"
 assert r["segmap_t1"]["auc"] > r["eigen"]["auc"]
 assert "confusion" in d["semantics_semantickitti"] and "building" in d["semantics_semantickitti"]["by_class"]
 print("ok: eval-real JSON,", r["segmap_t1"]["queries"], "queries")
+PY
+  check 0 "compare-scans real against simulated" "$segmap" compare-scans "$revisit/a" "$tmp/sim/robot_0" \
+    --json "$tmp/compare.json" --plots "$tmp/compareplots"
+  [[ -s $tmp/compareplots/compare.png && $(ls "$tmp/compareplots") == compare.png ]] || { echo "FAIL: compare-scans plot"; fail=1; }
+  python3 - "$tmp/compare.json" <<'PY' || fail=1
+import json, sys
+d = json.load(open(sys.argv[1]))
+s = d["statistics"]
+for k in ("point.range_m", "point.elevation_deg", "scan.returned_share", "scan.ground_share", "segment.voxels",
+          "segment.grid_occupancy", "segment.eigen.linearity", "segment.extent_major_m"):
+    assert k in s and 0 <= s[k]["ks"] <= 1, k
+assert s["scan.points"]["count_a"] == 1 and s["scan.points"]["count_b"] == 2
+print("ok: compare-scans JSON,", len(s), "statistics, mean KS", round(d["mean_ks"], 3))
 PY
 else
   echo "SKIP: $revisit absent (../shared not beside the project)"

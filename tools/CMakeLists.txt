@@ -16,7 +16,7 @@ add_library(segmap_dataset STATIC
 target_link_libraries(segmap_dataset PUBLIC segmap_core)
 
 # The paper's evaluation (retrieval, reconstruction, semantics, ranks).
-add_library(segmap_eval STATIC eval/eval.cpp eval/real.cpp)
+add_library(segmap_eval STATIC eval/compare.cpp eval/eval.cpp eval/real.cpp)
 target_link_libraries(segmap_eval PUBLIC segmap_dataset)
 
 add_executable(segmap
@@ -30,6 +30,7 @@ add_executable(segmap
   segmap/cmd_train.cpp
   segmap/cmd_eval.cpp
   segmap/cmd_eval_real.cpp
+  segmap/cmd_compare.cpp
   segmap/cmd_reconstruct.cpp
   segmap/cmd_send.cpp
 )

@@ -14,6 +14,7 @@ const Command& dataset_command();
 const Command& train_command();
 const Command& eval_command();
 const Command& eval_real_command();
+const Command& compare_command();
 const Command& reconstruct_command();
 const Command& send_command();
 }
@@ -21,11 +22,11 @@ const Command& send_command();
 int main(int argc, char** argv) {
   using namespace segmap::cli;
   const Command* commands[] = {&segment_command(), &sim_command(), &model_command(), &replay_command(),
-                              &dataset_command(), &train_command(), &eval_command(), &eval_real_command(),
+                              &dataset_command(), &train_command(), &eval_command(), &eval_real_command(), &compare_command(),
                               &reconstruct_command(), &send_command()};
   auto overview = [&](FILE* out) {
     std::fprintf(out, "usage: segmap <command> [options]\n\ncommands:\n");
-    for (const Command* c : commands) std::fprintf(out, "  %-10s %s\n", c->name.c_str(), c->summary.c_str());
+    for (const Command* c : commands) std::fprintf(out, "  %-14s %s\n", c->name.c_str(), c->summary.c_str());
     std::fprintf(out, "\n'segmap <command> --help' describes one command.\n");
   };
   if (argc < 2) {
