@@ -78,6 +78,10 @@ endif()
 
 add_test(NAME cli_contract COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_contract.sh $<TARGET_FILE:segmap>
          ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})
+# Skipped (exit 77) with the reason when ../shared is absent.
+add_test(NAME cli_real_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_real_data.sh $<TARGET_FILE:segmap>
+         ${PROJECT_SOURCE_DIR} ${SEGMAP_SHARED_DIR})
+set_tests_properties(cli_real_data PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME daemon_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_cli.sh $<TARGET_FILE:segmapd> $<TARGET_FILE:segmap>
          ${PROJECT_SOURCE_DIR})
 # The fuzz targets live in their own clang build, run by scripts/run-fuzz
@@ -86,4 +90,5 @@ add_test(NAME daemon_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_cli.sh $<TAR
 if(SEGMAP_BUILD_PERF)
   add_test(NAME perf_frontend_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/perf_smoke.sh $<TARGET_FILE:perf_frontend>
            ${SEGMAP_SHARED_DIR})
+  set_tests_properties(perf_frontend_smoke PROPERTIES SKIP_RETURN_CODE 77)
 endif()

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The command line's contract: --help everywhere, exit 2 with one line on
-# misuse, and `segmap segment` writing a readable PLY and JSON on real scans.
+# misuse, and every command's outputs on simulated data (real data:
+# cli_real_data.sh).
 set -u
 segmap=$1; src=$2; shared=$3
 source "$(dirname "$0")/check.sh"
@@ -177,60 +178,5 @@ else
   echo "$LAST_OUT" | grep -q "install-deps --train" || { echo "FAIL: no-trainer text: $LAST_OUT"; fail=1; }
 fi
 
-pcd="$shared/data/mulls_demo_16scans/demo_data/pcd"
-if [[ -d $pcd ]]; then
-  check 0 "segment real scans" "$segmap" segment "$pcd" --frames 0:4 --config "$src/config/kitti.toml" \
-    --ply "$tmp/out.ply" --json "$tmp/out.json"
-  head -c 3 "$tmp/out.ply" | grep -q ply || { echo "FAIL: no PLY written"; fail=1; }
-  python3 - "$tmp/out.json" <<'PY' || fail=1
-import json, sys
-d = json.load(open(sys.argv[1]))
-assert len(d["scans"]) == 4, d["scans"]
-assert all(s["input_points"] > 100000 for s in d["scans"])
-seg = d["segments"]
-assert len(seg) >= 3, len(seg)
-for s in seg:
-    assert s["points"] >= 100 and len(s["centroid"]) == 3 and len(s["extents"]) == 3
-    assert set(s["eigen"]) >= {"linearity", "planarity", "scattering"}
-print("ok: JSON summary has", len(seg), "segments")
-PY
-else
-  echo "SKIP: $pcd absent (../shared not beside the project)"
-fi
-revisit="$shared/data/real_semantickitti/kitti08_revisit_000720_001500"
-if [[ -d $revisit ]]; then
-  check 0 "eval-real on the real revisit" "$segmap" eval-real "$revisit" "$shared/data/real_semantickitti/kitti00_far_pair_000088_000850" \
-    --model "$src/models/segmap64.segmapnn" --turns 1 --json "$tmp/real.json" --plots "$tmp/realplots"
-  [[ -s $tmp/realplots/kitti08_revisit_000720_001500_roc.png ]] || { echo "FAIL: eval-real plot"; fail=1; }
-  [[ -z $(ls "$tmp/realplots" | grep -v '\.png$') ]] || { echo "FAIL: eval-real left plot data behind: $(ls "$tmp/realplots")"; fail=1; }
-  python3 - "$tmp/real.json" <<'PY' || fail=1
-import json, sys
-d = json.load(open(sys.argv[1]))
-assert not d["decimate"], d["decimate"]
-revisit = d["sets"][0]
-assert revisit["kind"] == "revisit" and d["sets"][1]["kind"] == "labelled"
-r = revisit["retrieval"]
-assert set(r) == {"segmap_t1", "segmap_int8_t1", "eigen"}, set(r)
-assert len(revisit["queries"]) == r["segmap_t1"]["queries"] == len(r["segmap_t1"]["ranks"]) >= 10
-assert r["segmap_t1"]["auc"] > r["eigen"]["auc"]
-assert "confusion" in d["semantics_semantickitti"] and "building" in d["semantics_semantickitti"]["by_class"]
-print("ok: eval-real JSON,", r["segmap_t1"]["queries"], "queries")
-PY
-  check 0 "compare-scans real against simulated" "$segmap" compare-scans "$revisit/a" "$tmp/sim/robot_0" \
-    --json "$tmp/compare.json" --plots "$tmp/compareplots"
-  [[ -s $tmp/compareplots/compare.png && $(ls "$tmp/compareplots") == compare.png ]] || { echo "FAIL: compare-scans plot"; fail=1; }
-  python3 - "$tmp/compare.json" <<'PY' || fail=1
-import json, sys
-d = json.load(open(sys.argv[1]))
-s = d["statistics"]
-for k in ("point.range_m", "point.elevation_deg", "scan.returned_share", "scan.ground_share", "segment.voxels",
-          "segment.grid_occupancy", "segment.eigen.linearity", "segment.extent_major_m"):
-    assert k in s and 0 <= s[k]["ks"] <= 1, k
-assert s["scan.points"]["count_a"] == 1 and s["scan.points"]["count_b"] == 2
-print("ok: compare-scans JSON,", len(s), "statistics, mean KS", round(d["mean_ks"], 3))
-PY
-else
-  echo "SKIP: $revisit absent (../shared not beside the project)"
-fi
 rm -rf "$tmp"
 exit $fail

@@ -4,7 +4,7 @@
 set -eu
 bench=$1; shared=$2
 data="$shared/data/mulls_demo_16scans/demo_data/pcd"
-[[ -d $data ]] || { echo "SKIP: $data absent (../shared not beside the project)"; exit 0; }
+[[ -d $data ]] || { echo "SKIP: $data absent (../shared not beside the project)"; exit 77; }
 out=$(mktemp)
 "$bench" --data "$data" --repeats 1 --json "$out"
 python3 - "$out" <<'PY'

@@ -324,8 +324,7 @@ const Eigen::Isometry3d& truth_of(const NodeId& n, const World& w, const PoseGra
 
 bool is_true(const Localization& l, const World& w, const PoseGraph& graph) {
   const Eigen::Isometry3d truth = truth_of(l.a, w, graph).inverse() * truth_of(l.b, w, graph);
-  const Eigen::Isometry3d err = l.a_T_b.inverse() * truth;
-  return err.translation().norm() < 1.0 && Eigen::AngleAxisd(err.linear()).angle() * 180 / M_PI < 2.0;
+  return pose_error(l.a_T_b, truth).is_true();
 }
 
 const HistogramSnapshot* stage(const daemon::DaemonReport& r, const std::string& name, int robot) {

@@ -276,6 +276,7 @@ TEST(RealEval, ShippedModelOnTheRealScans) {
     EXPECT_TRUE(l.same_set) << l.source << " localized on " << l.target << ": another place";
     if (!l.truth_known) continue;
     ++revisit_found;
+    EXPECT_TRUE(l.is_true);
     EXPECT_LT(l.translation_error_m, 0.1);
     EXPECT_LT(l.rotation_error_deg, 0.5);
     EXPECT_GE(l.pairs, 7u);

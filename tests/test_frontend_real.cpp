@@ -162,6 +162,7 @@ TEST(RealScans, PersistentIdsInTheAccumulatedMap) {
     prev = alive;
   }
   std::cout << "[measured] ids followed from scan to scan: " << kept << " / " << total << "\n";
+  EXPECT_GT(total, 100u);  // 16 scans of a street hold many segments to follow
   EXPECT_EQ(kept, total) << "a segment vanished without a merge or retirement event";
 }
 
@@ -261,6 +262,8 @@ TEST(RealScans, NonFiniteReturnsNeverReachTheLocalMap) {
     if (i % 7 != 0) kept.push_back(scan->x[i], scan->y[i], scan->z[i], scan->intensity[i]);
   const FrameResult& a = clean.process(kept, StampedPose{});
   const FrameResult& b = dirty.process(damaged, StampedPose{});
+  ASSERT_GT(a.filtered_points, 10000u);  // the comparison is of a real scan's returns, not of two empty maps
+  ASSERT_GT(clean.local_map().num_active(), 1000u);
   EXPECT_EQ(b.filtered_points, a.filtered_points);
   EXPECT_EQ(dirty.local_map().num_active(), clean.local_map().num_active());
   EXPECT_EQ(dirty.local_map().points_out_of_range(), 0u);

@@ -374,13 +374,11 @@ TEST(Replay, SavedMapLocalizesANewSequenceAndCorruptFilesAreRefused) {
     ASSERT_EQ(loc.a.robot, 0);
     ASSERT_EQ(loc.b.robot, 1);
     const Eigen::Isometry3d truth = a->poses[loc.a.index].inverse() * b->poses[loc.b.index];
-    const Eigen::Isometry3d err = loc.a_T_b.inverse() * truth;
-    const bool ok = err.translation().norm() < 1.0 && Eigen::AngleAxisd(err.linear()).angle() < 2.0 * M_PI / 180;
-    if (!ok)
-      std::printf("  t %.1f: %zu pairs, error %.2f m %.2f deg\n", loc.time, loc.pairs, err.translation().norm(),
-                  Eigen::AngleAxisd(err.linear()).angle() * 180 / M_PI);
-    good += ok;
-    same_place += err.translation().norm() < 2.0 && Eigen::AngleAxisd(err.linear()).angle() < 3.0 * M_PI / 180;
+    const PoseError err = pose_error(loc.a_T_b, truth);
+    if (!err.is_true())
+      std::printf("  t %.1f: %zu pairs, error %.2f m %.2f deg\n", loc.time, loc.pairs, err.translation_m, err.rotation_deg);
+    good += err.is_true();
+    same_place += err.translation_m < 2.0 && err.rotation_deg < 3.0;
   }
   std::printf("[measured] localization only: %zu of %zu localizations true; map %.1f kB\n", good,
               second->localizations.size(), first->map_bytes / 1024.0);

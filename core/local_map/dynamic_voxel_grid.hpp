@@ -71,7 +71,6 @@ class DynamicVoxelGrid {
   double voxel_size() const { return voxel_size_; }
 
   bool is_active(Slot s) const { return s < used_.size() && active_pos_[s] != kNoSlot; }
-  bool is_used(Slot s) const { return s < used_.size() && used_[s]; }
   Eigen::Vector3f centroid(Slot s) const { return {cx_[s], cy_[s], cz_[s]}; }
   uint32_t point_count(Slot s) const { return count_[s]; }
   const std::vector<Slot>& active_slots() const { return active_; }

@@ -192,15 +192,46 @@ double IcpOdometry::adaptive_threshold() const {
   return std::min(params_.initial_threshold_m, std::sqrt(model_sse_ / static_cast<double>(model_samples_)));
 }
 
+// The scan-to-map registration step in KISS-ICP's order: predict, preprocess,
+// voxelize, align, update the map.
 const IcpFrame& IcpOdometry::register_frame(const PointCloud& scan) {
-  IcpFrame& f = frame_;
-  f = IcpFrame{};
-  // Constant velocity: the last motion, once more.
+  frame_ = IcpFrame{};
+  const Eigen::Isometry3d prediction = predict();
+  preprocess(scan);
+  if (cropped_.size() < params_.min_points)
+    return skip(prediction, std::to_string(cropped_.size()) + " returns in range (fewer than " +
+                                std::to_string(params_.min_points) + ")");
+  voxelize();
+  if (map_points_ == 0) return update(poses_.empty() ? Eigen::Isometry3d::Identity() : poses_.back(), false);
+  const double sigma = adaptive_threshold();
+  frame_.threshold_m = 3.0 * sigma;
+  Eigen::Isometry3d T = prediction;
+  bool ok = align(&T, sigma);
+  // Few correspondences: the prediction was off by more than the threshold
+  // (a sudden turn). Once more from the prediction with a wider threshold,
+  // then refined with the learned one.
+  if (!ok || frame_.correspondences < source_.size() / 2) {
+    T = prediction;
+    ok = align(&T, 3.0 * sigma) && align(&T, sigma);
+  }
+  if (!ok)
+    return skip(prediction, "registration failed (" + std::to_string(frame_.correspondences) + " correspondences within " +
+                                std::to_string(frame_.threshold_m) + " m)");
+  if (!T.matrix().allFinite()) return skip(prediction, "registration diverged");
+  T = rigid(T);
+  learn_threshold(prediction, T);
+  return update(T, true);
+}
+
+// Constant velocity: the last motion, once more.
+Eigen::Isometry3d IcpOdometry::predict() const {
   const size_t n = poses_.size();
   const Eigen::Isometry3d last = n > 0 ? poses_[n - 1] : Eigen::Isometry3d::Identity();
   const Eigen::Isometry3d motion = n > 1 ? poses_[n - 2].inverse() * last : Eigen::Isometry3d::Identity();
-  const Eigen::Isometry3d prediction = rigid(last * motion);
+  return rigid(last * motion);
+}
 
+void IcpOdometry::preprocess(const PointCloud& scan) {
   cropped_.clear();
   const float lo2 = static_cast<float>(params_.min_range_m * params_.min_range_m);
   const float hi2 = static_cast<float>(params_.max_range_m * params_.max_range_m);
@@ -209,95 +240,66 @@ const IcpFrame& IcpOdometry::register_frame(const PointCloud& scan) {
     const float r2 = p.squaredNorm();
     if (p.allFinite() && r2 >= lo2 && r2 <= hi2) cropped_.push_back(p);
   }
-  auto skip = [&](std::string why) -> const IcpFrame& {
-    f.skipped_because = std::move(why);
-    f.pose = prediction;
-    poses_.push_back(prediction);
-    ++skipped_;
-    return f;
-  };
-  if (cropped_.size() < params_.min_points)
-    return skip(std::to_string(cropped_.size()) + " returns in range (fewer than " + std::to_string(params_.min_points) + ")");
+}
 
+void IcpOdometry::voxelize() {
   FlatHashMap seen(1 << 15);
   downsample(cropped_, 0.5 * params_.voxel_size_m, &seen, &frame_points_);  // what enters the map
   downsample(frame_points_, 1.5 * params_.voxel_size_m, &seen, &source_);   // what is registered
-  f.source_points = source_.size();
+  frame_.source_points = source_.size();
+}
 
-  if (map_points_ == 0) {  // the first scan defines the map
-    moved_.clear();
-    for (const auto& p : frame_points_) moved_.push_back((last * p.cast<double>()).cast<float>());
-    add_to_map(moved_);
-    f.registered = true;
-    f.pose = last;
-    poses_.push_back(last);
-    return f;
-  }
-
-  // Gauss-Newton from T with correspondences within 3 sigma and the robust
-  // kernel at sigma / 3 (KISS-ICP's choice). False when it cannot be solved.
-  auto align = [&](Eigen::Isometry3d* T, double sigma) {
-    const float max_d2 = static_cast<float>(9.0 * sigma * sigma);
-    const double kernel = sigma / 3.0;
-    moved_.resize(source_.size());
-    for (size_t i = 0; i < source_.size(); ++i) moved_[i] = (*T * source_[i].cast<double>()).cast<float>();
-    for (f.iterations = 1; f.iterations <= params_.max_iterations; ++f.iterations) {
-      Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
-      Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
-      size_t used = 0;
-      for (const auto& p : moved_) {
-        Eigen::Vector3f q;
-        float d2;
-        uint32_t voxel = 0;
-        if (!nearest(p, max_d2, &q, &d2, &voxel)) continue;
-        const Eigen::Vector3d pd = p.cast<double>();
-        Eigen::Vector3d r = pd - q.cast<double>();
-        // d(p + w x p + t)/d[t, w] = [I, -[p]x]
-        Eigen::Matrix<double, 3, 6> J;
-        J.leftCols<3>().setIdentity();
-        J.rightCols<3>() << 0, pd.z(), -pd.y(), -pd.z(), 0, pd.x(), pd.y(), -pd.x(), 0;
-        const Voxel& v = with_normal(voxel);
-        if (v.planar) {  // only the part along the normal counts
-          const Eigen::Matrix3d P = v.normal.cast<double>() * v.normal.cast<double>().transpose();
-          r = P * r;
-          J = P * J;
-        }
-        const double w = kernel * kernel / std::pow(kernel + r.squaredNorm(), 2);  // Geman-McClure
-        H.noalias() += w * J.transpose() * J;
-        g.noalias() += w * J.transpose() * r;
-        ++used;
+// Gauss-Newton from T with correspondences within 3 sigma and the robust
+// kernel at sigma / 3 (KISS-ICP's choice). False when it cannot be solved.
+bool IcpOdometry::align(Eigen::Isometry3d* T, double sigma) {
+  const float max_d2 = static_cast<float>(9.0 * sigma * sigma);
+  const double kernel = sigma / 3.0;
+  moved_.resize(source_.size());
+  for (size_t i = 0; i < source_.size(); ++i) moved_[i] = (*T * source_[i].cast<double>()).cast<float>();
+  for (frame_.iterations = 1; frame_.iterations <= params_.max_iterations; ++frame_.iterations) {
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    size_t used = 0;
+    for (const auto& p : moved_) {
+      Eigen::Vector3f q;
+      float d2;
+      uint32_t voxel = 0;
+      if (!nearest(p, max_d2, &q, &d2, &voxel)) continue;
+      const Eigen::Vector3d pd = p.cast<double>();
+      Eigen::Vector3d r = pd - q.cast<double>();
+      // d(p + w x p + t)/d[t, w] = [I, -[p]x]
+      Eigen::Matrix<double, 3, 6> J;
+      J.leftCols<3>().setIdentity();
+      J.rightCols<3>() << 0, pd.z(), -pd.y(), -pd.z(), 0, pd.x(), pd.y(), -pd.x(), 0;
+      const Voxel& v = with_normal(voxel);
+      if (v.planar) {  // only the part along the normal counts
+        const Eigen::Matrix3d P = v.normal.cast<double>() * v.normal.cast<double>().transpose();
+        r = P * r;
+        J = P * J;
       }
-      f.correspondences = used;
-      if (used < 6) return false;
-      // Damped (Levenberg-Marquardt): along directions no residual
-      // constrains, the step stays at the prediction instead of following
-      // noise through a near-singular system.
-      H.diagonal() += 1e-3 * H.diagonal() + Eigen::Matrix<double, 6, 1>::Constant(1e-9 * H.trace());
-      const Eigen::Matrix<double, 6, 1> dx = H.ldlt().solve(-g);
-      if (!dx.allFinite()) return false;
-      const Eigen::Isometry3d step = exp_se3(dx);
-      *T = step * *T;
-      for (auto& p : moved_) p = (step * p.cast<double>()).cast<float>();
-      if (dx.norm() < params_.convergence) break;
+      const double w = kernel * kernel / std::pow(kernel + r.squaredNorm(), 2);  // Geman-McClure
+      H.noalias() += w * J.transpose() * J;
+      g.noalias() += w * J.transpose() * r;
+      ++used;
     }
-    return T->matrix().allFinite();
-  };
-  const double sigma = adaptive_threshold();
-  f.threshold_m = 3.0 * sigma;
-  Eigen::Isometry3d T = prediction;
-  bool ok = align(&T, sigma);
-  // Few correspondences: the prediction was off by more than the threshold
-  // (a sudden turn). Once more from the prediction with a wider threshold,
-  // then refined with the learned one.
-  if (!ok || f.correspondences < source_.size() / 2) {
-    T = prediction;
-    ok = align(&T, 3.0 * sigma) && align(&T, sigma);
+    frame_.correspondences = used;
+    if (used < 6) return false;
+    // Damped (Levenberg-Marquardt): along directions no residual
+    // constrains, the step stays at the prediction instead of following
+    // noise through a near-singular system.
+    H.diagonal() += 1e-3 * H.diagonal() + Eigen::Matrix<double, 6, 1>::Constant(1e-9 * H.trace());
+    const Eigen::Matrix<double, 6, 1> dx = H.ldlt().solve(-g);
+    if (!dx.allFinite()) return false;
+    const Eigen::Isometry3d step = exp_se3(dx);
+    *T = step * *T;
+    for (auto& p : moved_) p = (step * p.cast<double>()).cast<float>();
+    if (dx.norm() < params_.convergence) break;
   }
-  if (!ok) return skip("registration failed (" + std::to_string(f.correspondences) + " correspondences within " +
-                       std::to_string(f.threshold_m) + " m)");
-  if (!T.matrix().allFinite()) return skip("registration diverged");
-  T = rigid(T);
-  // Learn the threshold from how far the prediction was off.
+  return T->matrix().allFinite();
+}
+
+// Learns the threshold from how far the prediction was off.
+void IcpOdometry::learn_threshold(const Eigen::Isometry3d& prediction, const Eigen::Isometry3d& T) {
   const Eigen::Isometry3d error = prediction.inverse() * T;
   const double angle = Eigen::AngleAxisd(error.linear()).angle();
   const double model_error = error.translation().norm() + 2.0 * params_.max_range_m * std::sin(0.5 * angle);
@@ -305,21 +307,25 @@ const IcpFrame& IcpOdometry::register_frame(const PointCloud& scan) {
     model_sse_ += model_error * model_error;
     ++model_samples_;
   }
+}
+
+const IcpFrame& IcpOdometry::update(const Eigen::Isometry3d& T, bool trim) {
   moved_.clear();
   for (const auto& p : frame_points_) moved_.push_back((T * p.cast<double>()).cast<float>());
   add_to_map(moved_);
-  remove_far_voxels(T.translation());
-  f.registered = true;
-  f.pose = T;
+  if (trim) remove_far_voxels(T.translation());
+  frame_.registered = true;
+  frame_.pose = T;
   poses_.push_back(T);
-  return f;
+  return frame_;
 }
 
-std::vector<Eigen::Vector3f> IcpOdometry::map_cloud() const {
-  std::vector<Eigen::Vector3f> out;
-  for (const auto& v : voxels_)
-    for (int k = 0; k < v.count; ++k) out.push_back(v.points[k]);
-  return out;
+const IcpFrame& IcpOdometry::skip(const Eigen::Isometry3d& prediction, std::string why) {
+  frame_.skipped_because = std::move(why);
+  frame_.pose = prediction;
+  poses_.push_back(prediction);
+  ++skipped_;
+  return frame_;
 }
 
 }  // namespace segmap

@@ -54,9 +54,6 @@ class IcpOdometry {
 
   const std::vector<Eigen::Isometry3d>& poses() const { return poses_; }
   size_t skipped() const { return skipped_; }
-  size_t map_points() const { return map_points_; }
-  // The map's points (for tests and PLY export).
-  std::vector<Eigen::Vector3f> map_cloud() const;
 
  private:
   struct Voxel {
@@ -75,6 +72,16 @@ class IcpOdometry {
   // voxel's points can be a single scan line), re-estimated after map updates.
   const Voxel& with_normal(uint32_t voxel);
   double adaptive_threshold() const;
+  // The steps of register_frame.
+  Eigen::Isometry3d predict() const;
+  void preprocess(const PointCloud& scan);  // -> cropped_
+  void voxelize();                          // -> frame_points_, source_
+  bool align(Eigen::Isometry3d* T, double sigma);
+  void learn_threshold(const Eigen::Isometry3d& prediction, const Eigen::Isometry3d& T);
+  // The scan registered at T enters the map (trim: voxels beyond the range leave it).
+  const IcpFrame& update(const Eigen::Isometry3d& T, bool trim);
+  // The scan is not registered: the pose follows the prediction.
+  const IcpFrame& skip(const Eigen::Isometry3d& prediction, std::string why);
 
   IcpOdometryParams params_;
   FlatHashMap index_{1 << 16};

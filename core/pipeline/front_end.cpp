@@ -1,15 +1,8 @@
 #include "core/pipeline/front_end.hpp"
 
-#include <chrono>
+#include "core/common/stage_timer.hpp"
 
 namespace segmap {
-namespace {
-
-double ms_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
-
-}  // namespace
 
 FrontEnd::FrontEnd(const FrontEndParams& params, int robot, SegmentId first_segment_id)
     : params_(params),
@@ -20,39 +13,41 @@ FrontEnd::FrontEnd(const FrontEndParams& params, int robot, SegmentId first_segm
     normals_ = std::make_unique<NormalEstimator>(params.segmentation.normal_radius_m);
 }
 
+// One scan (reference §1 steps 3-4): filter it, place it in the local map,
+// grow segments from the voxels it activated, describe the segments that grew.
 const FrameResult& FrontEnd::process(const PointCloud& scan, const StampedPose& pose) {
-  using clock = std::chrono::steady_clock;
   FrameResult& r = result_;
   r.events.clear();
+  r.times = {};
   r.input_points = scan.size();
-
-  auto t = clock::now();
-  filter_scan(scan, params_.filter, &filtered_);
-  transform_in_place(filtered_, pose.pose);
-  r.filtered_points = filtered_.size();
-  r.times.filter_ms = ms_since(t);
-
-  t = clock::now();
-  const auto& lm = params_.local_map;
-  grid_.evict(pose.pose.translation(), lm.radius_m, lm.min_vertical_distance_m, lm.max_vertical_distance_m, &evicted_);
-  segmenter_.remove(evicted_, &r.events);
-  grid_.insert(filtered_, &new_voxels_);
-  r.evicted_voxels = evicted_.size();
-  r.new_voxels = new_voxels_.size();
-  r.times.voxel_ms = ms_since(t);
-
-  t = clock::now();
-  if (normals_) {
-    normals_->update(grid_, new_voxels_);
-    segmenter_.grow(grid_, normals_->affected(), normals_.get(), &r.events);
-  } else {
-    segmenter_.grow(grid_, new_voxels_, nullptr, &r.events);
+  {
+    StageTimer timer(&r.times.filter_ms);
+    filter_scan(scan, params_.filter, &filtered_);
+    transform_in_place(filtered_, pose.pose);
+    r.filtered_points = filtered_.size();
   }
-  r.times.segment_ms = ms_since(t);
-
-  t = clock::now();
-  history_.update(r.events, segmenter_, grid_, pose, &r.described);
-  r.times.describe_ms = ms_since(t);
+  {
+    StageTimer timer(&r.times.voxel_ms);
+    const auto& lm = params_.local_map;
+    grid_.evict(pose.pose.translation(), lm.radius_m, lm.min_vertical_distance_m, lm.max_vertical_distance_m, &evicted_);
+    segmenter_.remove(evicted_, &r.events);
+    grid_.insert(filtered_, &new_voxels_);
+    r.evicted_voxels = evicted_.size();
+    r.new_voxels = new_voxels_.size();
+  }
+  {
+    StageTimer timer(&r.times.segment_ms);
+    if (normals_) {
+      normals_->update(grid_, new_voxels_);
+      segmenter_.grow(grid_, normals_->affected(), normals_.get(), &r.events);
+    } else {
+      segmenter_.grow(grid_, new_voxels_, nullptr, &r.events);
+    }
+  }
+  {
+    StageTimer timer(&r.times.describe_ms);
+    history_.update(r.events, segmenter_, grid_, pose, &r.described);
+  }
   return r;
 }
 

@@ -1,16 +1,22 @@
 #include "core/pipeline/localizer.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cstring>
+#include <optional>
 
 #include "core/common/binary.hpp"
 #include "core/common/files.hpp"
+#include "core/common/stage_timer.hpp"
 #include "core/description/turns.hpp"
 #include "core/recognition/refine.hpp"
 #include "segmap/kernels/model.hpp"
 
 namespace segmap {
+
+PoseError pose_error(const Eigen::Isometry3d& estimate, const Eigen::Isometry3d& truth) {
+  const Eigen::Isometry3d err = estimate.inverse() * truth;
+  return {err.translation().norm(), Eigen::AngleAxisd(err.linear()).angle() * 180.0 / M_PI};
+}
 
 bool LocalizerParams::IsValid(std::string* error) const {
   return matching.IsValid(error) && recognition.IsValid(error) && backend.IsValid(error);
@@ -54,15 +60,36 @@ void Localizer::set_live_params(const LocalizerParams& p) {
   params_.icp_min_inlier_fraction = p.icp_min_inlier_fraction;
 }
 
+// One batch (reference §9-10): update the robot's live segments and their kNN
+// candidates, verify the candidates per target robot, close the loop in the
+// pose graph, and extend the map with what did not localize.
 const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
-  using clock = std::chrono::steady_clock;
-  const auto ms_since = [](clock::time_point t0) {
-    return std::chrono::duration<double, std::milli>(clock::now() - t0).count();
-  };
   times_ = {};
-  auto t = clock::now();
   step_.clear();
-  const NodeId here = graph_.add_keyframe(batch.robot, batch.time, batch.odometry);
+  NodeId here;
+  std::map<int, std::vector<Match>> candidates;
+  {
+    StageTimer timer(&times_.match_ms);
+    here = graph_.add_keyframe(batch.robot, batch.time, batch.odometry);
+    update_live_segments(batch, here);
+    candidates = candidates_by_target(batch);
+  }
+  bool localized = false;
+  for (auto& [target_robot, matches] : candidates) {
+    std::optional<Localization> loc;
+    {
+      StageTimer timer(&times_.verify_ms);
+      loc = verify(batch, here, target_robot, matches);
+    }
+    if (loc && close_loop(*loc)) localized = true;
+  }
+  // Without a localization this scan, its descriptions join the target map
+  // (a localizing scan's segments would duplicate what they matched).
+  if (!localized && !params_.localization_only) extend_map(batch);
+  return step_;
+}
+
+void Localizer::update_live_segments(const SegmentBatch& batch, NodeId here) {
   auto& sources = sources_[batch.robot];
   // Merged-away and retired segments leave the robot's local set; merged-away
   // ones leave the map too (the surviving id carries the geometry).
@@ -91,89 +118,84 @@ const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
         !(params_.matching.exclude_vehicles && obs.semantic == kSemanticVehicle))
       map_.knn(obs.descriptor, params_.matching.knn, &s.neighbours);
   }
+}
 
-  // Candidates, grouped by the component of the target segment's robot.
+std::map<int, std::vector<Match>> Localizer::candidates_by_target(const SegmentBatch& batch) const {
   std::map<int, std::vector<Match>> by_target;
-  // Explicit return type: an Eigen expression returned by `auto` would dangle.
-  const auto src_pose = [&](const Placed& p) -> Eigen::Vector3f {
-    return (graph_.pose(p.link) * p.local.cast<double>()).cast<float>();
-  };
-  for (auto& [id, s] : sources) {
+  for (const auto& [id, s] : sources_.at(batch.robot)) {
     if (s.neighbours.empty()) continue;
-    const Eigen::Vector3f a = src_pose(s.where);
+    const Eigen::Vector3f a = (graph_.pose(s.where.link) * s.where.local.cast<double>()).cast<float>();
     for (const auto& n : s.neighbours) {
       if (n.id == id) continue;
       const MapSegment* t = map_.find(n.id);
-      auto pt = placed_.find(n.id);
-      if (!t || pt == placed_.end()) continue;
+      if (!t || placed_.find(n.id) == placed_.end()) continue;
       if (t->robot == batch.robot && std::abs(t->time - batch.time) < params_.matching.min_time_between_segments_s)
         continue;
       by_target[t->robot].push_back({id, n.id, a, world_centroid(n.id)});
     }
   }
-  times_.match_ms = ms_since(t);
-  bool localized = false;
-  for (auto& [target_robot, matches] : by_target) {
-    t = clock::now();
-    auto& rec = recognizers_[{batch.robot, target_robot}];
-    if (!rec) rec = std::make_unique<Recognizer>(params_.recognition);
-    const auto found = rec->recognize(matches);
-    if (found.empty()) { times_.verify_ms += ms_since(t); continue; }
-    auto last = last_localization_.find({batch.robot, target_robot});
-    if (last != last_localization_.end() && batch.time - last->second < params_.min_time_between_localizations_s) {
-      times_.verify_ms += ms_since(t);
-      continue;
-    }
-    const Recognition& r = found.front();
-    // The target keyframe: where the target robot was when it saw the matched segments (median time).
-    std::vector<double> times;
-    for (const auto& m : r.matches) times.push_back(placed_.at(m.target).time);
-    std::nth_element(times.begin(), times.begin() + static_cast<long>(times.size() / 2), times.end());
-    Localization loc;
-    loc.time = batch.time;
-    loc.source_robot = batch.robot;
-    loc.target_robot = target_robot;
-    loc.pairs = r.matches.size();
-    loc.a = graph_.nearest(target_robot, times[times.size() / 2]);
-    loc.b = here;
-    loc.transform = r.transform;
-    // Refine on the matched segments' points.
-    std::vector<Eigen::Vector3f> src_pts, tgt_pts;
-    for (const auto& m : r.matches) {
-      const auto a = world_sample(sources.at(m.source).where), b = world_sample(placed_.at(m.target));
-      src_pts.insert(src_pts.end(), a.begin(), a.end());
-      tgt_pts.insert(tgt_pts.end(), b.begin(), b.end());
-    }
-    const IcpResult icp = refine_icp(src_pts, tgt_pts, r.transform, 0.3, 30);
-    if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) loc.transform = icp.transform;
-    loc.a_T_b = graph_.pose(loc.a).inverse() * loc.transform * graph_.pose(loc.b);
-    times_.verify_ms += ms_since(t);
-    if (!params_.localization_only) {
-      if (!graph_.add_closure({loc.a, loc.b, loc.a_T_b})) continue;
-      if (params_.defer_optimisation) {
-        optimise_pending_ = true;
-      } else {
-        t = clock::now();
-        graph_.optimise();
-        times_.optimise_ms += ms_since(t);
-      }
-    }
-    last_localization_[{batch.robot, target_robot}] = batch.time;
-    step_.push_back(loc);
-    all_.push_back(loc);
-    localized = true;
+  return by_target;
+}
+
+std::optional<Localization> Localizer::verify(const SegmentBatch& batch, NodeId here, int target_robot,
+                                              const std::vector<Match>& matches) {
+  auto& rec = recognizers_[{batch.robot, target_robot}];
+  if (!rec) rec = std::make_unique<Recognizer>(params_.recognition);
+  const auto found = rec->recognize(matches);
+  if (found.empty()) return std::nullopt;
+  const auto last = last_localization_.find({batch.robot, target_robot});
+  if (last != last_localization_.end() && batch.time - last->second < params_.min_time_between_localizations_s)
+    return std::nullopt;
+  const Recognition& r = found.front();
+  // The target keyframe: where the target robot was when it saw the matched segments (median time).
+  std::vector<double> times;
+  for (const auto& m : r.matches) times.push_back(placed_.at(m.target).time);
+  std::nth_element(times.begin(), times.begin() + static_cast<long>(times.size() / 2), times.end());
+  Localization loc;
+  loc.time = batch.time;
+  loc.source_robot = batch.robot;
+  loc.target_robot = target_robot;
+  loc.pairs = r.matches.size();
+  loc.a = graph_.nearest(target_robot, times[times.size() / 2]);
+  loc.b = here;
+  loc.transform = r.transform;
+  // Refine on the matched segments' points.
+  const auto& sources = sources_.at(batch.robot);
+  std::vector<Eigen::Vector3f> src_pts, tgt_pts;
+  for (const auto& m : r.matches) {
+    const auto a = world_sample(sources.at(m.source).where), b = world_sample(placed_.at(m.target));
+    src_pts.insert(src_pts.end(), a.begin(), a.end());
+    tgt_pts.insert(tgt_pts.end(), b.begin(), b.end());
   }
-  // Without a localization this scan, its descriptions join the target map
-  // (a localizing scan's segments would duplicate what they matched).
-  if (!localized && !params_.localization_only) {
-    for (const auto& obs : batch.described) {
-      const Source& s = sources[obs.id];
-      map_.upsert({obs.id, batch.robot, batch.time, obs.centroid, obs.descriptor, obs.semantic, obs.points});
-      placed_[obs.id] = s.where;
+  const IcpResult icp = refine_icp(src_pts, tgt_pts, r.transform, 0.3, 30);
+  if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) loc.transform = icp.transform;
+  loc.a_T_b = graph_.pose(loc.a).inverse() * loc.transform * graph_.pose(loc.b);
+  return loc;
+}
+
+bool Localizer::close_loop(const Localization& loc) {
+  if (!params_.localization_only) {
+    if (!graph_.add_closure({loc.a, loc.b, loc.a_T_b})) return false;
+    if (params_.defer_optimisation) {
+      optimise_pending_ = true;
+    } else {
+      StageTimer timer(&times_.optimise_ms);
+      graph_.optimise();
     }
-    for (SegmentId id : map_.filter_duplicates()) placed_.erase(id);
   }
-  return step_;
+  last_localization_[{loc.source_robot, loc.target_robot}] = loc.time;
+  step_.push_back(loc);
+  all_.push_back(loc);
+  return true;
+}
+
+void Localizer::extend_map(const SegmentBatch& batch) {
+  const auto& sources = sources_.at(batch.robot);
+  for (const auto& obs : batch.described) {
+    map_.upsert({obs.id, batch.robot, batch.time, obs.centroid, obs.descriptor, obs.semantic, obs.points});
+    placed_[obs.id] = sources.at(obs.id).where;
+  }
+  for (SegmentId id : map_.filter_duplicates()) placed_.erase(id);
 }
 
 }  // namespace segmap

@@ -10,6 +10,7 @@
 // in their own frames (separate components) until a closure links them.
 #include <map>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "core/backend/pose_graph.hpp"
@@ -71,6 +72,15 @@ struct Localization {
   Eigen::Isometry3d a_T_b = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d transform = Eigen::Isometry3d::Identity();  // target world <- source world (before optimising)
 };
+
+// How far an estimated relative pose lies from the truth; the one definition
+// of a true localization (replay, the tools and the tests): within 1 m and 2 degrees.
+inline constexpr double kTrueLocalizationM = 1.0, kTrueLocalizationDeg = 2.0;
+struct PoseError {
+  double translation_m = 0, rotation_deg = 0;
+  bool is_true() const { return translation_m < kTrueLocalizationM && rotation_deg < kTrueLocalizationDeg; }
+};
+PoseError pose_error(const Eigen::Isometry3d& estimate, const Eigen::Isometry3d& truth);
 
 // Where process() spent its time (the daemon's match/verify/optimise stages).
 struct LocalizerTimes {
@@ -143,6 +153,13 @@ class Localizer {
     std::vector<float> aligned_descriptor;       // with the alignment: what decodes (empty: the map's descriptor)
   };
   std::vector<Eigen::Vector3f> world_sample(const Placed& p) const;
+  // The steps of process().
+  void update_live_segments(const SegmentBatch& batch, NodeId here);
+  std::map<int, std::vector<Match>> candidates_by_target(const SegmentBatch& batch) const;
+  std::optional<Localization> verify(const SegmentBatch& batch, NodeId here, int target_robot,
+                                     const std::vector<Match>& matches);
+  bool close_loop(const Localization& loc);  // false: the graph refused the closure
+  void extend_map(const SegmentBatch& batch);
   struct Source {
     SegmentObservation obs;
     Placed where;

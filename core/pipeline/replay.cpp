@@ -86,11 +86,11 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
         const Robot& ra = robots[static_cast<size_t>(ia)];
         const Robot& rbb = robots[static_cast<size_t>(ib)];
         const Eigen::Isometry3d truth = ra.seq.poses[loc.a.index].inverse() * rbb.seq.poses[loc.b.index];
-        const Eigen::Isometry3d err = loc.a_T_b.inverse() * truth;
+        const PoseError err = pose_error(loc.a_T_b, truth);
         rl.truth_known = true;
-        rl.translation_error_m = err.translation().norm();
-        rl.rotation_error_deg = Eigen::AngleAxisd(err.linear()).angle() * 180.0 / M_PI;
-        rl.is_true = rl.translation_error_m < 1.0 && rl.rotation_error_deg < 2.0;
+        rl.translation_error_m = err.translation_m;
+        rl.rotation_error_deg = err.rotation_deg;
+        rl.is_true = err.is_true();
       }
       if (on_localization) on_localization(rl);
       result.localizations.push_back(rl);

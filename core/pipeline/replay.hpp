@@ -44,7 +44,7 @@ struct ReplayOptions {
 };
 
 // A localization is true when its relative pose is within 1 m and 2 degrees of
-// the ground truth (poses.txt).
+// the ground truth (poses.txt; PoseError::is_true).
 Result<ReplayResult> replay(const std::vector<std::string>& robot_dirs, const Config& config,
                             const ReplayOptions& options = {},
                             const std::function<void(const ReplayLocalization&)>& on_localization = nullptr);

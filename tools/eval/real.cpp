@@ -510,9 +510,10 @@ Result<RealEvaluation> evaluate_real(const std::vector<std::string>& dirs, const
       // The passes' first poses in the set's common frame.
       const auto& g = sets[src.set].groups;
       const Eigen::Isometry3d truth = g[dst.group].poses.front().inverse() * g[src.group].poses.front();
-      const Eigen::Isometry3d err = truth.inverse() * l.transform;
-      out.translation_error_m = err.translation().norm();
-      out.rotation_error_deg = Eigen::AngleAxisd(err.linear()).angle() * 180.0 / M_PI;
+      const PoseError err = pose_error(l.transform, truth);
+      out.translation_error_m = err.translation_m;
+      out.rotation_error_deg = err.rotation_deg;
+      out.is_true = err.is_true();
     }
     ev.localizations.push_back(out);
   }

@@ -173,6 +173,7 @@ struct RealLocated {
   bool same_set = false;
   bool truth_known = false;  // a revisit's later pass on its earlier one
   double translation_error_m = 0, rotation_error_deg = 0;
+  bool is_true = false;      // within the truth's 1 m and 2 degrees (PoseError::is_true)
 };
 struct RealEvaluation {
   bool decimate = false;

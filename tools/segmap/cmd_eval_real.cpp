@@ -211,7 +211,9 @@ int run_eval_real(const std::vector<std::string>& inputs, const std::map<std::st
     j.key("source").value(l.source).key("target").value(l.target);
     j.key("pairs").value(static_cast<uint64_t>(l.pairs));
     j.key("same_set").value(l.same_set);
-    if (l.truth_known) j.key("translation_error_m").value(l.translation_error_m).key("rotation_error_deg").value(l.rotation_error_deg);
+    if (l.truth_known)
+      j.key("true").value(l.is_true).key("translation_error_m").value(l.translation_error_m)
+          .key("rotation_error_deg").value(l.rotation_error_deg);
     j.end_object();
     std::fprintf(stderr, "segmap eval-real: %s localized on %s, %zu pairs", l.source.c_str(), l.target.c_str(), l.pairs);
     if (l.truth_known) std::fprintf(stderr, ": %.3f m, %.3f deg from the truth", l.translation_error_m, l.rotation_error_deg);
