@@ -27,6 +27,14 @@ if(SEGMAP_WERROR)
   add_compile_options(-Werror)
 endif()
 
+# Sanitizer builds (scripts/run-sanitizers): "thread", or "address,undefined".
+# The trainer is left out of them (libtorch is not instrumented).
+set(SEGMAP_SANITIZE "" CACHE STRING "Build with -fsanitize=VALUE (thread | address,undefined)")
+if(SEGMAP_SANITIZE)
+  add_compile_options(-fsanitize=${SEGMAP_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all -g)
+  add_link_options(-fsanitize=${SEGMAP_SANITIZE})
+endif()
+
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)
 find_package(Threads REQUIRED)

@@ -16,6 +16,13 @@ set_tests_properties(test_worlds_remove PROPERTIES FIXTURES_CLEANUP test_worlds)
 # first (ctest's COST), so that they do not end the run alone on one core.
 # OUTSIDE names tests built into the executable but left out of ctest: the
 # paper's full-scale runs, too long for every test run on 2 cores.
+# Sanitized builds (scripts/run-sanitizers) run 2-15x slower: four times the limits.
+set(SEGMAP_TEST_TIMEOUT 600)
+set(SEGMAP_LONG_TEST_TIMEOUT 1200)
+if(SEGMAP_SANITIZE)
+  set(SEGMAP_TEST_TIMEOUT 2400)
+  set(SEGMAP_LONG_TEST_TIMEOUT 4800)
+endif()
 function(segmap_test name)
   cmake_parse_arguments(arg "" "LONG;OUTSIDE" "" ${ARGN})
   add_executable(${name} ${name}.cpp)
@@ -28,12 +35,12 @@ function(segmap_test name)
   list(JOIN excluded ":" excluded)
   if(arg_LONG)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "${arg_LONG}"
-                         PROPERTIES TIMEOUT 1200 COST 10000 ${common})
+                         PROPERTIES TIMEOUT ${SEGMAP_LONG_TEST_TIMEOUT} COST 10000 ${common})
   endif()
   if(excluded)
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${excluded}" PROPERTIES TIMEOUT 600 ${common})
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${excluded}" PROPERTIES TIMEOUT ${SEGMAP_TEST_TIMEOUT} ${common})
   else()
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ${common})
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${SEGMAP_TEST_TIMEOUT} ${common})
   endif()
 endfunction()
 
