@@ -12,13 +12,16 @@
 #include <thread>
 
 #include "core/common/json.hpp"
+#include "core/config/schema.hpp"
 #include "core/io/kitti.hpp"
 #include "core/io/ply.hpp"
 #include "core/pipeline/reconstruction.hpp"
 #include "core/pipeline/robot.hpp"
+#include "core/pipeline/schedule.hpp"
 #include "daemon/drop_queue.hpp"
 #include "daemon/snapshots.hpp"
 #include "daemon/socket_input.hpp"
+#include "daemon/wakeup.hpp"
 
 namespace segmap::daemon {
 namespace fs = std::filesystem;
@@ -85,6 +88,9 @@ struct Robot {
   DropQueue<BatchMsg> out;
   DropQueue<Correction> corrections;
   DropQueue<LiveFrame> live;  // socket -> this robot
+  // Rung by the socket thread after a live frame, by localization after it
+  // takes a batch (room in `out`), and on stop.
+  Wakeup wake;
   std::thread thread;
   // Written by the robot thread.
   std::atomic<bool> finished{false};
@@ -125,12 +131,16 @@ void pin(std::thread& t, int cpu, const std::string& what, spdlog::logger& log) 
     log.info("{}: pinned to CPU {}", what, cpu);
 }
 
-void sleep_until_or_stop(int64_t deadline_ns, const std::atomic<bool>& stop, std::atomic<int64_t>& heartbeat) {
+// The longest a waiting thread goes without beating its heartbeat.
+constexpr std::chrono::milliseconds kHeartbeatPeriod{20};
+
+void sleep_until_or_stop(int64_t deadline_ns, const std::atomic<bool>& stop, std::atomic<int64_t>& heartbeat,
+                         Wakeup& wake) {
   while (!stop.load(std::memory_order_relaxed)) {
     const int64_t now = now_ns();
     heartbeat.store(now, std::memory_order_relaxed);
     if (now >= deadline_ns) return;
-    std::this_thread::sleep_for(std::chrono::nanoseconds(std::min<int64_t>(deadline_ns - now, 20'000'000)));
+    wake.wait_for(std::min<std::chrono::nanoseconds>(std::chrono::nanoseconds(deadline_ns - now), kHeartbeatPeriod));
   }
 }
 
@@ -168,6 +178,8 @@ struct Daemon::Impl {
   DropQueue<PoseGraph> optimise_jobs{1, DaemonParams::DropPolicy::kDropNewest};
   DropQueue<OptimisedGraph> optimised{1, DaemonParams::DropPolicy::kDropNewest};
   std::atomic<bool> stop_optimiser{false};
+  // Doorbells of the consumer threads (wakeup.hpp); drained_wake: stop() waits on it for localization to drain.
+  Wakeup localization_wake, optimiser_wake, writer_wake, drained_wake;
   std::atomic<int64_t> optimiser_heartbeat{0};
   Histograms optimiser_stages;  // written by the optimiser thread
   std::thread localization_thread, writer_thread, socket_thread, optimiser_thread;
@@ -201,7 +213,9 @@ struct Daemon::Impl {
       r.robot_stages.record_ms(Stage::kDescribe, t.describe_ms);
       r.odometry_skipped.store(r.pipeline->odometry_skipped(), std::memory_order_relaxed);
       BatchMsg msg{b, arrived, now_ns()};
-      const bool ok = fast && !r.is_live() ? r.out.push_waiting(std::move(msg), stop_inputs) : r.out.push(std::move(msg));
+      const bool ok = fast && !r.is_live() ? r.out.push_waiting(std::move(msg), stop_inputs, r.wake)
+                                           : r.out.push(std::move(msg));
+      localization_wake.ring();
       if (!ok && !stop_inputs.load(std::memory_order_relaxed))
         log->warn("{}: localization queue full, batch of scan at t={:.3f} dropped ({} so far)", r.input.name, time,
                   r.out.dropped());
@@ -219,7 +233,7 @@ struct Daemon::Impl {
       }
       if (r.is_live()) {
         if (!r.live.try_pop(&live)) {
-          std::this_thread::sleep_for(std::chrono::microseconds(500));
+          r.wake.wait_for(kHeartbeatPeriod);
           continue;
         }
         // Ingest of a live frame: from parsed (socket thread) to taken up here.
@@ -234,7 +248,7 @@ struct Daemon::Impl {
       int64_t arrived = now_ns();
       if (!fast) {
         arrived = start_ns + static_cast<int64_t>((time - t0) * 1e9);
-        sleep_until_or_stop(arrived, stop_inputs, r.heartbeat_ns);
+        sleep_until_or_stop(arrived, stop_inputs, r.heartbeat_ns, r.wake);
         if (stop_inputs.load(std::memory_order_relaxed)) break;
       }
       const int64_t read_start = now_ns();
@@ -252,10 +266,13 @@ struct Daemon::Impl {
       handle(*scan, time, recorded, fast ? read_start : arrived);
     }
     // A batch the full queue made us hold goes in before we say we are done.
-    while (!r.out.flush() && !stop_inputs.load(std::memory_order_relaxed))
-      sleep_until_or_stop(now_ns() + 1'000'000, stop_inputs, r.heartbeat_ns);
+    while (!r.out.flush() && !stop_inputs.load(std::memory_order_relaxed)) {
+      localization_wake.ring();
+      sleep_until_or_stop(now_ns() + 20'000'000, stop_inputs, r.heartbeat_ns, r.wake);
+    }
     r.heartbeat_ns.store(now_ns(), std::memory_order_relaxed);
     r.finished.store(true, std::memory_order_release);
+    localization_wake.ring();
     if (!r.is_live()) log->info("{}: replay done ({} scans)", r.input.name, r.scans.load());
   }
 
@@ -272,6 +289,7 @@ struct Daemon::Impl {
     auto enqueue_job = [&](WriteJob::Kind kind, const std::string& path, double threshold) {
       WriteJob job{kind, localizer->serialize(), path, static_cast<float>(threshold)};
       if (!jobs.push(std::move(job))) log->warn("writer busy: {} skipped", kind == WriteJob::Kind::kSnapshot ? "snapshot" : "export");
+      writer_wake.ring();
     };
     bool optimising = false;
     double last_batch_time = 0;
@@ -282,7 +300,10 @@ struct Daemon::Impl {
         optimising = false;
         if (localizer->adopt_optimisation(done.graph)) send_corrections(last_batch_time);
       }
-      if (!optimising && localizer->optimisation_pending()) optimising = optimise_jobs.push(localizer->optimisation_job());
+      if (!optimising && localizer->optimisation_pending()) {
+        optimising = optimise_jobs.push(localizer->optimisation_job());
+        optimiser_wake.ring();
+      }
     };
     while (true) {
       const int64_t now = now_ns();
@@ -309,7 +330,6 @@ struct Daemon::Impl {
       }
       // The next batch in time order (ties: lower robot); wait for a robot
       // that is still running, but not beyond merge_wait.
-      int pick = -1;
       bool any_running = false;
       int64_t oldest_enqueued = now;
       for (size_t k = 0; k < robots.size(); ++k) {
@@ -322,14 +342,17 @@ struct Daemon::Impl {
           r.carried_retired.insert(r.carried_retired.end(), dropped.batch.retired.begin(), dropped.batch.retired.end());
         });
         any_running |= r.was_running || r.head != nullptr;
-        if (!r.head) continue;
-        oldest_enqueued = std::min(oldest_enqueued, r.head->enqueued_ns);
-        if (pick < 0 || r.head->batch.time < robots[static_cast<size_t>(pick)]->head->batch.time) pick = static_cast<int>(k);
+        if (r.head) oldest_enqueued = std::min(oldest_enqueued, r.head->enqueued_ns);
       }
+      const int pick = earliest_robot(robots.size(), [&](size_t k) -> std::optional<double> {
+        if (!robots[k]->head) return std::nullopt;
+        return robots[k]->head->batch.time;
+      });
       if (pick < 0) {
         if (!any_running && !socket) localization_idle_done.store(true, std::memory_order_release);
+        drained_wake.ring();
         if (stop_localization.load(std::memory_order_relaxed)) break;
-        std::this_thread::sleep_for(std::chrono::microseconds(500));
+        localization_wake.wait_for(kHeartbeatPeriod);
         continue;
       }
       // A running robot without a queued batch may still send one older than
@@ -341,11 +364,13 @@ struct Daemon::Impl {
       for (const auto& r : robots) wait |= !r->head && r->was_running && r->last_time < pick_time;
       if (wait && !stop_localization.load(std::memory_order_relaxed) &&
           (strict_order || now - oldest_enqueued < merge_wait_ns)) {
-        std::this_thread::sleep_for(std::chrono::microseconds(200));
+        const auto left = std::chrono::nanoseconds(strict_order ? INT64_MAX : merge_wait_ns - (now - oldest_enqueued));
+        localization_wake.wait_for(std::min<std::chrono::nanoseconds>(left, kHeartbeatPeriod));
         continue;
       }
       Robot& r = *robots[static_cast<size_t>(pick)];
       r.out.try_pop(&msg);
+      r.wake.ring();  // room in its queue for a batch it holds or waits to push
       SegmentBatch& b = msg.batch;
       r.last_time = b.time;
       if (!r.carried_merges.empty() || !r.carried_retired.empty()) {
@@ -384,7 +409,7 @@ struct Daemon::Impl {
     while (optimising) {
       localization_heartbeat.store(now_ns(), std::memory_order_relaxed);
       manage_optimisation();
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      if (optimising) localization_wake.wait_for(kHeartbeatPeriod);
     }
     if (localizer->optimisation_pending()) {
       PoseGraph g = localizer->optimisation_job();
@@ -411,7 +436,7 @@ struct Daemon::Impl {
     while (!stop_optimiser.load(std::memory_order_acquire)) {
       optimiser_heartbeat.store(now_ns(), std::memory_order_relaxed);
       if (!optimise_jobs.try_pop(&job)) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        optimiser_wake.wait_for(kHeartbeatPeriod);
         continue;
       }
       const int64_t t0 = now_ns();
@@ -419,6 +444,7 @@ struct Daemon::Impl {
       const double seconds = seconds_between(t0, now_ns());
       optimiser_stages.record(Stage::kOptimise, seconds);
       optimised.push(OptimisedGraph{std::move(job), seconds});
+      localization_wake.ring();
     }
   }
 
@@ -450,7 +476,7 @@ struct Daemon::Impl {
       writer_heartbeat.store(now_ns(), std::memory_order_relaxed);
       if (!jobs.try_pop(&job)) {
         if (stop_writer.load(std::memory_order_acquire)) break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+        writer_wake.wait_for(kHeartbeatPeriod);
         continue;
       }
       if (job.kind == WriteJob::Kind::kSnapshot) {
@@ -585,6 +611,7 @@ Status Daemon::start() {
           [&d](uint16_t robot) {
             if (robot < d.robots.size() && d.robots[robot]->is_live()) {
               d.robots[robot]->connections.fetch_add(1, std::memory_order_relaxed);
+              d.localization_wake.ring();
               d.log->info("{}: sender connected", d.robots[robot]->input.name);
             }
           },
@@ -593,17 +620,20 @@ Status Daemon::start() {
             Robot& r = *d.robots[f.robot];
             if (!r.live.push(LiveFrame{std::move(f), now_ns()}))
               d.log->warn("{}: input queue full, frame dropped", r.input.name);
+            r.wake.ring();
             return true;
           },
           [&d](const std::vector<uint16_t>& robots) {
             for (uint16_t id : robots)
               if (id < d.robots.size()) {
                 d.robots[id]->connections.fetch_sub(1, std::memory_order_relaxed);
+                d.localization_wake.ring();
                 d.log->info("{}: sender disconnected", d.robots[id]->input.name);
               }
           },
           [&d] {
-            for (auto& r : d.robots) r->live.flush();
+            for (auto& r : d.robots)
+              if (!r->live.flush()) r->wake.ring();
           });
     });
   }
@@ -628,7 +658,10 @@ bool Daemon::healthy(double max_stall_s) const {
   return true;
 }
 
-void Daemon::request_export() { impl_->export_requested.store(true); }
+void Daemon::request_export() {
+  impl_->export_requested.store(true);
+  impl_->localization_wake.ring();
+}
 
 void Daemon::reload(const Config& next) {
   Impl& d = *impl_;
@@ -645,19 +678,8 @@ void Daemon::reload(const Config& next) {
   for (const auto& k : restart) d.log->warn("reload: {} changed but needs a restart; the running value stays", k);
   // Only the live keys move into the running config.
   Config& c = d.config;
-  c.daemon.log_level = next.daemon.log_level;
-  c.daemon.events = next.daemon.events;
-  c.daemon.latency_json = next.daemon.latency_json;
-  c.daemon.prometheus_textfile = next.daemon.prometheus_textfile;
-  c.daemon.export_ply = next.daemon.export_ply;
-  c.daemon.export_threshold = next.daemon.export_threshold;
-  c.daemon.report_interval_s = next.daemon.report_interval_s;
-  c.daemon.snapshot_interval_s = next.daemon.snapshot_interval_s;
-  c.localization.matching.knn = next.localization.matching.knn;
-  c.localization.matching.min_map_segments = next.localization.matching.min_map_segments;
-  c.localization.matching.min_time_between_segments_s = next.localization.matching.min_time_between_segments_s;
-  c.localization.matching.exclude_vehicles = next.localization.matching.exclude_vehicles;
-  c.localization.min_time_between_localizations_s = next.localization.min_time_between_localizations_s;
+  for (const ConfigKey& k : config_schema())
+    if (k.live) copy_config_value(k, next, &c);
   for (const auto& k : changed)
     if (reloadable_key(k)) {
       auto it = next.set_keys.find(k);
@@ -665,6 +687,7 @@ void Daemon::reload(const Config& next) {
     }
   d.log->set_level(spdlog::level::from_str(c.daemon.log_level));
   d.control.push(d.control_from(c));
+  d.localization_wake.ring();
 }
 
 Status Daemon::stop() {
@@ -677,25 +700,30 @@ Status Daemon::stop() {
   d.stop_socket.store(true);
   if (d.socket_thread.joinable()) d.socket_thread.join();
   d.stop_inputs.store(true);
-  for (auto& r : d.robots)
+  for (auto& r : d.robots) {
+    r->wake.ring();
     if (r->thread.joinable()) r->thread.join();
-  // Localization drains what the robots queued (every robot is finished now).
-  while (!d.localization_idle_done.load(std::memory_order_acquire) && d.socket == nullptr)
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  if (d.socket) {
-    // Live robots never "finish" by replay; wait until their queues are empty.
-    bool empty = false;
-    while (!empty) {
-      empty = true;
-      for (auto& r : d.robots) empty &= r->out.size() == 0;
-      if (!empty) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    }
+  }
+  // Localization drains what the robots queued (every robot is finished now;
+  // live robots never "finish" by replay: their queues must be empty).
+  const auto drained = [&d] {
+    if (!d.socket) return d.localization_idle_done.load(std::memory_order_acquire);
+    for (auto& r : d.robots)
+      if (r->out.size() != 0) return false;
+    return true;
+  };
+  while (!drained()) {
+    d.localization_wake.ring();
+    d.drained_wake.wait_for(kHeartbeatPeriod);
   }
   d.stop_localization.store(true);
+  d.localization_wake.ring();
   d.localization_thread.join();
   d.stop_optimiser.store(true, std::memory_order_release);
+  d.optimiser_wake.ring();
   if (d.optimiser_thread.joinable()) d.optimiser_thread.join();
   d.stop_writer.store(true, std::memory_order_release);
+  d.writer_wake.ring();
   d.writer_thread.join();
   // Every thread has stopped: the map is ours to serialise here.
   d.write_snapshot(d.localizer->serialize());

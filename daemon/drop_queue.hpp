@@ -16,11 +16,11 @@
 #include <chrono>
 #include <cstdint>
 #include <optional>
-#include <thread>
 
 #include <readerwriterqueue/readerwriterqueue.h>
 
 #include "core/config/config.hpp"
+#include "daemon/wakeup.hpp"
 
 namespace segmap::daemon {
 
@@ -52,11 +52,12 @@ class DropQueue {
     return !pending_;
   }
   // Producer of recorded data replayed as fast as possible: waits for room
-  // instead of dropping (there is no sensor to fall behind). False if `stop`.
-  bool push_waiting(T&& item, const std::atomic<bool>& stop) {
+  // instead of dropping (there is no sensor to fall behind), on `room`, which
+  // the consumer rings after it takes an item. False if `stop`.
+  bool push_waiting(T&& item, const std::atomic<bool>& stop, Wakeup& room) {
     while (q_.size_approx() >= capacity_) {
       if (stop.load(std::memory_order_relaxed)) return false;
-      std::this_thread::sleep_for(std::chrono::microseconds(200));
+      room.wait_for(std::chrono::milliseconds(20));
     }
     return q_.try_enqueue(std::move(item));
   }

@@ -1,5 +1,6 @@
-// segmapd: its queues, snapshots and config checks, and the whole daemon on
-// simulated robots (exact ground truth) through files and through its socket.
+// segmapd: its snapshots and config checks, and the whole daemon on simulated
+// robots (exact ground truth) through files and through its socket (its
+// queues and wakeups: test_drop_queue.cpp).
 #include <signal.h>
 #include <spawn.h>
 #include <sys/socket.h>
@@ -24,7 +25,6 @@
 #include "core/pipeline/replay.hpp"
 #include "core/pipeline/robot.hpp"
 #include "daemon/daemon.hpp"
-#include "daemon/drop_queue.hpp"
 #include "daemon/frame.hpp"
 #include "daemon/snapshots.hpp"
 #include "segmap/kernels/model.hpp"
@@ -38,72 +38,6 @@ namespace segmap {
 namespace {
 
 using daemon::Daemon;
-using daemon::DropQueue;
-using Policy = DaemonParams::DropPolicy;
-
-// ---------------------------------------------------------------- queues
-
-TEST(DropQueue, DropOldestHandsTheConsumerTheNewestAndCountsEveryDrop) {
-  DropQueue<int> q(4, Policy::kDropOldest);
-  for (int i = 0; i < 10; ++i) EXPECT_TRUE(q.push(int(i)));  // the producer never fails below 2x capacity
-  std::vector<int> dropped, got;
-  int v;
-  while (q.peek([&](const int& d) { dropped.push_back(d); })) {
-    q.try_pop(&v);
-    got.push_back(v);
-  }
-  EXPECT_EQ(got, (std::vector<int>{6, 7, 8, 9}));
-  EXPECT_EQ(dropped, (std::vector<int>{0, 1, 2, 3, 4, 5}));
-  EXPECT_EQ(q.dropped(), 6u);
-}
-
-TEST(DropQueue, DropNewestRefusesOnceFull) {
-  DropQueue<int> q(4, Policy::kDropNewest);
-  for (int i = 0; i < 10; ++i) EXPECT_EQ(q.push(int(i)), i < 4);
-  std::vector<int> got;
-  int v;
-  while (q.try_pop(&v)) got.push_back(v);
-  EXPECT_EQ(got, (std::vector<int>{0, 1, 2, 3}));
-  EXPECT_EQ(q.dropped(), 6u);
-}
-
-TEST(DropQueue, ConcurrentProducerAndConsumerLoseNothingUncounted) {
-  for (Policy policy : {Policy::kDropOldest, Policy::kDropNewest}) {
-    for (uint32_t seed = 1; seed <= 4; ++seed) {
-      DropQueue<int> q(8, policy);
-      constexpr int kItems = 20000;
-      std::atomic<bool> done{false};
-      std::vector<int> got;
-      std::thread consumer([&] {
-        std::mt19937 rng(seed);
-        int v;
-        while (true) {
-          const bool finished = done.load();
-          if (q.try_pop(&v)) {
-            got.push_back(v);
-            if (rng() % 64 == 0) std::this_thread::sleep_for(std::chrono::microseconds(rng() % 200));
-          } else if (finished) {
-            break;
-          }
-        }
-      });
-      std::mt19937 rng(seed * 7);
-      for (int i = 0; i < kItems; ++i) {
-        q.push(int(i));
-        if (rng() % 128 == 0) std::this_thread::sleep_for(std::chrono::microseconds(rng() % 100));
-      }
-      while (!q.flush()) std::this_thread::yield();
-      done = true;
-      consumer.join();
-      ASSERT_TRUE(std::is_sorted(got.begin(), got.end()));
-      EXPECT_EQ(std::adjacent_find(got.begin(), got.end()), got.end()) << "an item arrived twice";
-      EXPECT_EQ(got.size() + q.dropped(), static_cast<size_t>(kItems));
-      if (policy == Policy::kDropOldest) {
-        EXPECT_EQ(got.back(), kItems - 1) << "the newest item must arrive";
-      }
-    }
-  }
-}
 
 // ---------------------------------------------------------------- snapshots
 

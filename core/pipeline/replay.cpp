@@ -2,8 +2,10 @@
 
 #include <cmath>
 #include <memory>
+#include <optional>
 
 #include "core/pipeline/robot.hpp"
+#include "core/pipeline/schedule.hpp"
 
 namespace segmap {
 
@@ -62,13 +64,11 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
   };
   ReplayResult result;
   while (true) {
-    int pick = -1;  // the robot whose next scan is earliest (ties: lower index)
-    for (size_t r = 0; r < robots.size(); ++r) {
+    const int pick = earliest_robot(robots.size(), [&](size_t r) -> std::optional<double> {
       const Robot& rb = robots[r];
-      if (rb.next >= rb.seq.scan_files.size()) continue;
-      if (pick < 0 || time_of(rb, rb.next) < time_of(robots[static_cast<size_t>(pick)], robots[static_cast<size_t>(pick)].next))
-        pick = static_cast<int>(r);
-    }
+      if (rb.next >= rb.seq.scan_files.size()) return std::nullopt;
+      return time_of(rb, rb.next);
+    });
     if (pick < 0) break;
     Robot& rb = robots[static_cast<size_t>(pick)];
     const size_t i = rb.next++;
