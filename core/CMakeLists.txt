@@ -31,6 +31,7 @@ add_library(segmap_core STATIC
   pipeline/replay.cpp
   pipeline/robot.cpp
   config/config.cpp
+  config/schema.cpp
 )
 target_include_directories(segmap_core PUBLIC ${PROJECT_SOURCE_DIR})
 find_package(Ceres REQUIRED)

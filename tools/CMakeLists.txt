@@ -31,6 +31,7 @@ add_executable(segmap
   segmap/cmd_eval.cpp
   segmap/cmd_eval_real.cpp
   segmap/cmd_compare.cpp
+  segmap/cmd_config.cpp
   segmap/cmd_reconstruct.cpp
   segmap/cmd_send.cpp
 )

@@ -2,14 +2,13 @@
 
 #include <toml++/toml.h>
 
-#include <functional>
 #include <map>
 #include <set>
 #include <sstream>
 #include <vector>
 
 #include "core/common/files.hpp"
-#include "core/description/turns.hpp"
+#include "core/config/schema.hpp"
 
 namespace segmap {
 namespace {
@@ -131,7 +130,52 @@ class Section {
   std::set<std::string> bound_;
 };
 
-constexpr double kBig = 1e9;
+// Binds one schema key's TOML value to its field.
+void bind(Section& s, const ConfigKey& k, Config* cfg) {
+  const char* key = k.key.c_str();
+  switch (k.type) {
+    case ConfigKey::Type::kNumber: s.number(key, k.number(*cfg), k.lo, k.hi); break;
+    case ConfigKey::Type::kInteger:
+      s.integer(key, k.integer(*cfg), static_cast<long long>(k.lo), static_cast<long long>(k.hi));
+      break;
+    case ConfigKey::Type::kBoolean: s.boolean(key, k.boolean(*cfg)); break;
+    case ConfigKey::Type::kString: s.string(key, k.string(*cfg)); break;
+    case ConfigKey::Type::kIntegers:
+      s.integers(key, k.integers(*cfg), static_cast<long long>(k.lo), static_cast<long long>(k.hi));
+      break;
+    case ConfigKey::Type::kChoice:
+      if (const int i = s.choice(key, k.choices); i >= 0) k.set_choice(*cfg, i);
+      break;
+  }
+}
+
+// Each stage's own checks across its keys (Params::IsValid), once its section is bound.
+void validate(const std::string& section, const Config& cfg, Section& s) {
+  std::string e;
+  const auto& fe = cfg.front_end;
+  const auto& loc = cfg.localization;
+  if (section == "odometry") {
+    if (!cfg.odometry.icp.IsValid(&e)) s.invalid("odometry.icp_" + e);
+  } else if (section == "filter") {
+    if (!fe.filter.IsValid(&e)) s.invalid(e);
+  } else if (section == "local_map") {
+    if (!fe.local_map.IsValid(&e)) s.invalid(e);
+  } else if (section == "segmentation") {
+    if (!fe.segmentation.IsValid(&e)) s.invalid(e);
+  } else if (section == "description") {
+    if (fe.description.descriptor == DescriptionParams::Descriptor::kCnn && fe.description.model.empty())
+      s.invalid("description.descriptor: \"cnn\" needs description.model");
+    if (!fe.description.IsValid(&e)) s.invalid(e);
+  } else if (section == "matching") {
+    if (!loc.matching.IsValid(&e)) s.invalid(e);
+  } else if (section == "recognition") {
+    if (!loc.recognition.IsValid(&e)) s.invalid(e);
+  } else if (section == "backend") {
+    if (!loc.backend.IsValid(&e)) s.invalid(e);
+  } else if (section == "daemon") {
+    if (!cfg.daemon.IsValid(&e)) s.invalid(e);
+  }
+}
 
 }  // namespace
 
@@ -144,130 +188,8 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
   }
   Config cfg;
   std::vector<std::string> errors;
-  std::map<std::string, std::function<void(Section&)>> sections;
-  auto& fe = cfg.front_end;
-  sections["odometry"] = [&](Section& s) {
-    auto& p = cfg.odometry;
-    const int src = s.choice("source", {"file", "icp"});
-    if (src >= 0) p.source = static_cast<OdometryParams::Source>(src);
-    s.number("icp_max_range_m", &p.icp.max_range_m, 1, 1000);
-    s.number("icp_min_range_m", &p.icp.min_range_m, 0, 100);
-    s.number("icp_voxel_size_m", &p.icp.voxel_size_m, 0.05, 10);
-    s.integer("icp_max_points_per_voxel", &p.icp.max_points_per_voxel, 1, 32);
-    s.number("icp_initial_threshold_m", &p.icp.initial_threshold_m, 0.01, 100);
-    std::string e;
-    if (!p.icp.IsValid(&e)) s.invalid("odometry.icp_" + e);
-  };
-  sections["filter"] = [&](Section& s) {
-    auto& p = fe.filter;
-    s.boolean("decimate", &p.decimate);
-    s.integer("decimation_step", &p.decimation_step, 1, 1000);
-    s.boolean("limit_range", &p.limit_range);
-    s.number("max_range_m", &p.max_range_m, 0.1, 1000);
-    s.boolean("remove_ground", &p.remove_ground);
-    s.number("ground_min_z_m", &p.ground_min_z_m, -100, 100);
-    std::string e;
-    if (!p.IsValid(&e)) s.invalid(e);
-  };
-  sections["local_map"] = [&](Section& s) {
-    auto& p = fe.local_map;
-    s.number("voxel_size_m", &p.voxel_size_m, 0.01, 10);
-    s.integer("min_points_per_voxel", &p.min_points_per_voxel, 1, 1000000);
-    s.number("radius_m", &p.radius_m, 0.1, 10000);
-    s.number("min_vertical_distance_m", &p.min_vertical_distance_m, -kBig, kBig);
-    s.number("max_vertical_distance_m", &p.max_vertical_distance_m, -kBig, kBig);
-    std::string e;
-    if (!p.IsValid(&e)) s.invalid(e);
-  };
-  sections["segmentation"] = [&](Section& s) {
-    auto& p = fe.segmentation;
-    const int policy = s.choice("policy", {"euclidean", "smoothness"});
-    if (policy >= 0) p.policy = static_cast<SegmenterParams::Policy>(policy);
-    s.number("radius_for_growing_m", &p.radius_for_growing_m, 0.001, 100);
-    s.integer("min_cluster_size", &p.min_cluster_size, 1, 100000000);
-    s.integer("max_cluster_size", &p.max_cluster_size, 1, 100000000);
-    s.number("smoothness_threshold_deg", &p.smoothness_threshold_deg, 0.001, 90);
-    s.number("curvature_threshold", &p.curvature_threshold, 0, 1.0 / 3.0);
-    s.number("normal_radius_m", &p.normal_radius_m, 0.001, 100);
-    std::string e;
-    if (!p.IsValid(&e)) s.invalid(e);
-  };
-  sections["description"] = [&](Section& s) {
-    auto& p = fe.description;
-    s.number("min_growth_for_redescription", &p.min_growth_for_redescription, 0, 10);
-    s.boolean("keep_view_points", &p.keep_view_points);
-    const int d = s.choice("descriptor", {"eigen", "cnn"});
-    if (d >= 0) p.descriptor = static_cast<DescriptionParams::Descriptor>(d);
-    s.string("model", &p.model);
-    s.boolean("int8", &p.int8);
-    s.integer("turns", &p.turns, 1, kMaxTurns);
-    if (p.descriptor == DescriptionParams::Descriptor::kCnn && p.model.empty())
-      s.invalid("description.descriptor: \"cnn\" needs description.model");
-    std::string e;
-    if (!p.IsValid(&e)) s.invalid(e);
-  };
-
-  auto& loc = cfg.localization;
-  sections["matching"] = [&](Section& s) {
-    auto& p = loc.matching;
-    s.integer("knn", &p.knn, 1, 1000);
-    s.integer("min_map_segments", &p.min_map_segments, 0, 100000000);
-    s.number("min_time_between_segments_s", &p.min_time_between_segments_s, 0, 1e6);
-    s.number("duplicate_distance_m", &p.duplicate_distance_m, 0, 100);
-    s.boolean("exclude_vehicles", &p.exclude_vehicles);
-    std::string e;
-    if (!p.IsValid(&e)) s.invalid(e);
-  };
-  sections["recognition"] = [&](Section& s) {
-    auto& p = loc.recognition;
-    const int kind = s.choice("recognizer", {"greedy", "partitioned", "incremental"});
-    if (kind >= 0) p.kind = static_cast<RecognizerParams::Kind>(kind);
-    s.number("resolution_m", &p.resolution_m, 0.001, 100);
-    s.integer("min_cluster_size", &p.min_cluster_size, 3, 100000);
-    s.number("max_consistency_distance_for_caching_m", &p.max_consistency_distance_for_caching_m, 0.001, 1000);
-    s.number("min_time_between_localizations_s", &loc.min_time_between_localizations_s, 0, 1e6);
-    std::string e;
-    if (!p.IsValid(&e)) s.invalid(e);
-  };
-  sections["backend"] = [&](Section& s) {
-    auto& p = loc.backend;
-    s.number("odometry_sigma_translation_m", &p.odometry_sigma_translation_m, 1e-6, 1e3);
-    s.number("odometry_sigma_rotation_rad", &p.odometry_sigma_rotation_rad, 1e-6, 10);
-    s.number("closure_sigma_translation_m", &p.closure_sigma_translation_m, 1e-6, 1e3);
-    s.number("closure_sigma_rotation_rad", &p.closure_sigma_rotation_rad, 1e-6, 10);
-    s.number("cauchy_scale", &p.cauchy_scale, 1e-6, 1e6);
-    s.integer("max_iterations", &p.max_iterations, 1, 100000);
-    s.number("max_solver_time_s", &p.max_solver_time_s, 1e-3, 3600);
-    std::string e;
-    if (!p.IsValid(&e)) s.invalid(e);
-  };
-
-  sections["daemon"] = [&](Section& s) {
-    auto& p = cfg.daemon;
-    s.string("state_dir", &p.state_dir);
-    s.string("socket", &p.socket);
-    s.integer("max_points_per_frame", &p.max_points_per_frame, 1, 100000000);
-    const int rate = s.choice("rate", {"recorded", "fast"});
-    if (rate >= 0) p.rate = static_cast<DaemonParams::Rate>(rate);
-    s.integers("cpus", &p.cpus, 0, 4095);
-    s.integer("localization_cpu", &p.localization_cpu, -1, 4095);
-    s.integer("queue_capacity", &p.queue_capacity, 1, 100000);
-    const int drop = s.choice("drop_policy", {"drop_oldest", "drop_newest"});
-    if (drop >= 0) p.drop_policy = static_cast<DaemonParams::DropPolicy>(drop);
-    s.number("merge_wait_s", &p.merge_wait_s, 0, 3600);
-    s.boolean("optimise_in_background", &p.optimise_in_background);
-    s.number("snapshot_interval_s", &p.snapshot_interval_s, 0, 1e6);
-    s.integer("snapshots_kept", &p.snapshots_kept, 1, 1000);
-    s.number("report_interval_s", &p.report_interval_s, 0.1, 1e6);
-    s.choice("log_level", {"trace", "debug", "info", "warn", "error"});  // bound below as a string
-    s.string("events", &p.events);
-    s.string("latency_json", &p.latency_json);
-    s.string("prometheus_textfile", &p.prometheus_textfile);
-    s.string("export_ply", &p.export_ply);
-    s.number("export_threshold", &p.export_threshold, 0.01, 1.0);
-    std::string e;
-    if (!p.IsValid(&e)) s.invalid(e);
-  };
+  std::set<std::string> sections;  // sorted: errors come in section order
+  for (const ConfigKey& k : config_schema()) sections.insert(k.section);
 
   // [[robot]]: an array of tables, bound one by one.
   if (const toml::node* rn = root.get("robot")) {
@@ -301,15 +223,15 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
       errors.push_back(name + ":" + line_of(k.source()) + ": " + key + ": expected a [" + key + "] table");
     }
   }
-  for (auto& [key, bind] : sections) {
-    const toml::table* t = root.get(key) ? root.get(key)->as_table() : nullptr;
-    Section s(name, key, t, &errors);
-    bind(s);
+  for (const std::string& section : sections) {
+    const toml::table* t = root.get(section) ? root.get(section)->as_table() : nullptr;
+    Section s(name, section, t, &errors);
+    for (const ConfigKey& k : config_schema())
+      if (k.section == section) bind(s, k, &cfg);
+    validate(section, cfg, s);
     s.finish();
     s.record(&cfg.set_keys, &cfg.key_lines);
   }
-  if (const toml::node* n = root.at_path("daemon.log_level").node(); n && n->is_string())
-    cfg.daemon.log_level = n->as_string()->get();
   for (size_t i = 0; i < cfg.robots.size(); ++i) {
     if (!cfg.robots[i].odometry_set) cfg.robots[i].odometry = cfg.odometry.source;
     for (size_t j = 0; j < i; ++j)
@@ -336,12 +258,8 @@ bool DaemonParams::IsValid(std::string* error) const {
 }
 
 bool reloadable_key(const std::string& k) {
-  static const std::set<std::string> live = {
-      "daemon.log_level", "daemon.events", "daemon.latency_json", "daemon.prometheus_textfile",
-      "daemon.export_ply", "daemon.export_threshold", "daemon.report_interval_s", "daemon.snapshot_interval_s",
-      "matching.knn", "matching.min_map_segments", "matching.min_time_between_segments_s",
-      "matching.exclude_vehicles", "recognition.min_time_between_localizations_s"};
-  return live.count(k) > 0;
+  const ConfigKey* key = find_config_key(k);
+  return key && key->live;
 }
 
 Result<Config> load_config(const std::string& path) {

@@ -51,11 +51,7 @@ bool Localizer::adopt_optimisation(const PoseGraph& optimised) {
 }
 
 void Localizer::set_live_params(const LocalizerParams& p) {
-  // What TargetMap, PoseGraph and the recognizers were built with stays.
-  params_.matching.knn = p.matching.knn;
-  params_.matching.min_map_segments = p.matching.min_map_segments;
-  params_.matching.min_time_between_segments_s = p.matching.min_time_between_segments_s;
-  params_.matching.exclude_vehicles = p.matching.exclude_vehicles;
+  params_.matching = p.matching;
   params_.min_time_between_localizations_s = p.min_time_between_localizations_s;
   params_.icp_min_inlier_fraction = p.icp_min_inlier_fraction;
 }

@@ -105,10 +105,10 @@ class Localizer {
   bool optimisation_pending() const { return optimise_pending_; }
   PoseGraph optimisation_job();
   bool adopt_optimisation(const PoseGraph& optimised);
-  // The thresholds that can change while running (the daemon's SIGHUP):
-  // matching.knn, min_map_segments, min_time_between_segments_s,
-  // exclude_vehicles, min_time_between_localizations_s, icp_min_inlier_fraction.
-  // The rest of `p` is ignored (the map, graph and recognizers keep theirs).
+  // The thresholds it reads while running, from `p` (the daemon's SIGHUP):
+  // matching, min_time_between_localizations_s, icp_min_inlier_fraction. The
+  // caller changes only the keys the configuration schema marks live
+  // (core/config/schema.hpp); the map, graph and recognizers keep theirs.
   void set_live_params(const LocalizerParams& p);
 
   const PoseGraph& graph() const { return graph_; }

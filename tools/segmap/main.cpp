@@ -15,6 +15,7 @@ const Command& train_command();
 const Command& eval_command();
 const Command& eval_real_command();
 const Command& compare_command();
+const Command& config_reference_command();
 const Command& reconstruct_command();
 const Command& send_command();
 }
@@ -23,10 +24,11 @@ int main(int argc, char** argv) {
   using namespace segmap::cli;
   const Command* commands[] = {&segment_command(), &sim_command(), &model_command(), &replay_command(),
                               &dataset_command(), &train_command(), &eval_command(), &eval_real_command(), &compare_command(),
+                              &config_reference_command(),
                               &reconstruct_command(), &send_command()};
   auto overview = [&](FILE* out) {
     std::fprintf(out, "usage: segmap <command> [options]\n\ncommands:\n");
-    for (const Command* c : commands) std::fprintf(out, "  %-14s %s\n", c->name.c_str(), c->summary.c_str());
+    for (const Command* c : commands) std::fprintf(out, "  %-17s %s\n", c->name.c_str(), c->summary.c_str());
     std::fprintf(out, "\n'segmap <command> --help' describes one command.\n");
   };
   if (argc < 2) {
