@@ -11,6 +11,7 @@
 #include <sstream>
 #include <thread>
 
+#include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "core/config/schema.hpp"
 #include "core/io/kitti.hpp"
@@ -393,6 +394,14 @@ struct Daemon::Impl {
         localizations.fetch_add(1, std::memory_order_relaxed);
         const std::string line = localization_json(loc);
         log->info("localization: {}", line);
+        // The file removed (its folder too) while running: opened again where it belongs.
+        if (std::error_code ec; events && !std::filesystem::exists(ctl.events_path, ec)) {
+          std::fclose(events);
+          ensure_parent_directory(ctl.events_path);
+          events = std::fopen(ctl.events_path.c_str(), "a");
+          if (!events) log->error("{}: cannot open again; localizations only go to the log", ctl.events_path);
+          else log->warn("{}: was gone; opened again", ctl.events_path);
+        }
         if (events) {
           std::fputs(line.c_str(), events);
           std::fputc('\n', events);
@@ -487,15 +496,17 @@ struct Daemon::Impl {
     }
   }
 
-  void write_snapshot(const std::string& bytes) {
+  // False when it failed (counted and logged; the last good snapshot stays).
+  bool write_snapshot(const std::string& bytes) {
     auto f = snapshots.write(bytes);
     if (f) {
       snapshots_written.fetch_add(1, std::memory_order_relaxed);
       log->info("snapshot {} written ({} bytes)", f->path, bytes.size());
-    } else {
-      snapshot_failures.fetch_add(1, std::memory_order_relaxed);
-      log->error("snapshot: {}", f.error());
+      return true;
     }
+    snapshot_failures.fetch_add(1, std::memory_order_relaxed);
+    log->error("snapshot: {}", f.error());
+    return false;
   }
 
   void export_map(const std::string& bytes, const std::string& path, float threshold) {
@@ -726,9 +737,10 @@ Status Daemon::stop() {
   d.writer_wake.ring();
   d.writer_thread.join();
   // Every thread has stopped: the map is ours to serialise here.
-  d.write_snapshot(d.localizer->serialize());
+  // Only the final snapshot decides: earlier failures (a full or missing disk since recovered) cost nothing now.
+  const bool saved = d.write_snapshot(d.localizer->serialize());
   d.log->info("stopped: {} segments in the map, {} localizations", d.localizer->map().size(), d.localizations.load());
-  return d.snapshot_failures.load() == 0 ? Status::Ok() : Status(Error{"the final snapshot could not be written"});
+  return saved ? Status::Ok() : Status(Error{"the final snapshot could not be written"});
 }
 
 DaemonReport Daemon::report() const {

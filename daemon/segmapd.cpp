@@ -45,6 +45,7 @@ void write_reports(const segmap::daemon::Daemon& d, spdlog::logger& log, bool to
     log.info("latency (all robots):\n{}", text);
   }
   const std::string json_path = dp.latency_json.empty() ? dp.state_dir + "/latency.json" : dp.latency_json;
+  segmap::ensure_parent_directory(json_path);  // the state directory removed while running comes back
   if (auto s = segmap::write_file_atomically(json_path, Daemon::report_json(r) + "\n", false); !s) log.error("{}", s.error());
   if (!dp.prometheus_textfile.empty())
     if (auto s = segmap::write_file_atomically(dp.prometheus_textfile, Daemon::report_prometheus(r), false); !s)
@@ -87,6 +88,9 @@ int main(int argc, char** argv) {
   if (!rate.empty()) config->daemon.rate = rate == "fast" ? segmap::DaemonParams::Rate::kFast : segmap::DaemonParams::Rate::kRecorded;
   log->set_level(spdlog::level::from_str(config->daemon.log_level));
 
+  // A file-size limit (RLIMIT_FSIZE) must fail a write with EFBIG, which the
+  // writers report and retry at their next period, not kill the daemon.
+  signal(SIGXFSZ, SIG_IGN);
   // Signals are taken synchronously by this thread; block them before any
   // other thread exists so that every thread inherits the mask.
   sigset_t signals;

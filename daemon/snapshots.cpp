@@ -61,6 +61,9 @@ Result<SnapshotFile> SnapshotStore::write(const std::string& map_bytes) {
   char name[64];
   std::snprintf(name, sizeof name, "%s%08llu%s", kPrefix, static_cast<unsigned long long>(next_seq_), kSuffix);
   SnapshotFile f{next_seq_, (fs::path(dir_) / name).string()};
+  // The state directory removed while running: made again, so writing resumes.
+  std::string why;
+  if (!ensure_parent_directory(f.path, &why)) return Error{why};
   auto s = write_file_atomically(f.path, map_bytes, true);
   if (!s) return Error{s.error()};
   ++next_seq_;

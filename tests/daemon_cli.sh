@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # segmapd as a process: usage, bad configs refused with file:line, signals
 # (SIGTERM drains and snapshots, SIGHUP reloads, SIGUSR1 exports), a restart
-# loading the snapshot, a per-robot ICP switch, and the systemd unit verified.
+# loading the snapshot, a per-robot ICP switch, the state directory under
+# faults (a file-size limit, removed while serving), and the systemd unit verified.
 set -u
 segmapd=$1; segmap=$2; src=$3
 source "$(dirname "$0")/check.sh"
@@ -76,6 +77,42 @@ expect_text "check-state names it" "foreign: $tmp/state/snapshot-00000002.segmap
 check 2 "start on another descriptor's map" "$segmapd" --config "$tmp/cnn.toml" --rate fast
 expect_text "start names the way out" "move the snapshots out of $tmp/state to begin a new map"
 ls -l "$tmp/state"/snapshot-* | cmp -s - "$tmp/before" || { echo "FAIL: the snapshots changed"; fail=1; }
+
+# The state directory under faults while serving: a file-size limit (writes
+# fail with EFBIG, the daemon is not killed), the limit lifted (snapshots come
+# again), the directory removed (made again, snapshots and events resume).
+cat > "$tmp/faults.toml" <<TOML
+[daemon]
+state_dir = "$tmp/fstate"
+socket = "$tmp/faults.sock"
+snapshot_interval_s = 0.3
+report_interval_s = 0.3
+[[robot]]
+dir = "$tmp/sim/robot_0"
+TOML
+# The log goes through a pipe: the file-size limit would hold a log file too.
+"$segmapd" --config "$tmp/faults.toml" --rate fast > >(cat > "$tmp/flog") 2>&1 &
+pid=$!
+# wait_log PATTERN [N]: until the log holds PATTERN at least N times (default 1), at most 30 s.
+wait_log() { for _ in $(seq 300); do [[ $(grep -c -- "$1" "$tmp/flog") -ge ${2:-1} ]] && return 0; sleep 0.1; done; return 1; }
+wait_log "replay done" && wait_log "snapshot .* written" || { echo "FAIL: no first snapshot: $(cat "$tmp/flog")"; fail=1; }
+prlimit --pid "$pid" --fsize=1000:unlimited  # the soft limit alone: lifting a hard one needs CAP_SYS_RESOURCE
+wait_log "File too large" 2 && echo "ok: a file-size limit fails the snapshot writes" \
+  || { echo "FAIL: no EFBIG report: $(tail -5 "$tmp/flog")"; fail=1; }
+kill -0 "$pid" 2>/dev/null && echo "ok: the daemon survives the limit" || { echo "FAIL: the limit killed the daemon"; fail=1; }
+[[ -n $(ls "$tmp/fstate"/snapshot-*.segmap 2>/dev/null) ]] || { echo "FAIL: the last good snapshot is gone"; fail=1; }
+ls "$tmp/fstate" | grep -q '\.tmp-' && { echo "FAIL: a failed write left its temp file"; fail=1; }
+prlimit --pid "$pid" --fsize=unlimited:unlimited
+written=$(grep -c "snapshot .* written" "$tmp/flog")
+wait_log "snapshot .* written" $((written + 1)) && echo "ok: snapshots resume once the limit is lifted" \
+  || { echo "FAIL: no snapshot after the limit: $(tail -5 "$tmp/flog")"; fail=1; }
+rm -rf "$tmp/fstate"
+for _ in $(seq 300); do [[ -n $(ls "$tmp/fstate"/snapshot-*.segmap 2>/dev/null) ]] && break; sleep 0.1; done
+[[ -n $(ls "$tmp/fstate"/snapshot-*.segmap 2>/dev/null) ]] && echo "ok: a removed state directory is made again" \
+  || { echo "FAIL: no snapshot after the state directory was removed: $(tail -5 "$tmp/flog")"; fail=1; }
+kill -TERM "$pid"; wait "$pid"; rc=$?
+[[ $rc -eq 0 ]] && echo "ok: SIGTERM after the faults exits 0" || { echo "FAIL: exit $rc after the faults: $(tail -5 "$tmp/flog")"; fail=1; }
+[[ -s $tmp/fstate/latency.json ]] || { echo "FAIL: no latency.json in the state directory made again"; fail=1; }
 
 # The unit, pointed at this build's binary.
 if command -v systemd-analyze > /dev/null; then

@@ -13,4 +13,8 @@ Result<std::string> read_file(const std::string& path);
 // regenerated (rendered scans) skip it and keep only the atomic rename.
 Status write_file_atomically(const std::string& path, std::string_view bytes, bool durable = true);
 
+// Creates the folder `path` lies in when it is missing (a state directory
+// removed while running); false with the reason when that fails.
+bool ensure_parent_directory(const std::string& path, std::string* error = nullptr);
+
 }  // namespace segmap
