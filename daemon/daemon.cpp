@@ -67,6 +67,7 @@ struct Control {
 struct WriteJob {
   enum class Kind { kSnapshot, kExport } kind = Kind::kSnapshot;
   std::string map_bytes;
+  LocalizerParams localization;  // export: what the map is read back with (the settings of the moment)
   std::string path;         // export
   float threshold = 0.75f;  // export: decoder probability of a point
 };
@@ -278,8 +279,9 @@ struct Daemon::Impl {
   }
 
   // ---- localization thread ----
-  void localization_loop() {
-    Control ctl = control_from(config);
+  // `ctl`: the live settings at the start; later ones come through `control`
+  // (the running config is the main thread's: reload writes it).
+  void localization_loop(Control ctl) {
     FILE* events = std::fopen(ctl.events_path.c_str(), "a");
     if (!events) log->error("{}: cannot open for appending; localizations only go to the log", ctl.events_path);
     int64_t last_snapshot = now_ns();
@@ -288,7 +290,7 @@ struct Daemon::Impl {
     const bool strict_order = config.daemon.rate == DaemonParams::Rate::kFast && !socket;
     BatchMsg msg;
     auto enqueue_job = [&](WriteJob::Kind kind, const std::string& path, double threshold) {
-      WriteJob job{kind, localizer->serialize(), path, static_cast<float>(threshold)};
+      WriteJob job{kind, localizer->serialize(), ctl.localization, path, static_cast<float>(threshold)};
       if (!jobs.push(std::move(job))) log->warn("writer busy: {} skipped", kind == WriteJob::Kind::kSnapshot ? "snapshot" : "export");
       writer_wake.ring();
     };
@@ -491,7 +493,7 @@ struct Daemon::Impl {
       if (job.kind == WriteJob::Kind::kSnapshot) {
         write_snapshot(job.map_bytes);
       } else {
-        export_map(job.map_bytes, job.path, job.threshold);
+        export_map(job);
       }
     }
   }
@@ -509,13 +511,15 @@ struct Daemon::Impl {
     return false;
   }
 
-  void export_map(const std::string& bytes, const std::string& path, float threshold) {
+  void export_map(const WriteJob& job) {
+    const std::string& path = job.path;
+    const float threshold = job.threshold;
     if (!model.network) {
       log->error("export: the map holds eigen features; decoding needs description.descriptor = \"cnn\"");
       return;
     }
-    Localizer copy(config.localization, model.identity);
-    auto s = copy.deserialize(bytes, "map in memory");
+    Localizer copy(job.localization, model.identity);
+    auto s = copy.deserialize(job.map_bytes, "map in memory");
     if (!s) return log->error("export: {}", s.error());
     ReconstructionStats stats;
     auto ply = reconstruct_map(copy, *model.network, threshold, &stats);
@@ -603,7 +607,7 @@ Status Daemon::start() {
   d.optimiser_heartbeat = t;
   d.writer_thread = std::thread([&d] { d.writer_loop(); });
   if (d.config.daemon.optimise_in_background) d.optimiser_thread = std::thread([&d] { d.optimiser_loop(); });
-  d.localization_thread = std::thread([&d] { d.localization_loop(); });
+  d.localization_thread = std::thread([&d, ctl = d.control_from(d.config)] { d.localization_loop(ctl); });
   pin(d.localization_thread, d.config.daemon.localization_cpu, "localization", *d.log);
   const auto& cpus = d.config.daemon.cpus;
   for (size_t i = 0; i < d.robots.size(); ++i) {
