@@ -1,6 +1,7 @@
-// segmapd: its snapshots and config checks, and the whole daemon on simulated
-// robots (exact ground truth) through files and through its socket (its
-// queues and wakeups: test_drop_queue.cpp).
+// segmapd: its config checks, a start on a foreign map, and the whole daemon
+// on simulated robots (exact ground truth) through files and through its
+// socket (its queues and wakeups: test_drop_queue.cpp; its snapshot store:
+// test_snapshots.cpp).
 #include <signal.h>
 #include <spawn.h>
 #include <sys/socket.h>
@@ -29,6 +30,7 @@
 #include "daemon/snapshots.hpp"
 #include "segmap/kernels/model.hpp"
 #include "sim_dataset.hpp"
+#include "snapshot_support.hpp"
 #include "test_support.hpp"
 #include "tools/sim/simulate.hpp"
 
@@ -38,90 +40,9 @@ namespace segmap {
 namespace {
 
 using daemon::Daemon;
+using test::small_map;
 
 // ---------------------------------------------------------------- snapshots
-
-std::string small_map(int scans, const DescriptorIdentity& made_by = {}) {
-  Localizer loc{LocalizerParams{}, made_by};
-  for (int i = 0; i < scans; ++i) {
-    SegmentBatch b;
-    b.time = 0.1 * i;
-    b.odometry.translation() = Eigen::Vector3d(i, 0, 0);
-    loc.process(b);
-  }
-  return loc.serialize();
-}
-
-TEST(Snapshots, KeepTheNewestAndFallBackPastCorruptOnes) {
-  const std::string dir = test::temp_dir("snapshots");
-  daemon::SnapshotStore store(dir, 3);
-  ASSERT_TRUE(store.open().ok());
-  for (int i = 1; i <= 5; ++i) ASSERT_TRUE(store.write(small_map(i)).ok());
-  auto files = store.list();
-  ASSERT_EQ(files.size(), 3u);
-  EXPECT_EQ(files[0].seq, 5u);
-  EXPECT_EQ(files[2].seq, 3u);
-
-  Localizer loc{LocalizerParams{}};
-  auto loaded = store.load_newest(&loc);
-  ASSERT_TRUE(loaded.found);
-  EXPECT_EQ(loaded.file.seq, 5u);
-  EXPECT_EQ(loc.graph().keyframes(0), 5u);
-
-  // Newest: one flipped byte; next: truncated. The third still loads.
-  auto bytes = read_file(files[0].path);
-  (*bytes)[bytes->size() / 2] ^= 0x40;
-  ASSERT_TRUE(write_file_atomically(files[0].path, *bytes).ok());
-  auto second = read_file(files[1].path);
-  ASSERT_TRUE(write_file_atomically(files[1].path, second->substr(0, second->size() - 9)).ok());
-  // A temp file a killed writer left behind.
-  ASSERT_TRUE(write_file_atomically(dir + "/.snapshot-00000006.segmap.tmp-1-2", "partial", false).ok());
-  std::ofstream(dir + "/.snapshot-00000006.segmap.tmp-99-1") << "partial";
-
-  daemon::SnapshotStore again(dir, 3);
-  ASSERT_TRUE(again.open().ok());
-  EXPECT_FALSE(std::filesystem::exists(dir + "/.snapshot-00000006.segmap.tmp-99-1"));
-  Localizer loc2{LocalizerParams{}};
-  loaded = again.load_newest(&loc2);
-  ASSERT_TRUE(loaded.found);
-  EXPECT_EQ(loaded.file.seq, 3u);
-  EXPECT_EQ(loc2.graph().keyframes(0), 3u);
-  ASSERT_EQ(loaded.rejected.size(), 2u);
-  EXPECT_THAT(loaded.rejected[0], testing::HasSubstr("snapshot-00000005.segmap: checksum mismatch"));
-  EXPECT_THAT(loaded.rejected[1], testing::HasSubstr("snapshot-00000004.segmap"));
-  // Numbering goes on after the newest file, valid or not.
-  auto next = again.write(small_map(2));
-  ASSERT_TRUE(next.ok());
-  EXPECT_EQ(next->seq, 6u);
-}
-
-// Found by fuzz_map: a map whose robots name each other as component roots
-// (with a matching CRC) hung the daemon's start in an endless union-find walk.
-TEST(Snapshots, ACycleOfComponentRootsIsRefusedNotFollowed) {
-  Localizer loc{LocalizerParams{}};
-  for (int robot : {0, 1}) {
-    SegmentBatch b;
-    b.robot = robot;
-    loc.process(b);
-  }
-  std::string bytes = loc.serialize();
-  // magic 8, version 4, descriptor identity 13 (method 1, model crc 4, size 4, turns 4), robot count 4;
-  // per robot: id, root, keyframe count, 160 bytes per keyframe.
-  const size_t robot0 = 29, robot1 = robot0 + 12 + 160;
-  int32_t id0, id1, one = 1, zero = 0;
-  std::memcpy(&id0, bytes.data() + robot0, 4);
-  std::memcpy(&id1, bytes.data() + robot1, 4);
-  ASSERT_EQ(id0, 0);
-  ASSERT_EQ(id1, 1);
-  std::memcpy(bytes.data() + robot0 + 4, &one, 4);
-  std::memcpy(bytes.data() + robot1 + 4, &zero, 4);
-  const uint32_t crc = kernels::crc32(bytes.data(), bytes.size() - 4);
-  std::memcpy(bytes.data() + bytes.size() - 4, &crc, 4);
-  Localizer other{LocalizerParams{}};
-  auto s = other.deserialize(bytes, "cycle.segmap");
-  ASSERT_FALSE(s.ok());
-  EXPECT_THAT(s.error(), testing::HasSubstr("component root 1 is not a root"));
-}
 
 // ---------------------------------------------------------------- config
 
@@ -271,7 +192,7 @@ const HistogramSnapshot* stage(const daemon::DaemonReport& r, const std::string&
 // descriptors another descriptor made. The start stops (a configuration
 // error) and no snapshot is touched; under the settings that made it, it loads.
 // Another turn count is not another descriptor.
-TEST(Snapshots, AMapOfAnotherDescriptorStopsTheStartAndStaysOnDisk) {
+TEST(DaemonStart, AMapOfAnotherDescriptorStopsTheStartAndStaysOnDisk) {
   const std::string dir = test::temp_dir("snapshots_foreign");
   daemon::SnapshotStore store(dir, 3);
   ASSERT_TRUE(store.open().ok());
