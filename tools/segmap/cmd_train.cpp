@@ -12,6 +12,9 @@ namespace segmap::cli {
 namespace {
 
 int run_train(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
+  // Misuse is misuse with or without the trainer (the trainer checks the rest).
+  if (args.size() != 1) return usage_error("train", "expected one dataset file");
+  if (!opt.count("--out")) return usage_error("train", "needs --out DIR");
   std::error_code ec;
   const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
   const std::string trainer = (ec ? std::filesystem::path(".") : self.parent_path()) / "segmap-train";
