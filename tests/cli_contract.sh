@@ -59,6 +59,7 @@ points_of() { echo "$LAST_OUT" | sed -n 's/.* decoded into \([0-9]*\) points at 
 read -r n75 t75 <<< "$(points_of)"
 head -c 3 "$tmp/rec.ply" | grep -q ply || { echo "FAIL: no reconstruction PLY"; fail=1; }
 [[ -s $tmp/rec.png ]] || { echo "FAIL: no reconstruction PNG"; fail=1; }
+[[ ! -e $tmp/rec.png.dat && ! -e $tmp/rec.png.gp ]] || { echo "FAIL: reconstruct left the plot's data beside the PNG"; fail=1; }
 check 1 "reconstruct an eigen map" "$segmap" reconstruct "$tmp/map.bin" --model "$tmp/m.bin" --ply "$tmp/rec2.ply"
 echo "$LAST_OUT" | grep -q "map.bin: its descriptors were made by eigen features, 7 values, not by $tmp/m.bin" \
   || { echo "FAIL: eigen map text: $LAST_OUT"; fail=1; }

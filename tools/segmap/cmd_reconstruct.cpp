@@ -71,6 +71,9 @@ int run_reconstruct(const std::vector<std::string>& args, const std::map<std::st
     else
       script += "plot '" + dat + "' using 1:2:3 with dots lc rgb variable\n";
     if (int rc = run_gnuplot("reconstruct", png + ".gp", script); rc != 0) return rc;
+    // The plot's data (megabytes) and script served gnuplot only.
+    std::filesystem::remove(dat);
+    std::filesystem::remove(png + ".gp");
     std::printf("wrote %s\n", png.c_str());
   }
   return 0;
