@@ -330,7 +330,8 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
     s.reach2[i] = kReachX.at(ux, 16) & kReachY.at(uy, 16) & kReachZ.at(uz, 8);
     s.row2[i] = s.qin1 + pad2(ux, uy, uz) * 32;
   }
-  alignas(64) int32_t spare[64];
+  // Zeroed: its sums are discarded, but must not grow from indeterminate values (UBSan).
+  alignas(64) int32_t spare[64] = {};
   for (int t = 0; t < 27; ++t) {
     const int shift = kCellShift2.off[t];  // cell index of v = u - d
     int m = 0;
@@ -384,7 +385,7 @@ void encode_conv_int8(const EncoderWeights& w, const Int8Weights& q, const uint8
       for (int k = 0; k < 64; ++k) d[k] = static_cast<uint8_t>(now[k] - was[k] + 128);
       s.row2[i] = d;
     }
-    alignas(64) int32_t spare[64];
+    alignas(64) int32_t spare[64] = {};  // discarded sums, from zero (as conv2's)
     for (int t = 0; t < 27; ++t) {
       const int shift = kCellShift3.off[t];
       int m = 0;
