@@ -70,9 +70,9 @@ TEST(ShippedModel, RetrievesObjectsOfAnUnseenWorldBetterThanEigenFeatures) {
   std::printf("[measured] unseen world: semantics %.3f on %zu views, reconstruction %.3f on %zu views\n", semantics,
               known, recon, decoded_views);
   EXPECT_GT(semantics, 0.8);
-  // The shipped decoder (session 24: four worlds, gamma 0.95) reads 0.913
-  // here, session 23's (two worlds, gamma 0.9) 0.893, the joint one 0.849:
-  // a model shipped with either of the older decoders fails.
+  // The shipped decoder (refined on four worlds, gamma 0.95) reads 0.913
+  // here; refined on two worlds at gamma 0.9 it read 0.893, the joint
+  // decoder 0.849: a model shipped with a less refined decoder fails.
   EXPECT_GT(recon, 0.90);
 }
 

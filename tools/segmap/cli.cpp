@@ -3,7 +3,20 @@
 #include <charconv>
 #include <cstdio>
 
+#include "core/common/files.hpp"
+
 namespace segmap::cli {
+
+bool emit_report(const std::string& command, const std::map<std::string, std::string>& options,
+                 const std::string& report) {
+  if (const auto it = options.find("--json"); it != options.end())
+    if (auto s = write_file_atomically(it->second, report, false); !s) {
+      std::fprintf(stderr, "segmap %s: %s\n", command.c_str(), s.error().c_str());
+      return false;
+    }
+  std::printf("%s", report.c_str());
+  return true;
+}
 
 int usage_error(const std::string& command, const std::string& reason) {
   std::fprintf(stderr, "segmap %s: %s (see 'segmap %s --help')\n", command.c_str(), reason.c_str(), command.c_str());

@@ -33,6 +33,10 @@ struct Parsed {
 std::optional<Parsed> parse(const Command& cmd, int argc, char** argv);
 void print_help(const Command& cmd);
 int usage_error(const std::string& command, const std::string& reason);
+// A command's JSON report: written to --json when given, and printed. False
+// (the reason on stderr) when the file cannot be written.
+bool emit_report(const std::string& command, const std::map<std::string, std::string>& options,
+                 const std::string& report);
 
 // True when option `key` is absent (*out untouched) or its whole value reads
 // as a T ("12x", "", "1e999" for a float are not numbers). Range checks are

@@ -110,12 +110,7 @@ int run_compare(const std::vector<std::string>& inputs, const std::map<std::stri
   j.key("mean_ks").value(stats.empty() ? 0.0 : ks_sum / double(stats.size()));
   j.end_object();
   const std::string report = j.str() + "\n";
-  if (opt.count("--json"))
-    if (auto s = write_file_atomically(opt.at("--json"), report, false); !s) {
-      std::fprintf(stderr, "segmap compare-scans: %s\n", s.error().c_str());
-      return 1;
-    }
-  std::printf("%s", report.c_str());
+  if (!emit_report("compare-scans", opt, report)) return 1;
   if (!opt.count("--plots")) return 0;
   std::filesystem::create_directories(opt.at("--plots"));
   return plot(opt.at("--plots"), std::filesystem::path(inputs[0]).filename().string(),

@@ -118,9 +118,8 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     std::fprintf(stderr, "segmap eval: no ground-truth correspondences between passes in the evaluation data\n");
     return 1;
   }
-  // Also the pairs of views of one object on two passes wherever they lie (the
-  // positives before session 14, kept so that older figures compare): another
-  // facade of a building counted as the same segment.
+  // Also the pairs of views of one object on two passes wherever they lie
+  // (auc_same_object): another facade of a building counted as the same segment.
   const auto corr_same_object = dataset::correspondences(data, dataset::same_object_correspondence());
   std::fprintf(stderr, "segmap eval: %zu views, %zu sequences, %zu correspondences (%zu pairs of one object)\n",
                data.observations.size(), seqs.size(), corr.size(), corr_same_object.size());
@@ -448,13 +447,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   }
   j.end_object();
   const std::string report = j.str() + "\n";
-  if (opt.count("--json")) {
-    if (auto s = write_file_atomically(opt.at("--json"), report, false); !s) {
-      std::fprintf(stderr, "segmap eval: %s\n", s.error().c_str());
-      return 1;
-    }
-  }
-  std::printf("%s", report.c_str());
+  if (!emit_report("eval", opt, report)) return 1;
 
   if (!opt.count("--plots")) return 0;
   const std::string dir = opt.at("--plots");

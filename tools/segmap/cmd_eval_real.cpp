@@ -222,12 +222,7 @@ int run_eval_real(const std::vector<std::string>& inputs, const std::map<std::st
   j.end_array();
   j.end_object();
   const std::string report = j.str() + "\n";
-  if (opt.count("--json"))
-    if (auto s = write_file_atomically(opt.at("--json"), report, false); !s) {
-      std::fprintf(stderr, "segmap eval-real: %s\n", s.error().c_str());
-      return 1;
-    }
-  std::printf("%s", report.c_str());
+  if (!emit_report("eval-real", opt, report)) return 1;
   if (!opt.count("--plots")) return 0;
   const std::string dir = opt.at("--plots");
   std::filesystem::create_directories(dir);
