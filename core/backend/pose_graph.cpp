@@ -4,6 +4,7 @@
 #include <ceres/manifold.h>
 
 #include <algorithm>
+#include <cmath>
 
 #include "core/common/binary.hpp"
 
@@ -14,6 +15,7 @@ bool BackendParams::IsValid(std::string* error) const {
                    closure_sigma_rotation_rad})
     if (!(s > 0)) { *error = "backend: every sigma must be > 0"; return false; }
   if (!(cauchy_scale > 0)) { *error = "backend.cauchy_scale: must be > 0"; return false; }
+  if (keyframe_stride < 1) { *error = "backend.keyframe_stride: must be >= 1"; return false; }
   if (max_iterations < 1) { *error = "backend.max_iterations: must be >= 1"; return false; }
   if (!(max_solver_time_s > 0)) { *error = "backend.max_solver_time_s: must be > 0"; return false; }
   return true;
@@ -118,6 +120,38 @@ NodeId PoseGraph::nearest(int robot, double t) const {
   return {robot, i};
 }
 
+std::map<int, std::vector<size_t>> PoseGraph::solved_keyframes() const {
+  std::map<int, std::vector<size_t>> out;
+  const size_t stride = static_cast<size_t>(params_.keyframe_stride);
+  for (const auto& [robot, list] : nodes_) {
+    auto& keep = out[robot];
+    for (size_t i = 0; i < list.size(); i += stride) keep.push_back(i);
+    if (!list.empty() && keep.back() != list.size() - 1) keep.push_back(list.size() - 1);
+  }
+  if (stride == 1) return out;
+  for (const auto& c : closures_)
+    for (const NodeId& n : {c.a, c.b}) out[n.robot].push_back(n.index);
+  for (auto& [robot, keep] : out) {
+    std::sort(keep.begin(), keep.end());
+    keep.erase(std::unique(keep.begin(), keep.end()), keep.end());
+  }
+  return out;
+}
+
+void PoseGraph::interpolate(int robot, size_t a, size_t b) {
+  auto& list = nodes_.at(robot);
+  const Eigen::Isometry3d A = pose({robot, a}), B = pose({robot, b});
+  const Eigen::Isometry3d a_inv = list[a].odometry.inverse(), b_inv = list[b].odometry.inverse();
+  for (size_t i = a + 1; i < b; ++i) {
+    const Eigen::Isometry3d from_a = A * (a_inv * list[i].odometry), from_b = B * (b_inv * list[i].odometry);
+    const double s = static_cast<double>(i - a) / static_cast<double>(b - a);
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = Eigen::Quaterniond(from_a.linear()).slerp(s, Eigen::Quaterniond(from_b.linear())).toRotationMatrix();
+    T.translation() = (1 - s) * from_a.translation() + s * from_b.translation();
+    set(list[i], T);
+  }
+}
+
 void PoseGraph::optimise() {
   if (closures_.empty()) return;
   ceres::Problem::Options popts;
@@ -132,10 +166,16 @@ void PoseGraph::optimise() {
     problem.SetManifold(a.q, &quaternion);
     problem.SetManifold(b.q, &quaternion);
   };
-  for (auto& [robot, list] : nodes_)
-    for (size_t i = 1; i < list.size(); ++i)
-      add(list[i - 1], list[i], list[i - 1].odometry.inverse() * list[i].odometry, params_.odometry_sigma_translation_m,
-          params_.odometry_sigma_rotation_rad, false);
+  const auto solved = solved_keyframes();
+  for (auto& [robot, list] : nodes_) {
+    const auto& keep = solved.at(robot);
+    for (size_t k = 1; k < keep.size(); ++k) {
+      Node &a = list[keep[k - 1]], &b = list[keep[k]];
+      const double grow = std::sqrt(static_cast<double>(keep[k] - keep[k - 1]));
+      add(a, b, a.odometry.inverse() * b.odometry, params_.odometry_sigma_translation_m * grow,
+          params_.odometry_sigma_rotation_rad * grow, false);
+    }
+  }
   for (const auto& c : closures_)
     add(nodes_[c.a.robot][c.a.index], nodes_[c.b.robot][c.b.index], c.a_T_b, params_.closure_sigma_translation_m,
         params_.closure_sigma_rotation_rad, true);
@@ -152,6 +192,9 @@ void PoseGraph::optimise() {
   opts.num_threads = 1;
   ceres::Solver::Summary summary;
   ceres::Solve(opts, &problem, &summary);
+  for (const auto& [robot, keep] : solved)
+    for (size_t k = 1; k < keep.size(); ++k)
+      if (keep[k] > keep[k - 1] + 1) interpolate(robot, keep[k - 1], keep[k]);
 }
 
 }  // namespace segmap

@@ -19,6 +19,15 @@ struct BackendParams {
   double cauchy_scale = 1.0;
   int max_iterations = 50;
   double max_solver_time_s = 1.0;  // the bounded budget of one incremental optimisation
+  // The solver's unknowns: every keyframe_stride-th keyframe of a robot, its
+  // first and last, and every closure's, joined by their odometry composed
+  // (sigmas grown by the square root of the keyframes spanned); the keyframes
+  // between follow their two neighbours' solution along the odometry. Every
+  // scan is a keyframe, so a 10 Hz route's graph shrinks about this many
+  // times and a closure costs as much less; on the five-robot KITTI 00 run
+  // the trajectories stay within 2 cm of the full solve's ATE
+  // (perf_latency). 1: every keyframe is solved for.
+  int keyframe_stride = 10;
   bool IsValid(std::string* error) const;
 };
 
@@ -77,6 +86,10 @@ class PoseGraph {
   };
   int component(int robot) const;
   void set(Node& n, const Eigen::Isometry3d& T);
+  // Per robot, the keyframes optimise() solves for, ascending (keyframe_stride).
+  std::map<int, std::vector<size_t>> solved_keyframes() const;
+  // The keyframes between two solved ones, from both along the odometry.
+  void interpolate(int robot, size_t a, size_t b);
 
   BackendParams params_;
   std::map<int, std::vector<Node>> nodes_;
