@@ -26,6 +26,11 @@ struct DescriptionParams {
   // (core/description/turns.hpp; the encoder runs `turns` times a view).
   // The eigen features do not depend on the turn.
   int turns = 1;
+  // At most this many views a scan (0: no limit). New segments come first,
+  // then grown ones in the order they became due; the rest wait for the next
+  // scans and are described from their voxels then. Bounds a scan's
+  // description time when many segments grow at once (turns multiply it).
+  int max_views_per_scan = 0;
 
   bool IsValid(std::string* error) const;
 };
@@ -73,13 +78,21 @@ class SegmentHistory {
   const std::map<SegmentId, Segment>& segments() const { return segments_; }
   const std::vector<MergeEvent>& merge_events() const { return merges_; }
   const Segment* find(SegmentId id) const;
+  // Segments due for a view that max_views_per_scan left waiting.
+  size_t waiting() const { return due_.size(); }
 
  private:
+  // A new view of `id` from its voxels now; false if it has none.
+  bool describe(SegmentId id, const IncrementalSegmenter& segmenter, const DynamicVoxelGrid& grid,
+                const StampedPose& pose, std::vector<DescribedView>* described);
+
   DescriptionParams params_;
   int robot_;
   std::map<SegmentId, Segment> segments_;  // live and complete
   std::vector<MergeEvent> merges_;
   std::vector<Eigen::Vector3f> scratch_;
+  std::map<SegmentId, uint64_t> due_;  // waiting for a view -> the scan it became due at
+  uint64_t scan_ = 0;
 };
 
 }  // namespace segmap
