@@ -13,6 +13,10 @@
 
 namespace segmap {
 
+namespace {
+constexpr size_t kMaxRefinementPoints = 1024;
+}  // namespace
+
 PoseError pose_error(const Eigen::Isometry3d& estimate, const Eigen::Isometry3d& truth) {
   const Eigen::Isometry3d err = estimate.inverse() * truth;
   return {err.translation().norm(), Eigen::AngleAxisd(err.linear()).angle() * 180.0 / M_PI};
@@ -62,6 +66,8 @@ void Localizer::set_live_params(const LocalizerParams& p) {
 const std::vector<Localization>& Localizer::process(const SegmentBatch& batch) {
   times_ = {};
   step_.clear();
+  ++counts_.batches;
+  counts_.views += batch.described.size();
   NodeId here;
   std::map<int, std::vector<Match>> candidates;
   {
@@ -110,9 +116,9 @@ void Localizer::update_live_segments(const SegmentBatch& batch, NodeId here) {
     s.where.local_T_odometry = to_local;
     s.where.aligned_descriptor = obs.aligned_descriptor;
     s.neighbours.clear();
-    if (map_.size() >= static_cast<size_t>(params_.matching.min_map_segments) &&
-        !(params_.matching.exclude_vehicles && obs.semantic == kSemanticVehicle))
-      map_.knn(obs.descriptor, params_.matching.knn, &s.neighbours);
+    if (map_.size() < static_cast<size_t>(params_.matching.min_map_segments)) ++counts_.views_before_map;
+    else if (params_.matching.exclude_vehicles && obs.semantic == kSemanticVehicle) ++counts_.views_vehicles;
+    else map_.knn(obs.descriptor, params_.matching.knn, &s.neighbours);
   }
 }
 
@@ -137,11 +143,16 @@ std::optional<Localization> Localizer::verify(const SegmentBatch& batch, NodeId 
                                               const std::vector<Match>& matches) {
   auto& rec = recognizers_[{batch.robot, target_robot}];
   if (!rec) rec = std::make_unique<Recognizer>(params_.recognition);
+  ++counts_.verifications;
+  counts_.candidates += matches.size();
   const auto found = rec->recognize(matches);
   if (found.empty()) return std::nullopt;
+  ++counts_.recognitions;
   const auto last = last_localization_.find({batch.robot, target_robot});
-  if (last != last_localization_.end() && batch.time - last->second < params_.min_time_between_localizations_s)
+  if (last != last_localization_.end() && batch.time - last->second < params_.min_time_between_localizations_s) {
+    ++counts_.rate_limited;
     return std::nullopt;
+  }
   const Recognition& r = found.front();
   // The target keyframe: where the target robot was when it saw the matched segments (median time).
   std::vector<double> times;
@@ -155,7 +166,10 @@ std::optional<Localization> Localizer::verify(const SegmentBatch& batch, NodeId 
   loc.a = graph_.nearest(target_robot, times[times.size() / 2]);
   loc.b = here;
   loc.transform = r.transform;
-  // Refine on the matched segments' points.
+  // Refine on the matched segments' points: the source's spread evenly over
+  // at most kMaxRefinementPoints (each costs a 27-cell lookup per iteration,
+  // and a large cluster brings 256 per segment), the target's all (they only
+  // fill the lookup's hash grid).
   const auto& sources = sources_.at(batch.robot);
   std::vector<Eigen::Vector3f> src_pts, tgt_pts;
   for (const auto& m : r.matches) {
@@ -163,10 +177,60 @@ std::optional<Localization> Localizer::verify(const SegmentBatch& batch, NodeId 
     src_pts.insert(src_pts.end(), a.begin(), a.end());
     tgt_pts.insert(tgt_pts.end(), b.begin(), b.end());
   }
+  if (src_pts.size() > kMaxRefinementPoints) {
+    const double step = static_cast<double>(src_pts.size()) / static_cast<double>(kMaxRefinementPoints);
+    for (size_t k = 0; k < kMaxRefinementPoints; ++k) src_pts[k] = src_pts[static_cast<size_t>(static_cast<double>(k) * step)];
+    src_pts.resize(kMaxRefinementPoints);
+  }
   const IcpResult icp = refine_icp(src_pts, tgt_pts, r.transform, 0.3, 30);
-  if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) loc.transform = icp.transform;
+  if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) {
+    loc.transform = icp.transform;
+    ++counts_.refined;
+  } else {
+    ++counts_.refinement_refused;
+  }
+  // Then on the two local maps: every live segment of the source robot, and
+  // the map segments of the target's frame around where they land.
+  refine_on_local_maps(batch, target_robot, &loc.transform);
   loc.a_T_b = graph_.pose(loc.a).inverse() * loc.transform * graph_.pose(loc.b);
   return loc;
+}
+
+void Localizer::refine_on_local_maps(const SegmentBatch& batch, int target_robot, Eigen::Isometry3d* transform) {
+  std::vector<Eigen::Vector3f> src_pts, tgt_pts;
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e30), hi = -lo;
+  for (const auto& [id, s] : sources_.at(batch.robot)) {
+    for (const auto& p : world_sample(s.where)) {
+      src_pts.push_back(p);
+      const Eigen::Vector3d q = *transform * p.cast<double>();
+      lo = lo.cwiseMin(q);
+      hi = hi.cwiseMax(q);
+    }
+  }
+  if (src_pts.empty()) return;
+  const Eigen::Vector3f margin = Eigen::Vector3f::Constant(1.0f);
+  const Eigen::Vector3f flo = lo.cast<float>() - margin, fhi = hi.cast<float>() + margin;
+  for (const auto& [id, t] : map_.segments()) {
+    if (!graph_.linked(t.robot, target_robot)) continue;
+    if (t.robot == batch.robot && std::abs(t.time - batch.time) < params_.matching.min_time_between_segments_s) continue;
+    const auto it = placed_.find(id);
+    if (it == placed_.end()) continue;
+    const Eigen::Vector3f c = world_centroid(id);
+    if ((c.array() < flo.array()).any() || (c.array() > fhi.array()).any()) continue;
+    const auto b = world_sample(it->second);
+    tgt_pts.insert(tgt_pts.end(), b.begin(), b.end());
+  }
+  if (src_pts.size() > kMaxRefinementPoints) {
+    const double step = static_cast<double>(src_pts.size()) / static_cast<double>(kMaxRefinementPoints);
+    for (size_t k = 0; k < kMaxRefinementPoints; ++k) src_pts[k] = src_pts[static_cast<size_t>(static_cast<double>(k) * step)];
+    src_pts.resize(kMaxRefinementPoints);
+  }
+  const IcpResult icp = refine_icp(src_pts, tgt_pts, *transform, 0.3, 30);
+  ++counts_.local_map_refinements;
+  if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) {
+    *transform = icp.transform;
+    ++counts_.local_map_refined;
+  }
 }
 
 bool Localizer::close_loop(const Localization& loc) {
@@ -180,6 +244,9 @@ bool Localizer::close_loop(const Localization& loc) {
     }
   }
   last_localization_[{loc.source_robot, loc.target_robot}] = loc.time;
+  ++counts_.localizations;
+  const size_t extra = loc.pairs - std::min(loc.pairs, static_cast<size_t>(params_.recognition.min_cluster_size));
+  ++counts_.by_pairs[std::min<size_t>(extra, counts_.by_pairs.size() - 1)];
   step_.push_back(loc);
   all_.push_back(loc);
   return true;

@@ -8,6 +8,8 @@
 // is kept relative to the keyframe it was observed at, so its position in the
 // world follows the pose graph: world = pose(keyframe) * local. Robots begin
 // in their own frames (separate components) until a closure links them.
+#include <array>
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <optional>
@@ -26,7 +28,11 @@ struct LocalizerParams {
   MatchingParams matching;
   RecognizerParams recognition;
   BackendParams backend;
-  double min_time_between_localizations_s = 1.0;  // per robot pair: one closure per place, not one per scan
+  // Per robot pair: a closure every so often, not one per scan. 0.5 s found
+  // 147 true localizations and no false one on the five-robot KITTI 00 run
+  // where 1 s found 79 (perf_latency: 0.5 s without the local-map refinement
+  // let one 7-pair cluster through 1.02 m off).
+  double min_time_between_localizations_s = 0.5;
   // ICP of the matched segments' points refines the centroid transform; kept
   // when at least this fraction of the source points ends within 0.3 m.
   double icp_min_inlier_fraction = 0.5;
@@ -87,6 +93,23 @@ struct LocalizerTimes {
   double match_ms = 0, verify_ms = 0, optimise_ms = 0;
 };
 
+// Where the batches' views went on their way to a localization (counts since
+// the start): what keeps localizations few, without ground truth.
+struct LocalizerCounts {
+  uint64_t batches = 0, views = 0;
+  uint64_t views_vehicles = 0;    // not matched: called vehicles (matching.exclude_vehicles)
+  uint64_t views_before_map = 0;  // not matched: the map was below matching.min_map_segments
+  uint64_t candidates = 0;        // kNN matches handed to verification (after the time filter)
+  uint64_t verifications = 0;     // (batch, target robot) pairs with candidates
+  uint64_t recognitions = 0;      // of those, a consistent cluster of recognition.min_cluster_size or more
+  uint64_t rate_limited = 0;      // recognitions dropped: the pair localized less than min_time_between_localizations_s ago
+  uint64_t refined = 0, refinement_refused = 0;  // ICP refinement kept / below icp_min_inlier_fraction
+  uint64_t local_map_refinements = 0, local_map_refined = 0;
+  uint64_t localizations = 0;
+  // Localizations by their number of consistent pairs: [min_cluster_size, +1, +2, +3, +4 and more].
+  std::array<uint64_t, 5> by_pairs{};
+};
+
 // What made the descriptors of a map file's bytes (unknown for versions
 // before 4), after its magic, version and checksum are checked: lets the
 // daemon tell a map of another model from a damaged one.
@@ -100,6 +123,7 @@ class Localizer {
   explicit Localizer(const LocalizerParams& params, DescriptorIdentity descriptor = {});
   const std::vector<Localization>& process(const SegmentBatch& batch);
   const LocalizerTimes& last_times() const { return times_; }
+  const LocalizerCounts& counts() const { return counts_; }
   // defer_optimisation: closures added since the last job; a copy of the
   // graph to optimise elsewhere (clears the flag); its result back.
   bool optimisation_pending() const { return optimise_pending_; }
@@ -158,6 +182,7 @@ class Localizer {
   std::map<int, std::vector<Match>> candidates_by_target(const SegmentBatch& batch) const;
   std::optional<Localization> verify(const SegmentBatch& batch, NodeId here, int target_robot,
                                      const std::vector<Match>& matches);
+  void refine_on_local_maps(const SegmentBatch& batch, int target_robot, Eigen::Isometry3d* transform);
   bool close_loop(const Localization& loc);  // false: the graph refused the closure
   void extend_map(const SegmentBatch& batch);
   struct Source {
@@ -176,6 +201,7 @@ class Localizer {
   std::map<std::pair<int, int>, double> last_localization_;
   std::vector<Localization> step_, all_;
   LocalizerTimes times_;
+  LocalizerCounts counts_;
   bool optimise_pending_ = false;
 };
 
