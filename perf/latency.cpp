@@ -5,12 +5,17 @@
 // inside the 100 ms budget. The baseline: single-threaded `segmap replay` of
 // the same robots, as fast as it goes (ms per scan).
 //
-//   perf_latency [--world DIR] [--frames a:b] [--robots 1,5] [--descriptors eigen,fp32,int8]
-//                [--json out.json]   (a CNN descriptor with "xK", e.g. int8x8: description.turns = K)
+//   perf_latency [--world DIR[,DIR…]] [--frames a:b] [--robots 1,5,10] [--descriptors eigen,fp32,int8]
+//                [--set section.key=value]… [--json out.json]
+//   (a CNN descriptor with "xK", e.g. int8x8: description.turns = K; --set
+//   adds a configuration key to every run, e.g. --set daemon.merge_wait_s=0)
 //
-// Without --world it renders one (the whole KITTI 00 route from ../shared,
-// 4541 frames split among 5 robots as the paper's multi-robot experiment,
-// seed 17: revisits within and across robots) into a temp folder.
+// Without --world it renders the whole KITTI 00 route from ../shared (4541
+// frames, seed 17: revisits within and across robots) split among each robot
+// count above 1 (5: the paper's multi-robot experiment) into a temp folder.
+// The replay twin also gives the CPU per scan by stage, the localizer's
+// breakdown (where views stopped short of a localization) beside the revisits
+// the ground truth holds, and every robot's ATE before and after optimising.
 #include <unistd.h>
 
 #include <chrono>
@@ -41,14 +46,26 @@ std::vector<std::string> split(const std::string& s) {
   return out;
 }
 
-// "eigen", "fp32", "int8", the CNN ones with "xK" for description.turns = K.
-std::string descriptor_toml(const std::string& d) {
-  if (d == "eigen") return "";
+// A run's configuration, section by section: the descriptor's ("eigen",
+// "fp32", "int8", the CNN ones with "xK" for description.turns = K), the
+// daemon's, and what --set adds ("section.key=value").
+using Sections = std::map<std::string, std::vector<std::string>>;
+void add_descriptor(const std::string& d, Sections* s) {
+  if (d == "eigen") return;
   const size_t x = d.find('x');
-  const std::string precision = d.substr(0, x);
-  return "[description]\ndescriptor = \"cnn\"\nmodel = \"" SEGMAP_SOURCE_DIR "/models/segmap64.segmapnn\"\nint8 = " +
-         std::string(precision == "int8" ? "true" : "false") + "\nturns = " +
-         (x == std::string::npos ? std::string("1") : d.substr(x + 1)) + "\n";
+  auto& lines = (*s)["description"];
+  lines.push_back("descriptor = \"cnn\"");
+  lines.push_back("model = \"" SEGMAP_SOURCE_DIR "/models/segmap64.segmapnn\"");
+  lines.push_back(std::string("int8 = ") + (d.substr(0, x) == "int8" ? "true" : "false"));
+  lines.push_back("turns = " + (x == std::string::npos ? std::string("1") : d.substr(x + 1)));
+}
+std::string to_toml(const Sections& s) {
+  std::string out;
+  for (const auto& [name, lines] : s) {
+    out += "[" + name + "]\n";
+    for (const auto& l : lines) out += l + "\n";
+  }
+  return out;
 }
 
 struct RunResult {
@@ -58,61 +75,185 @@ struct RunResult {
   double wall_s = 0;
 };
 
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
+  return v[k];
+}
+
+// CPU per scan by stage (the replay twin: one thread, no waiting), p50/p99 ms.
+void write_costs(JsonWriter& j, const std::vector<ScanCost>& costs) {
+  using Field = double ScanCost::*;
+  const std::pair<const char*, Field> stages[] = {
+      {"odometry", &ScanCost::odometry_ms}, {"filter", &ScanCost::filter_ms},     {"voxel", &ScanCost::voxel_ms},
+      {"segment", &ScanCost::segment_ms},   {"preprocess", &ScanCost::preprocess_ms},
+      {"describe", &ScanCost::describe_ms}, {"match", &ScanCost::match_ms},       {"verify", &ScanCost::verify_ms},
+      {"optimise", &ScanCost::optimise_ms}};
+  j.key("cpu_per_scan_ms").begin_object();
+  for (const auto& [name, field] : stages) {
+    std::vector<double> v;
+    for (const auto& c : costs) v.push_back(c.*field);
+    double sum = 0;
+    for (double x : v) sum += x;
+    j.key(name).begin_object().key("p50").value(quantile(v, 0.5)).key("p99").value(quantile(v, 0.99));
+    j.key("mean").value(v.empty() ? 0.0 : sum / static_cast<double>(v.size())).end_object();
+  }
+  std::vector<double> total;
+  for (const auto& c : costs) total.push_back(c.total_ms());
+  double sum = 0;
+  for (double x : total) sum += x;
+  j.key("total").begin_object().key("p50").value(quantile(total, 0.5)).key("p99").value(quantile(total, 0.99));
+  j.key("mean").value(total.empty() ? 0.0 : sum / static_cast<double>(total.size())).end_object();
+  j.end_object();
+  std::vector<double> views;
+  for (const auto& c : costs) views.push_back(static_cast<double>(c.views));
+  j.key("views_per_scan").begin_object().key("p50").value(quantile(views, 0.5)).key("p99").value(quantile(views, 0.99));
+  j.key("max").value(views.empty() ? 0.0 : *std::max_element(views.begin(), views.end())).end_object();
+  std::vector<double> waiting;
+  for (const auto& c : costs) waiting.push_back(static_cast<double>(c.views_waiting));
+  j.key("views_waiting").begin_object().key("p50").value(quantile(waiting, 0.5)).key("p99").value(quantile(waiting, 0.99));
+  j.key("max").value(waiting.empty() ? 0.0 : *std::max_element(waiting.begin(), waiting.end())).end_object();
+}
+
+// What became of the views on their way to a localization, and the revisits
+// the ground truth says there were.
+void write_breakdown(JsonWriter& j, const ReplayResult& r) {
+  const LocalizerCounts& c = r.counts;
+  j.key("localization_breakdown").begin_object();
+  j.key("views").value(c.views).key("views_vehicles").value(c.views_vehicles);
+  j.key("views_before_map").value(c.views_before_map).key("candidates").value(c.candidates);
+  j.key("verifications").value(c.verifications).key("recognitions").value(c.recognitions);
+  j.key("rate_limited").value(c.rate_limited).key("refined").value(c.refined);
+  j.key("refinement_refused").value(c.refinement_refused).key("localizations").value(c.localizations);
+  j.key("by_pairs_from_min").array(c.by_pairs.begin(), c.by_pairs.end());
+  size_t windows = 0, found = 0, good = 0, false_ = 0;
+  for (const auto& v : r.revisits) {
+    windows += v.windows;
+    found += v.localizations;
+    good += v.true_localizations;
+  }
+  double worst_m = 0, worst_deg = 0;
+  for (const auto& l : r.localizations) {
+    false_ += l.truth_known && !l.is_true;
+    worst_m = std::max(worst_m, l.translation_error_m);
+    worst_deg = std::max(worst_deg, l.rotation_error_deg);
+  }
+  j.key("worst_error").begin_object().key("m").value(worst_m).key("deg").value(worst_deg).end_object();
+  j.key("revisit_windows").value(static_cast<uint64_t>(windows));
+  j.key("replay_localizations").value(static_cast<uint64_t>(found)).key("replay_true").value(static_cast<uint64_t>(good));
+  j.key("replay_false").value(static_cast<uint64_t>(false_));
+  j.key("pairs").begin_array();
+  for (const auto& v : r.revisits) {
+    j.begin_object().key("source").value(v.source_robot).key("target").value(v.target_robot);
+    j.key("windows").value(static_cast<uint64_t>(v.windows)).key("localizations").value(static_cast<uint64_t>(v.localizations));
+    j.key("true").value(static_cast<uint64_t>(v.true_localizations)).end_object();
+  }
+  j.end_array().end_object();
+  j.key("ate_m").begin_array();
+  for (const auto& rb : r.robots)
+    j.begin_object().key("odometry").value(rb.ate_odometry_m).key("optimised").value(rb.ate_optimised_m).end_object();
+  j.end_array();
+}
+
+struct World {
+  int robots = 0;  // the route split this many ways
+  std::string dir;
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string world_dir, json_out, frames = "0:4541";
+  std::string json_out, frames = "0:4541";
+  std::vector<std::string> world_dirs;
   std::vector<int> robot_counts = {1, 5};
   std::vector<std::string> descriptors = {"eigen", "fp32", "int8"};
+  Sections extra;  // --set section.key=value
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--world" && i + 1 < argc) world_dir = argv[++i];
+    if (a == "--world" && i + 1 < argc) world_dirs = split(argv[++i]);
     else if (a == "--frames" && i + 1 < argc) frames = argv[++i];
     else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
     else if (a == "--robots" && i + 1 < argc) { robot_counts.clear(); for (auto& s : split(argv[++i])) robot_counts.push_back(std::stoi(s)); }
     else if (a == "--descriptors" && i + 1 < argc) descriptors = split(argv[++i]);
-    else {
-      std::fprintf(stderr, "usage: perf_latency [--world DIR] [--frames a:b] [--robots 1,5] [--descriptors eigen,fp32,int8] [--json F]\n");
+    else if (a == "--set" && i + 1 < argc && std::string(argv[i + 1]).find('.') < std::string(argv[i + 1]).find('=')) {
+      const std::string kv = argv[++i];
+      const size_t dot = kv.find('.'), eq = kv.find('=');
+      extra[kv.substr(0, dot)].push_back(kv.substr(dot + 1, eq - dot - 1) + " = " + kv.substr(eq + 1));
+    } else {
+      std::fprintf(stderr, "usage: perf_latency [--world DIR[,DIR…]] [--frames a:b] [--robots 1,5,10] "
+                           "[--descriptors eigen,fp32,int8,int8x8] [--set section.key=value]… [--json F]\n");
       return 2;
     }
   }
-  const int max_robots = *std::max_element(robot_counts.begin(), robot_counts.end());
+  // One world per robot count above 1: the route split that many ways (one
+  // robot drives the first split's robot 0). --world names them in the order
+  // of the counts above 1 (one folder: every count uses its first robots).
+  std::vector<int> splits;
+  for (int n : robot_counts)
+    if (n > 1 && std::find(splits.begin(), splits.end(), n) == splits.end()) splits.push_back(n);
+  if (splits.empty()) splits.push_back(robot_counts.front());
+  std::vector<World> worlds;
   std::string route_name;
   std::string tmp;
-  if (world_dir.empty()) {
+  if (world_dirs.empty()) {
     const std::string kitti = std::string(SEGMAP_SHARED_DIR) + "/data/kitti00_gt_poses/KITTI_00_gt.txt";
     auto route = sim::load_route(fs::exists(kitti) ? kitti : std::string("loop:1000:3"));
     if (!route) { std::fprintf(stderr, "perf_latency: %s\n", route.error().c_str()); return 1; }
     route_name = fs::exists(kitti) ? "KITTI 00 frames " + frames : "loop:1000:3 (../shared absent)";
     sim::WorldParams wp;
     wp.seed = 17;
-    sim::SimParams sp;
-    const size_t colon = frames.find(':');
-    sp.first_frame = std::stoul(frames.substr(0, colon));
-    sp.last_frame = std::min(route->samples.size(), static_cast<size_t>(std::stoul(frames.substr(colon + 1))));
-    sp.robots = max_robots;
-    sp.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     auto world = sim::generate_world(*route, wp);
     if (!world) { std::fprintf(stderr, "perf_latency: %s\n", world.error().c_str()); return 1; }
     tmp = (fs::temp_directory_path() / ("segmap_perf_latency_" + std::to_string(::getpid()))).string();
-    world_dir = tmp + "/world";
-    std::fprintf(stderr, "rendering %s for %d robots into %s ...\n", route_name.c_str(), max_robots, world_dir.c_str());
-    if (auto s = sim::simulate(*world, sp, world_dir, nullptr); !s) { std::fprintf(stderr, "perf_latency: %s\n", s.error().c_str()); return 1; }
+    for (int n : splits) {
+      sim::SimParams sp;
+      const size_t colon = frames.find(':');
+      sp.first_frame = std::stoul(frames.substr(0, colon));
+      sp.last_frame = std::min(route->samples.size(), static_cast<size_t>(std::stoul(frames.substr(colon + 1))));
+      sp.robots = n;
+      sp.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+      const std::string dir = tmp + "/world_" + std::to_string(n);
+      std::fprintf(stderr, "rendering %s for %d robots into %s ...\n", route_name.c_str(), n, dir.c_str());
+      if (auto s = sim::simulate(*world, sp, dir, nullptr); !s) { std::fprintf(stderr, "perf_latency: %s\n", s.error().c_str()); return 1; }
+      worlds.push_back({n, dir});
+    }
   } else {
-    route_name = world_dir;
+    for (size_t k = 0; k < world_dirs.size(); ++k) {
+      const int n = k < splits.size() ? splits[k] : splits.back();
+      worlds.push_back({n, world_dirs[k]});
+      route_name += (k ? ", " : "") + world_dirs[k];
+    }
   }
-  std::vector<std::string> dirs;
-  for (int r = 0; r < max_robots; ++r) dirs.push_back(world_dir + "/robot_" + std::to_string(r));
+  // The world a run of n robots drives: the one split n ways, else the first with enough robots.
+  auto world_for = [&](int n) -> const World* {
+    for (const auto& w : worlds)
+      if (w.robots == n) return &w;
+    for (const auto& w : worlds)
+      if (world_dirs.size() <= 1 || w.robots >= n) return &w;
+    return nullptr;
+  };
 
   auto quiet = std::make_shared<spdlog::logger>("perf", std::make_shared<spdlog::sinks::null_sink_mt>());
   std::vector<RunResult> runs;
   std::vector<std::pair<std::string, double>> baseline;  // descriptor/robots -> ms per scan
+  std::vector<ReplayResult> twins;                       // the replay baseline of each run
   const std::string state_root = (tmp.empty() ? (fs::temp_directory_path() / ("segmap_perf_latency_" + std::to_string(::getpid()))).string() : tmp) + "/state";
   for (const auto& d : descriptors) {
     for (int n : robot_counts) {
-      std::string toml = descriptor_toml(d) + "[daemon]\nstate_dir = \"" + state_root + "/" + d + std::to_string(n) +
-                         "\"\nrate = \"recorded\"\nsnapshot_interval_s = 0\n";
-      for (int r = 0; r < n; ++r) toml += "[[robot]]\ndir = \"" + dirs[static_cast<size_t>(r)] + "\"\n";
+      const World* w = world_for(n);
+      if (!w) { std::fprintf(stderr, "perf_latency: no world for %d robots\n", n); return 1; }
+      std::vector<std::string> dirs;
+      for (int r = 0; r < n; ++r) dirs.push_back(w->dir + "/robot_" + std::to_string(r));
+      Sections sections = extra;
+      add_descriptor(d, &sections);
+      auto& daemon = sections["daemon"];
+      daemon.push_back("state_dir = \"" + state_root + "/" + d + std::to_string(n) + "\"");
+      daemon.push_back("rate = \"recorded\"");
+      daemon.push_back("snapshot_interval_s = 0");
+      std::string toml = to_toml(sections);
+      for (const auto& dir : dirs) toml += "[[robot]]\ndir = \"" + dir + "\"\n";
       auto cfg = parse_config(toml, "perf_latency.toml");
       if (!cfg) { std::fprintf(stderr, "perf_latency: %s\n", cfg.error().c_str()); return 1; }
       auto dm = daemon::Daemon::create(*cfg, "perf_latency.toml", quiet);
@@ -125,13 +266,14 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s, %d robot(s): %.1f s\n", d.c_str(), n, rr.wall_s);
       runs.push_back(std::move(rr));
       // The single-threaded twin on the same robots, as fast as it goes.
-      std::vector<std::string> some(dirs.begin(), dirs.begin() + n);
       const auto b0 = std::chrono::steady_clock::now();
-      auto rep = replay(some, *cfg);
+      auto rep = replay(dirs, *cfg);
       const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - b0).count();
+      if (!rep) { std::fprintf(stderr, "perf_latency: replay: %s\n", rep.error().c_str()); return 1; }
       size_t scans = 0;
-      if (rep) for (const auto& r : rep->robots) scans += r.scans;
+      for (const auto& r : rep->robots) scans += r.scans;
       baseline.push_back({d + "/" + std::to_string(n), scans ? wall * 1e3 / static_cast<double>(scans) : 0.0});
+      twins.push_back(std::move(*rep));
     }
   }
 
@@ -143,6 +285,10 @@ int main(int argc, char** argv) {
               "end-to-end p50/p99", "drops", "held", "replay ms/scan");
   JsonWriter j;
   j.begin_object().key("cpu").value(cpu).key("cores").value(static_cast<uint64_t>(cores)).key("world").value(route_name);
+  j.key("set").begin_array();
+  for (const auto& [section, lines] : extra)
+    for (const auto& l : lines) j.value(section + "." + l);
+  j.end_array();
   j.key("runs").begin_array();
   for (size_t k = 0; k < runs.size(); ++k) {
     const RunResult& rr = runs[k];
@@ -173,12 +319,41 @@ int main(int argc, char** argv) {
     j.end_object();
     j.key("end_to_end").begin_object().key("p50_ms").value(ms(e2e, 0.5)).key("p99_ms").value(ms(e2e, 0.99));
     j.key("max_ms").value(e2e.max * 1e3).end_object();
+    j.key("end_to_end_per_robot").begin_array();
+    for (const auto& h : per_robot_e2e)
+      j.begin_object().key("p50_ms").value(ms(h, 0.5)).key("p99_ms").value(ms(h, 0.99)).key("max_ms").value(h.max * 1e3).end_object();
+    j.end_array();
     j.key("drops").value(drops).key("budget_held").value(held);
     j.key("localizations").value(rr.report.localizations).key("wall_s").value(rr.wall_s);
     j.key("replay_ms_per_scan").value(baseline[k].second);
+    write_costs(j, twins[k].costs);
+    write_breakdown(j, twins[k]);
     j.end_object();
   }
   j.end_array().end_object();
+  std::printf("\n%-6s %6s | %-22s | %-26s | %s\n", "desc", "robots", "CPU ms/scan p50 (desc.)",
+              "localizations daemon/replay", "replay: revisit windows, recognitions, rate-limited, false; ATE odo/opt m");
+  for (size_t k = 0; k < runs.size(); ++k) {
+    const ReplayResult& t = twins[k];
+    std::vector<double> total, describe;
+    for (const auto& c : t.costs) {
+      total.push_back(c.total_ms());
+      describe.push_back(c.describe_ms);
+    }
+    size_t windows = 0, false_ = 0;
+    for (const auto& v : t.revisits) windows += v.windows;
+    for (const auto& l : t.localizations) false_ += l.truth_known && !l.is_true;
+    double ate_odo = 0, ate_opt = 0;
+    for (const auto& rb : t.robots) {
+      ate_odo = std::max(ate_odo, rb.ate_odometry_m);
+      ate_opt = std::max(ate_opt, rb.ate_optimised_m);
+    }
+    std::printf("%-6s %6d | %8.1f (%.1f)%9s | %12llu / %-11zu | %zu, %llu, %llu, %zu; worst %.1f / %.1f\n",
+                runs[k].descriptor.c_str(), runs[k].robots, quantile(total, 0.5), quantile(describe, 0.5), "",
+                static_cast<unsigned long long>(runs[k].report.localizations), t.localizations.size(), windows,
+                static_cast<unsigned long long>(t.counts.recognitions), static_cast<unsigned long long>(t.counts.rate_limited),
+                false_, ate_odo, ate_opt);
+  }
   if (!json_out.empty())
     if (auto s = write_file_atomically(json_out, j.str() + "\n", false); !s) {
       std::fprintf(stderr, "perf_latency: %s\n", s.error().c_str());

@@ -1,5 +1,6 @@
 #include "core/pipeline/replay.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <optional>
@@ -21,6 +22,34 @@ double absolute_trajectory_error(const std::vector<Eigen::Vector3d>& est, const 
   for (size_t i = 0; i < est.size(); ++i)
     s += ((T.topLeftCorner<3, 3>() * est[i] + T.topRightCorner<3, 1>()) - truth[i]).squaredNorm();
   return std::sqrt(s / static_cast<double>(est.size()));
+}
+
+std::vector<Revisit> count_revisits(const std::vector<std::vector<double>>& times,
+                                   const std::vector<std::vector<Eigen::Vector3d>>& truth, int first_robot,
+                                   double radius_m, double min_gap_same_robot_s, double window_s) {
+  std::vector<Revisit> out;
+  const double r2 = radius_m * radius_m;
+  for (size_t s = 0; s < truth.size(); ++s) {
+    for (size_t t = 0; t < truth.size(); ++t) {
+      if (truth[s].size() != times[s].size() || truth[t].size() != times[t].size()) continue;
+      Revisit v{first_robot + static_cast<int>(s), first_robot + static_cast<int>(t), 0, 0, 0};
+      double last_window = -1;
+      for (size_t i = 0; i < truth[s].size(); ++i) {
+        const double ti = times[s][i];
+        const double latest = s == t ? ti - min_gap_same_robot_s : ti;
+        // A new window opens window_s after the last counted one (the rate limit's rule).
+        if (last_window >= 0 && ti - last_window < window_s) continue;
+        for (size_t j = 0; j < truth[t].size() && times[t][j] < latest; ++j)
+          if ((truth[s][i] - truth[t][j]).squaredNorm() < r2) {
+            ++v.windows;
+            last_window = ti;
+            break;
+          }
+      }
+      if (v.windows > 0) out.push_back(v);
+    }
+  }
+  return out;
 }
 
 Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& config, const ReplayOptions& options,
@@ -77,7 +106,12 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     const Eigen::Isometry3d recorded = rb.pipeline->uses_icp() ? Eigen::Isometry3d::Identity() : rb.odometry[i];
     const SegmentBatch& batch = rb.pipeline->step(*scan, time_of(rb, i), recorded);
     if (rb.pipeline->uses_icp()) rb.odometry.push_back(batch.odometry);
-    for (const Localization& loc : localizer.process(batch)) {
+    const auto& found = localizer.process(batch);
+    const RobotStepTimes& st = rb.pipeline->times();
+    const LocalizerTimes& lt = localizer.last_times();
+    result.costs.push_back({first + pick, batch.described.size(), rb.pipeline->front_end().history().waiting(), st.odometry_ms, st.filter_ms, st.voxel_ms, st.segment_ms, st.preprocess_ms,
+                            st.describe_ms, lt.match_ms, lt.verify_ms, lt.optimise_ms});
+    for (const Localization& loc : found) {
       ReplayLocalization rl{loc};
       // Ground truth is known for the replayed robots (not for a loaded map's).
       const int ia = loc.a.robot - first, ib = loc.b.robot - first;
@@ -123,6 +157,39 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
   }
   result.map_segments = localizer.map().size();
   result.first_robot = first;
+  result.counts = localizer.counts();
+  std::vector<std::vector<double>> times;
+  std::vector<std::vector<Eigen::Vector3d>> truth;
+  for (size_t r = 0; r < robots.size(); ++r) {
+    times.emplace_back();
+    for (size_t i = 0; i < robots[r].nodes.size(); ++i) times.back().push_back(time_of(robots[r], i));
+    truth.push_back(result.robots[r].truth_positions);
+  }
+  result.revisits = count_revisits(times, truth, first, options.revisit_radius_m,
+                                   config.localization.matching.min_time_between_segments_s,
+                                   config.localization.min_time_between_localizations_s);
+  for (Revisit& v : result.revisits)
+    for (const ReplayLocalization& rl : result.localizations)
+      if (rl.localization.source_robot == v.source_robot && rl.localization.target_robot == v.target_robot) {
+        ++v.localizations;
+        v.true_localizations += rl.is_true;
+      }
+  for (const ReplayLocalization& rl : result.localizations) {
+    const auto& l = rl.localization;
+    const bool listed = std::any_of(result.revisits.begin(), result.revisits.end(), [&](const Revisit& v) {
+      return v.source_robot == l.source_robot && v.target_robot == l.target_robot;
+    });
+    // A localization where the truth saw no revisit: listed too (with 0 windows).
+    if (!listed && rl.truth_known) {
+      Revisit v{l.source_robot, l.target_robot, 0, 0, 0};
+      for (const ReplayLocalization& o : result.localizations)
+        if (o.localization.source_robot == v.source_robot && o.localization.target_robot == v.target_robot) {
+          ++v.localizations;
+          v.true_localizations += o.is_true;
+        }
+      result.revisits.push_back(v);
+    }
+  }
   if (!options.map_out.empty()) {
     auto s = localizer.save(options.map_out, &result.map_bytes);
     if (!s) return Error{s.error()};
