@@ -48,8 +48,13 @@ struct DaemonParams {
   // Localization takes the robots' batches in time order. A fast replay
   // waits for every running robot (the order, and so the result, equals
   // `segmap replay`'s); otherwise it waits at most this long for a robot
-  // that may still send an older batch (latency against order).
-  double merge_wait_s = 0.02;
+  // that may still send an older batch (latency against order). 0: the
+  // oldest batch queued goes at once; robots scanning at the same instants
+  // then go in the order their batches were ready. The order decides only
+  // which of the others' segments are in the map when a batch is matched:
+  // waiting for it cost five robots on two cores 15 ms of every batch's
+  // latency (perf_latency).
+  double merge_wait_s = 0.0;
   // The pose graph optimises on its own thread, so a long optimisation never
   // holds up localization; false: inside each localization (as segmap replay).
   bool optimise_in_background = true;

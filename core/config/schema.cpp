@@ -127,6 +127,8 @@ std::vector<ConfigKey> make_schema() {
               "cnn: run the model's int8 layers when it has them"),
       integer("description", "turns", [](Config& c) { return &c.front_end.description.turns; }, 1, kMaxTurns,
               "cnn: a view's descriptor is the mean over this many turns about z (docs/training.md, \"Turns\")"),
+      integer("description", "max_views_per_scan", [](Config& c) { return &c.front_end.description.max_views_per_scan; },
+              0, 100000, "at most this many views a scan (0: no limit): new segments first, grown ones wait for later scans"),
       // [matching]
       integer("matching", "knn", [](Config& c) { return &c.localization.matching.knn; }, 1, 1000,
               "candidates per segment by kNN in descriptor space", live),
@@ -178,6 +180,8 @@ std::vector<ConfigKey> make_schema() {
               "solver iterations per optimisation"),
       number("backend", "max_solver_time_s", [](Config& c) { return &c.localization.backend.max_solver_time_s; }, 1e-3,
              3600, "the time budget of one optimisation"),
+      integer("backend", "keyframe_stride", [](Config& c) { return &c.localization.backend.keyframe_stride; }, 1, 100000,
+              "the optimisation solves for every this-many-th keyframe (and closures' ones); those between follow"),
       // [daemon]
       string("daemon", "state_dir", [](Config& c) { return &c.daemon.state_dir; },
              "snapshots, localizations.jsonl, latency.json"),
