@@ -1,4 +1,5 @@
 find_package(GTest REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)  # the tests read the tools' JSON
 include(GoogleTest)
 
 # The run's render cache (tests/sim_dataset.hpp): simulated worlds that
@@ -26,7 +27,7 @@ endif()
 function(segmap_test name)
   cmake_parse_arguments(arg "" "LONG;OUTSIDE" "" ${ARGN})
   add_executable(${name} ${name}.cpp)
-  target_link_libraries(${name} PRIVATE segmap_core GTest::gmock GTest::gtest GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE segmap_core GTest::gmock GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json)
   target_compile_definitions(${name} PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}" SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   set(common FIXTURES_REQUIRED test_worlds ENVIRONMENT SEGMAP_TEST_WORLDS=${SEGMAP_TEST_WORLDS})
@@ -50,16 +51,21 @@ segmap_test(test_config_schema)
 segmap_test(test_voxel_grid)
 segmap_test(test_segmenter)
 segmap_test(test_description)
+segmap_test(test_segment_history)
 segmap_test(test_frontend_real)
 segmap_test(test_sim)
 segmap_test(test_kernels)
 segmap_test(test_recognition)
+segmap_test(test_pose_graph)
+segmap_test(test_target_map)
+segmap_test(test_map_file)
 # Five robots on the KITTI 00 route's revisits: minutes on 2 cores. The whole
 # route split five ways (13 CPU-minutes here) is run by hand (test_replay.cpp).
 segmap_test(test_replay LONG "Replay.FiveRobotsOnTheKittiRevisitsAreLinked"
             OUTSIDE "Replay.KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected")
 target_link_libraries(test_replay PRIVATE segmap_sim)
 target_link_libraries(test_sim PRIVATE segmap_sim)
+target_link_libraries(test_segment_history PRIVATE segmap_sim)
 segmap_test(test_dataset)
 target_link_libraries(test_dataset PRIVATE segmap_dataset segmap_sim)
 segmap_test(test_odometry)

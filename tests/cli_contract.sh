@@ -148,7 +148,8 @@ echo "$LAST_OUT" | grep -q "absent.ds: cannot open" || { echo "FAIL: missing tra
 mv "$tmp/sim" "$tmp/sim_moved"
 check 0 "eval of a dataset whose scans are gone" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --json "$tmp/eval2.json"
 echo "$LAST_OUT" | grep -q "robot_0/velodyne is gone: raw cloud size not measured" || { echo "FAIL: gone scans text: $LAST_OUT"; fail=1; }
-grep -q '"raw_clouds_bytes":"not measured: ' "$tmp/eval2.json" || { echo "FAIL: gone scans JSON"; fail=1; }
+python3 -c "import json,sys; d=json.load(open(sys.argv[1])); assert str(d['size']['raw_clouds_bytes']).startswith('not measured: ')" \
+  "$tmp/eval2.json" || { echo "FAIL: gone scans JSON"; fail=1; }
 mv "$tmp/sim_moved" "$tmp/sim"
 [[ -s $tmp/evalplots/roc.png && -s $tmp/evalplots/neighbours_vs_completeness.png ]] || { echo "FAIL: eval plots"; fail=1; }
 check 1 "eval without correspondences" "$segmap" eval "$tmp/sim/robot_0" --model "$tmp/m.bin"

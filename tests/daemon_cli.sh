@@ -57,7 +57,8 @@ expect_text "ICP robot" "robot_1: $tmp/sim/robot_1, 60 scans (ICP odometry"
 expect_text "reload" "reload: daemon.report_interval_s applied"
 expect_text "export with eigen features" "export: the map holds eigen features"
 expect_text "final snapshot" "snapshot $tmp/state/snapshot-00000001.segmap written"
-grep -q '"odometry":{"count":60' "$tmp/state/latency.json" || { echo "FAIL: no odometry stage in latency.json"; fail=1; }
+python3 -c "import json,sys; d=json.load(open(sys.argv[1])); assert d['stages']['odometry']['count'] == 60" \
+  "$tmp/state/latency.json" || { echo "FAIL: no odometry stage in latency.json"; fail=1; }
 check 0 "--check-state" "$segmapd" --config "$tmp/run.toml" --check-state
 expect_text "check-state" "loaded: $tmp/state/snapshot-00000001.segmap"
 # A restart loads it; SIGINT stops as cleanly.

@@ -20,6 +20,8 @@
 #include <spdlog/sinks/ostream_sink.h>
 #include <spdlog/spdlog.h>
 
+#include <nlohmann/json.hpp>
+
 #include "core/common/files.hpp"
 #include "core/io/kitti.hpp"
 #include "core/io/ply.hpp"
@@ -306,8 +308,13 @@ TEST(Daemon, FiveRobotsAtTenHertzAreLinkedWithTrueLocalizationsAndCountEveryDrop
   EXPECT_THAT(prom, testing::HasSubstr("segmap_stage_latency_seconds_count{stage=\"describe\",robot=\"4\"} 120"));
   EXPECT_THAT(prom, testing::HasSubstr("segmap_dropped_total{robot=\"robot_2\",queue=\"localization\"} " +
                                        std::to_string(run.report.robots[2].dropped)));
-  EXPECT_THAT(Daemon::report_json(run.report),
-              testing::HasSubstr("\"end_to_end\":{\"count\":" + std::to_string(batches)));
+  const auto json = nlohmann::json::parse(Daemon::report_json(run.report));
+  EXPECT_EQ(json.at("stages").at("end_to_end").at("count").get<uint64_t>(), batches);
+  ASSERT_EQ(json.at("robots").size(), run.report.robots.size());
+  for (size_t r = 0; r < run.report.robots.size(); ++r) {
+    EXPECT_EQ(json.at("robots").at(r).at("batches").get<uint64_t>(), run.report.robots[r].batches);
+    EXPECT_EQ(json.at("robots").at(r).at("dropped").get<uint64_t>(), run.report.robots[r].dropped);
+  }
 }
 
 // An idle CNN daemon on `state` (more [daemon] keys in `extra`) asked for

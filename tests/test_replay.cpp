@@ -1,5 +1,5 @@
-// Matching, the pose graph and the whole replay on simulated robots with
-// exact ground truth.
+// The whole replay on simulated robots with exact ground truth: localizations,
+// saved maps, the revisits the truth holds.
 #include <cstdio>
 #include <fstream>
 #include <cstring>
@@ -7,8 +7,6 @@
 #include <random>
 #include <tuple>
 
-#include "core/backend/pose_graph.hpp"
-#include "core/matching/target_map.hpp"
 #include "core/common/files.hpp"
 #include "core/pipeline/replay.hpp"
 #include "segmap/kernels/model.hpp"
@@ -19,141 +17,54 @@
 namespace segmap {
 namespace {
 
-TEST(TargetMap, KnnEqualsBruteForceForEveryIndexKind) {
-  for (int dim : {7, 64})
-    for (int n : {100, 3000}) {  // linear search, and (7-d, 3000) a kd-tree
-      std::mt19937 rng(dim * 1000 + n);
-      std::uniform_real_distribution<float> u(0, 1);
-      MatchingParams p;
-      p.exclude_vehicles = true;
-      TargetMap map(p);
-      std::vector<std::vector<float>> rows;
-      for (int i = 0; i < n; ++i) {
-        MapSegment s;
-        s.id = i + 1;
-        s.descriptor.resize(dim);
-        for (auto& v : s.descriptor) v = u(rng);
-        s.semantic = i % 10 == 0 ? kSemanticVehicle : 0;  // vehicles stay out
-        rows.push_back(s.descriptor);
-        map.upsert(s);
-      }
-      for (int q = 0; q < 20; ++q) {
-        std::vector<float> query(dim);
-        for (auto& v : query) v = u(rng);
-        std::vector<std::pair<float, SegmentId>> truth;
-        for (int i = 0; i < n; ++i) {
-          if (i % 10 == 0) continue;
-          float d = 0;
-          for (int k = 0; k < dim; ++k) d += (rows[i][k] - query[k]) * (rows[i][k] - query[k]);
-          truth.push_back({d, i + 1});
-        }
-        std::sort(truth.begin(), truth.end());
-        std::vector<Neighbour> got;
-        map.knn(query, 10, &got);
-        ASSERT_EQ(got.size(), 10u);
-        for (int k = 0; k < 10; ++k) EXPECT_EQ(got[k].id, truth[k].second) << "dim " << dim << " n " << n;
-      }
-    }
-}
-
-TEST(TargetMap, IncrementalIndexStaysExactThroughInsertsUpdatesAndErasures) {
-  std::mt19937 rng(11);
-  std::uniform_real_distribution<float> u(0, 1);
-  MatchingParams p;
-  TargetMap map(p);
-  std::map<SegmentId, std::vector<float>> truth;
-  SegmentId next = 1;
-  auto random_descriptor = [&] {
-    std::vector<float> d(7);
-    for (auto& v : d) v = u(rng);
-    return d;
-  };
-  for (int round = 0; round < 40; ++round) {
-    // Mostly inserts, some updates and erasures, as a growing map sees them.
-    for (int op = 0; op < 150; ++op) {
-      const double r = u(rng);
-      if (r < 0.75 || truth.empty()) {
-        const SegmentId id = next++;
-        truth[id] = random_descriptor();
-        map.upsert({id, 0, 0.0, Eigen::Vector3f::Zero(), truth[id], 0, 10});
-      } else {
-        auto it = truth.begin();
-        std::advance(it, static_cast<long>(rng() % truth.size()));
-        if (r < 0.9) {
-          it->second = random_descriptor();
-          map.upsert({it->first, 0, 0.0, Eigen::Vector3f::Zero(), it->second, 0, 10});
-        } else {
-          map.erase(it->first);
-          truth.erase(it);
-        }
-      }
-    }
-    for (int q = 0; q < 5; ++q) {
-      const auto query = random_descriptor();
-      std::vector<std::pair<float, SegmentId>> want;
-      for (const auto& [id, d] : truth) {
-        float s = 0;
-        for (int k = 0; k < 7; ++k) s += (d[k] - query[k]) * (d[k] - query[k]);
-        want.push_back({s, id});
-      }
-      std::sort(want.begin(), want.end());
-      std::vector<Neighbour> got;
-      map.knn(query, 20, &got);
-      ASSERT_EQ(got.size(), std::min<size_t>(20, want.size()));
-      for (size_t k = 0; k < got.size(); ++k) ASSERT_EQ(got[k].id, want[k].second) << "round " << round;
-    }
-  }
-}
-
-TEST(TargetMap, DuplicatesOfOneRobotMergeKeepingTheOlderGeometry) {
-  MatchingParams p;
-  TargetMap map(p);
-  map.upsert({1, 0, 10.0, {0, 0, 0}, {1, 0}, 0, 100});
-  map.upsert({2, 0, 20.0, {1.5f, 0, 0}, {0, 1}, 2, 120});  // within 2 m, newer
-  map.upsert({3, 1, 20.0, {0.5f, 0, 0}, {5, 5}, 0, 80});   // another robot's frame: untouched
-  map.upsert({4, 0, 30.0, {10, 0, 0}, {9, 9}, 0, 50});
-  const auto removed = map.filter_duplicates();
-  EXPECT_EQ(removed, std::vector<SegmentId>({2}));
-  ASSERT_NE(map.find(1), nullptr);
-  EXPECT_EQ(map.find(1)->descriptor, std::vector<float>({0, 1}));  // the newer description
-  EXPECT_EQ(map.find(1)->semantic, 2);
-  EXPECT_NE(map.find(3), nullptr);
-  EXPECT_EQ(map.size(), 3u);
-}
-
-TEST(PoseGraph, ClosuresLinkRobotsAndPullDriftBack) {
-  // Two robots on one straight line; robot 1 starts 50 m ahead in its own frame.
-  // Their odometry over-reports distance by 2 %; exact closures pull it back.
-  std::vector<Eigen::Isometry3d> truth[2];
-  BackendParams bp;
-  PoseGraph g(bp);
-  for (int r = 0; r < 2; ++r)
-    for (int i = 0; i <= 100; ++i) {
-      Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
-      t.translation() = Eigen::Vector3d(50.0 * r + i, 0, 0);
-      truth[r].push_back(t);
-      Eigen::Isometry3d odo = Eigen::Isometry3d::Identity();
-      odo.translation() = Eigen::Vector3d(1.02 * i, 0, 0);
-      g.add_keyframe(r, i, odo);
-    }
-  EXPECT_FALSE(g.linked(0, 1));
-  EXPECT_FALSE(g.add_closure({{0, 500}, {1, 0}, Eigen::Isometry3d::Identity()}));
-  for (int i = 50; i <= 100; i += 10) {
-    const NodeId a{0, static_cast<size_t>(i)}, b{1, static_cast<size_t>(i - 50)};
-    ASSERT_TRUE(g.add_closure({a, b, truth[0][i].inverse() * truth[1][i - 50]}));
-  }
-  EXPECT_TRUE(g.linked(0, 1));
-  const double before = (g.pose({0, 100}).translation() - Eigen::Vector3d(100, 0, 0)).norm();
-  g.optimise();
-  // Robot 1 now sits in robot 0's frame, and where they met the poses agree.
-  for (int i = 50; i <= 100; i += 10)
-    EXPECT_LT((g.pose({0, static_cast<size_t>(i)}).translation() - g.pose({1, static_cast<size_t>(i - 50)}).translation()).norm(),
-              0.2);
-  EXPECT_NEAR(g.pose({1, 0}).translation().x(), 50.0, 1.5);
-  EXPECT_GT(before, 1.5);
-}
-
 using test::simulate_robots;
+
+// Revisits by ground truth: a robot driving a line at 1 m/s (10 Hz) that
+// another drove before, and its own loop, give the windows the rate limit
+// allows; a robot that never comes back gives none.
+TEST(Revisits, CountTheRateLimitsWindowsOfTrueRevisits) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int trial = 0; trial < 20; ++trial) {
+    const double window = 0.5 + 2 * u(rng), radius = 2 + 4 * u(rng);
+    const int overlap = 100 + static_cast<int>(400 * u(rng));  // scans robot 1 drives on robot 0's line
+    std::vector<std::vector<double>> times(2);
+    std::vector<std::vector<Eigen::Vector3d>> pos(2);
+    for (int i = 0; i < 600; ++i) {
+      times[0].push_back(0.1 * i);
+      pos[0].push_back({0.1 * i, 0, 0});
+    }
+    // Robot 1 starts later, 1000 m away, then drives robot 0's line from x = 0.
+    for (int i = 0; i < 300 + overlap; ++i) {
+      times[1].push_back(100 + 0.1 * i);
+      pos[1].push_back(i < 300 ? Eigen::Vector3d(1000 + 0.1 * i, 500, 0) : Eigen::Vector3d(0.1 * (i - 300), 0.5, 0));
+    }
+    const auto v = count_revisits(times, pos, 7, radius, 30.0, window);
+    ASSERT_EQ(v.size(), 1u) << "trial " << trial;
+    EXPECT_EQ(v[0].source_robot, 8);
+    EXPECT_EQ(v[0].target_robot, 7);
+    // overlap scans = overlap / 10 s, one window per `window` s (± the first and last).
+    const double expected = 0.1 * overlap / (std::ceil(window * 10 - 1e-9) / 10);
+    EXPECT_NEAR(static_cast<double>(v[0].windows), expected, 1.0) << "trial " << trial;
+  }
+  // One robot's own loop: a circle of 600 scans (0.52 m apart) driven twice is
+  // revisited from the last 3 m of the first lap on (59.5 s) to the end
+  // (119.9 s): 61 windows of 1 s.
+  std::vector<std::vector<double>> t(1);
+  std::vector<std::vector<Eigen::Vector3d>> p(1);
+  for (int i = 0; i < 1200; ++i) {
+    t[0].push_back(0.1 * i);
+    const double a = 2 * M_PI * i / 600;
+    p[0].push_back({50 * std::cos(a), 50 * std::sin(a), 0});
+  }
+  auto v = count_revisits(t, p, 0, 3.0, 30.0, 1.0);
+  ASSERT_EQ(v.size(), 1u);
+  EXPECT_NEAR(static_cast<double>(v[0].windows), 61.0, 1.0);
+  EXPECT_TRUE(count_revisits(t, p, 0, 3.0, 200.0, 1.0).empty());  // a gap longer than the whole drive
+  p[0].resize(500);
+  t[0].resize(500);
+  EXPECT_TRUE(count_revisits(t, p, 0, 3.0, 30.0, 1.0).empty());  // most of one lap: never back
+}
 
 void expect_good_replay(const std::vector<std::string>& dirs, const std::string& what) {
   Config config;
@@ -173,141 +84,34 @@ void expect_good_replay(const std::vector<std::string>& dirs, const std::string&
   EXPECT_GE(true_count, 1u) << what;
   EXPECT_EQ(false_count, 0u) << what;
   EXPECT_TRUE(cross) << what << ": the robots were never linked";
+  // The localizer's breakdown adds up: every view is matched, called a
+  // vehicle or came before the map; every recognition localized or was
+  // rate-limited; every localization refined or not, counted by its pairs.
+  const LocalizerCounts& c = result->counts;
+  size_t scans = 0, views = 0;
+  for (const auto& r : result->robots) scans += r.scans;
+  for (const auto& k : result->costs) views += k.views;
+  EXPECT_EQ(c.batches, scans) << what;
+  EXPECT_EQ(c.views, views) << what;
+  EXPECT_LE(c.views_vehicles + c.views_before_map, c.views) << what;
+  EXPECT_EQ(c.localizations, result->localizations.size()) << what;
+  EXPECT_EQ(c.recognitions, c.localizations + c.rate_limited) << what;
+  EXPECT_EQ(c.refined + c.refinement_refused, c.localizations) << what;
+  EXPECT_EQ(c.by_pairs[0] + c.by_pairs[1] + c.by_pairs[2] + c.by_pairs[3] + c.by_pairs[4], c.localizations) << what;
+  EXPECT_GE(c.verifications, c.recognitions) << what;
+  // The truth's revisits hold every true localization's pair.
+  size_t windows = 0, found = 0;
+  for (const auto& v : result->revisits) {
+    windows += v.windows;
+    found += v.true_localizations;
+  }
+  EXPECT_EQ(found, true_count) << what;
+  EXPECT_GT(windows, 0u) << what;
+  std::printf("[measured] %s: %llu recognitions, %llu rate-limited, %zu revisit windows\n", what.c_str(),
+              static_cast<unsigned long long>(c.recognitions), static_cast<unsigned long long>(c.rate_limited), windows);
   double odo = 0, opt = 0;
   for (const auto& r : result->robots) { odo += r.ate_odometry_m; opt += r.ate_optimised_m; }
   EXPECT_LT(opt, odo) << what;
-}
-
-// Map format 3: a segment described as the mean over turns keeps its
-// descriptor as aligned beside it, and that one is what decodes, after a save
-// and a load too; a segment without one decodes from its map descriptor; an
-// aligned descriptor of another size than the map's is refused on load.
-TEST(MapFile, AlignedDescriptorsSurviveTheFileAndAreWhatDecodes) {
-  std::mt19937 rng(5);
-  std::normal_distribution<float> g;
-  auto random_values = [&](size_t n) {
-    std::vector<float> v(n);
-    for (auto& x : v) x = g(rng);
-    return v;
-  };
-  auto build = [&](size_t aligned_size) {
-    Localizer loc{LocalizerParams{}};
-    std::map<SegmentId, std::vector<float>> decodes;
-    for (int i = 0; i < 6; ++i) {
-      SegmentBatch b;
-      b.time = 0.1 * i;
-      b.odometry.translation() = Eigen::Vector3d(i, 0, 0);
-      SegmentObservation o;
-      o.id = 100 + i;
-      o.centroid = Eigen::Vector3f(10.f * i, 5.f, 1.f);
-      o.points = 200;
-      o.descriptor = random_values(8);
-      if (i % 2 == 0) o.aligned_descriptor = random_values(aligned_size);
-      o.alignment.fit = Eigen::Vector3f(4, 4, 2);
-      o.alignment.min_corner = o.centroid - Eigen::Vector3f(2, 2, 1);
-      decodes[o.id] = o.aligned_descriptor.empty() ? o.descriptor : o.aligned_descriptor;
-      b.described.push_back(o);
-      loc.process(b);
-    }
-    return std::pair{loc.serialize(), decodes};
-  };
-  const auto [bytes, decodes] = build(8);
-  Localizer loc{LocalizerParams{}};
-  ASSERT_TRUE(loc.deserialize(bytes, "turns.segmap").ok());
-  const auto decodable = loc.decodable();
-  ASSERT_EQ(decodable.size(), decodes.size());
-  for (const auto& d : decodable) EXPECT_EQ(*d.descriptor, decodes.at(d.id)) << "segment " << d.id;
-
-  const auto bad = build(5).first;
-  Localizer other{LocalizerParams{}};
-  ASSERT_TRUE(other.deserialize(bytes, "turns.segmap").ok());
-  auto s = other.deserialize(bad, "bad.segmap");
-  ASSERT_FALSE(s.ok());
-  EXPECT_THAT(s.error(), ::testing::HasSubstr("bad.segmap: segment 100 has an aligned descriptor of 5 values beside one of 8"));
-  EXPECT_EQ(other.map().size(), decodes.size());  // the map it held is kept
-}
-
-// A map of `size`-value descriptors made by `made_by`.
-std::string map_described_by(const DescriptorIdentity& made_by, size_t size, std::mt19937* rng) {
-  std::normal_distribution<float> g;
-  Localizer loc{LocalizerParams{}, made_by};
-  for (int i = 0; i < 4; ++i) {
-    SegmentBatch b;
-    b.time = 0.1 * i;
-    SegmentObservation o;
-    o.id = 10 + i;
-    o.centroid = Eigen::Vector3f(3.f * i, 1.f, 0.f);
-    o.descriptor.resize(size);
-    for (auto& x : o.descriptor) x = g(*rng);
-    b.described.push_back(o);
-    loc.process(b);
-  }
-  return loc.serialize();
-}
-
-TEST(MapFile, DescriptorIdentityIsRecordedAndAMapOfAnotherIsRefused) {
-  std::mt19937 rng(11);
-  const DescriptorIdentity shipped{"cnn", 0x5e6a0064u, 8, 8};
-  const std::string bytes = map_described_by(shipped, 8, &rng);
-  auto read = read_map_descriptor(bytes, "m.segmap");
-  ASSERT_TRUE(read.ok()) << read.error();
-  EXPECT_EQ(read->describe(), "cnn, 8 values, model crc 0x5e6a0064, 8 turns");
-
-  // Unknown takes the file's and writes it again.
-  Localizer any{LocalizerParams{}};
-  ASSERT_TRUE(any.deserialize(bytes, "m.segmap").ok());
-  EXPECT_EQ(any.descriptor().describe(), shipped.describe());
-  EXPECT_EQ(read_map_descriptor(any.serialize(), "again")->describe(), shipped.describe());
-
-  // Random identities near the shipped one: a load succeeds exactly when
-  // identity_mismatch is empty, and a refusal names both and keeps the map held.
-  std::uniform_int_distribution<int> pick(0, 3);
-  size_t refused = 0;
-  for (int trial = 0; trial < 60; ++trial) {
-    DescriptorIdentity ours = shipped;
-    switch (pick(rng)) {
-      case 0: ours.model_crc ^= 1u << pick(rng); break;
-      case 1: ours.turns = 1 + pick(rng) * 5; break;
-      case 2: ours.size = 8 * (1 + pick(rng) % 2); break;
-      default: if (pick(rng) == 0) ours = {"eigen", 0, 7, 1};
-    }
-    const std::string why = identity_mismatch(shipped, ours);
-    EXPECT_EQ(why.empty(), identity_mismatch(ours, shipped).empty());
-    Localizer loc{LocalizerParams{}, ours};
-    ASSERT_TRUE(loc.deserialize(map_described_by(ours, static_cast<size_t>(ours.size), &rng), "held.segmap").ok());
-    auto s = loc.deserialize(bytes, "m.segmap");
-    ASSERT_EQ(s.ok(), why.empty()) << ours.describe() << ": " << s.error();
-    if (!s.ok()) {
-      ++refused;
-      EXPECT_THAT(s.error(), ::testing::HasSubstr("m.segmap: its descriptors were made by " + shipped.describe() +
-                                                  ", this process describes with " + ours.describe() + " (" + why + ")"));
-      EXPECT_EQ(loc.map().size(), 4u);  // the held map, not a mix
-      EXPECT_EQ(loc.map().segments().begin()->second.descriptor.size(), static_cast<size_t>(ours.size));
-    } else {
-      EXPECT_EQ(loc.descriptor().describe(), ours.describe());  // the process's own (turns too) goes on
-    }
-  }
-  EXPECT_GT(refused, 10u);
-  EXPECT_LT(refused, 50u);
-  // Turn counts describe alike (descriptor_identity.hpp): not a mismatch.
-  EXPECT_EQ(identity_mismatch(shipped, {"cnn", 0x5e6a0064u, 8, 1}), "");
-  EXPECT_THAT(identity_mismatch(shipped, {"cnn", 1, 8, 8}), ::testing::HasSubstr("another model file"));
-  EXPECT_THAT(identity_mismatch(shipped, {"eigen", 0, 7, 1}), ::testing::HasSubstr("method cnn vs eigen; descriptor size 8 vs 7"));
-
-  // A map of version 3 (no identity) loads under any; its descriptors are taken to be ours.
-  std::string v3 = bytes.substr(0, 8) + std::string("\x03\0\0\0", 4) + bytes.substr(12 + 13);
-  const uint32_t crc = kernels::crc32(v3.data(), v3.size() - 4);
-  std::memcpy(v3.data() + v3.size() - 4, &crc, 4);
-  Localizer other{LocalizerParams{}, {"cnn", 7, 8, 1}};
-  ASSERT_TRUE(other.deserialize(v3, "v3.segmap").ok());
-  EXPECT_EQ(other.map().size(), 4u);
-  EXPECT_FALSE(read_map_descriptor(v3, "v3.segmap")->known());
-
-  // Descriptors that disagree with the file's own identity are a damaged file.
-  const std::string lying = map_described_by({"cnn", 3, 16, 1}, 8, &rng);
-  auto s = Localizer{LocalizerParams{}}.deserialize(lying, "lying.segmap");
-  ASSERT_FALSE(s.ok());
-  EXPECT_THAT(s.error(), ::testing::HasSubstr("lying.segmap: segment 10 has a descriptor of 8 values in a map of cnn, 16 values"));
 }
 
 TEST(Replay, TwoRobotsOnTheSameStreetsAreLinkedWithoutFalseLocalizations) {

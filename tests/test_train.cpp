@@ -4,6 +4,8 @@
 #include <cmath>
 #include <random>
 
+#include <nlohmann/json.hpp>
+
 #include "core/common/files.hpp"
 #include "core/description/preprocess.hpp"
 #include "segmap/kernels/inference.hpp"
@@ -259,7 +261,11 @@ TEST(Train, LearnsAndResumes) {
   EXPECT_NEAR(cosine->decoder.start_val_lr, cosine->epochs[0].val_lr, 1e-3 * cosine->epochs[0].val_lr);
   auto log = read_file(dir + "/cosine/train.json");
   ASSERT_TRUE(log.ok()) << log.error();
-  EXPECT_THAT(*log, ::testing::HasSubstr("\"decoder\":{"));
+  const auto train_json = nlohmann::json::parse(*log);
+  ASSERT_TRUE(train_json.contains("decoder"));
+  EXPECT_EQ(train_json.at("decoder").at("epochs").size(), 1u);
+  EXPECT_NEAR(train_json.at("decoder").at("start_val_lr").get<double>(), cosine->decoder.start_val_lr,
+              1e-6 * std::abs(cosine->decoder.start_val_lr));
   p.decoder.epochs = 0;
   p.epochs = 2;
   auto longer = train(quarter, p, dir + "/cosine", true, {});
@@ -420,10 +426,11 @@ TEST(Train, RefinesTheDecoderOfAModelFile) {
   ASSERT_TRUE(kernels::load_model(dir + "/out/model.segmapnn", &m, &why)) << why;
   auto text = read_file(dir + "/out/decoder.json");
   ASSERT_TRUE(text.ok()) << text.error();
-  const std::string& log = *text;
-  EXPECT_THAT(log, ::testing::HasSubstr("\"start_val_lr\":"));
-  EXPECT_THAT(log, ::testing::HasSubstr("\"val_lr\":"));
-  EXPECT_THAT(log, ::testing::HasSubstr("\"augment\":true"));
+  const auto log = nlohmann::json::parse(*text).at("decoder");
+  EXPECT_TRUE(log.at("start_val_lr").is_number());
+  ASSERT_EQ(log.at("epochs").size(), static_cast<size_t>(p.decoder.epochs));
+  EXPECT_TRUE(log.at("epochs").at(0).at("val_lr").is_number());
+  EXPECT_EQ(log.at("augment"), true);
   auto missing = refine_model_decoder(data, p, dir + "/none.segmapnn", dir + "/out2", {});
   ASSERT_FALSE(missing.ok());
   EXPECT_THAT(missing.error(), ::testing::HasSubstr("none.segmapnn"));
