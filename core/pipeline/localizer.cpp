@@ -15,6 +15,9 @@ namespace segmap {
 
 namespace {
 constexpr size_t kMaxRefinementPoints = 1024;
+// The local-map pass starts from the matched segments' refinement, close to
+// its end: a few iterations settle it.
+constexpr int kLocalMapIterations = 10;
 }  // namespace
 
 PoseError pose_error(const Eigen::Isometry3d& estimate, const Eigen::Isometry3d& truth) {
@@ -225,7 +228,7 @@ void Localizer::refine_on_local_maps(const SegmentBatch& batch, int target_robot
     for (size_t k = 0; k < kMaxRefinementPoints; ++k) src_pts[k] = src_pts[static_cast<size_t>(static_cast<double>(k) * step)];
     src_pts.resize(kMaxRefinementPoints);
   }
-  const IcpResult icp = refine_icp(src_pts, tgt_pts, *transform, 0.3, 30);
+  const IcpResult icp = refine_icp(src_pts, tgt_pts, *transform, 0.3, kLocalMapIterations);
   ++counts_.local_map_refinements;
   if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) {
     *transform = icp.transform;
