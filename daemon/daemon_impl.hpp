@@ -1,0 +1,188 @@
+#pragma once
+// segmapd's insides, shared by the files of its threads (daemon.cpp: start,
+// stop, reload, reports; robot_thread.cpp; localization_thread.cpp, with the
+// optimiser; writer_thread.cpp): the messages between the threads, a robot's
+// state, and Daemon::Impl. Not part of the daemon's interface.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+#include <sstream>
+#include <thread>
+
+#include "core/common/files.hpp"
+#include "core/common/json.hpp"
+#include "core/config/schema.hpp"
+#include "core/io/kitti.hpp"
+#include "core/io/ply.hpp"
+#include "core/pipeline/reconstruction.hpp"
+#include "core/pipeline/robot.hpp"
+#include "core/pipeline/schedule.hpp"
+#include "daemon/drop_queue.hpp"
+#include "daemon/snapshots.hpp"
+#include "daemon/socket_input.hpp"
+#include "daemon/wakeup.hpp"
+#include "daemon/daemon.hpp"
+
+namespace segmap::daemon {
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+inline int64_t now_ns() { return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count(); }
+inline double seconds_between(int64_t a, int64_t b) { return static_cast<double>(b - a) * 1e-9; }
+
+inline std::string or_default(const std::string& path, const std::string& dir, const char* file) {
+  return path.empty() ? (fs::path(dir) / file).string() : path;
+}
+
+// One scan's batch on its way to localization.
+struct BatchMsg {
+  SegmentBatch batch;
+  int64_t arrived_ns = 0;   // the scan was due (replay) or received (socket)
+  int64_t enqueued_ns = 0;
+};
+
+// Socket -> robot: a parsed frame and when it was complete.
+struct LiveFrame {
+  Frame frame;
+  int64_t received_ns = 0;
+};
+
+// Localization -> robot: where the pose graph now puts the robot's odometry frame.
+struct Correction {
+  Eigen::Isometry3d world_T_odometry = Eigen::Isometry3d::Identity();
+  double time = 0;
+};
+
+// Main -> localization: what SIGHUP may change.
+struct Control {
+  LocalizerParams localization;
+  std::string events_path, export_path;
+  double export_threshold = 0.75;
+  double snapshot_interval_s = 0;
+};
+
+// Localization -> writer.
+struct WriteJob {
+  enum class Kind { kSnapshot, kExport } kind = Kind::kSnapshot;
+  std::string map_bytes;
+  LocalizerParams localization;  // export: what the map is read back with (the settings of the moment)
+  std::string path;         // export
+  float threshold = 0.75f;  // export: decoder probability of a point
+};
+
+struct Histograms {
+  std::array<LatencyHistogram, static_cast<size_t>(Stage::kCount)> stage;
+  void record(Stage s, double seconds) { stage[static_cast<size_t>(s)].record(seconds); }
+  void record_ms(Stage s, double ms) { record(s, ms * 1e-3); }
+};
+
+struct Robot {
+  Robot(const RobotInput& in, int id, const DaemonParams& d)
+      : input(in), id(id), out(static_cast<size_t>(d.queue_capacity), d.drop_policy),
+        corrections(8, DaemonParams::DropPolicy::kDropOldest),
+        live(static_cast<size_t>(d.queue_capacity), d.drop_policy) {}
+  RobotInput input;
+  int id;                    // pose graph robot id
+  io::KittiSequence seq;     // replay
+  std::unique_ptr<RobotPipeline> pipeline;
+  DropQueue<BatchMsg> out;
+  DropQueue<Correction> corrections;
+  DropQueue<LiveFrame> live;  // socket -> this robot
+  // Rung by the socket thread after a live frame, by localization after it
+  // takes a batch (room in `out`), and on stop.
+  Wakeup wake;
+  std::thread thread;
+  // Written by the robot thread.
+  std::atomic<bool> finished{false};
+  std::atomic<int64_t> heartbeat_ns{0};
+  std::atomic<uint64_t> scans{0}, bad_scans{0}, odometry_skipped{0};
+  Histograms robot_stages;   // robot thread's stages
+  // Written by the localization thread.
+  Histograms loc_stages;
+  std::atomic<uint64_t> batches{0};
+  std::vector<SegmentMerge> carried_merges;   // from dropped batches
+  std::vector<SegmentId> carried_retired;
+  double last_time = -1e300;                  // of the last batch localized
+  BatchMsg* head = nullptr;                   // this round's queue head
+  bool was_running = false;                   // this round's running()
+  // Written by the socket thread.
+  std::atomic<int> connections{0};
+  bool is_live() const { return input.dir.empty(); }
+  // Still able to send a batch: replaying, or a sender is connected.
+  bool running() const {
+    return is_live() ? connections.load(std::memory_order_relaxed) > 0 : !finished.load(std::memory_order_acquire);
+  }
+};
+
+// The longest a waiting thread goes without beating its heartbeat.
+inline constexpr std::chrono::milliseconds kHeartbeatPeriod{20};
+
+inline void sleep_until_or_stop(int64_t deadline_ns, const std::atomic<bool>& stop, std::atomic<int64_t>& heartbeat,
+                                Wakeup& wake) {
+  while (!stop.load(std::memory_order_relaxed)) {
+    const int64_t now = now_ns();
+    heartbeat.store(now, std::memory_order_relaxed);
+    if (now >= deadline_ns) return;
+    wake.wait_for(std::min<std::chrono::nanoseconds>(std::chrono::nanoseconds(deadline_ns - now), kHeartbeatPeriod));
+  }
+}
+
+struct Daemon::Impl {
+  Config config;
+  std::string config_path;
+  std::shared_ptr<spdlog::logger> log;
+  DescriptorModel model;
+  bool state_conflict = false;  // start() found a foreign map in state_dir
+  std::vector<std::unique_ptr<Robot>> robots;
+  std::unique_ptr<Localizer> localizer;
+  SnapshotStore snapshots;
+  std::unique_ptr<SocketInput> socket;
+  int first_robot = 0;
+
+  std::atomic<bool> stop_socket{false}, stop_inputs{false}, stop_localization{false}, stop_writer{false};
+  std::atomic<bool> localization_idle_done{false}, export_requested{false};
+  std::atomic<int64_t> localization_heartbeat{0}, writer_heartbeat{0};
+  std::atomic<uint64_t> localizations{0}, map_segments{0}, snapshots_written{0}, snapshot_failures{0};
+  DropQueue<Control> control{4, DaemonParams::DropPolicy::kDropOldest};
+  DropQueue<WriteJob> jobs{2, DaemonParams::DropPolicy::kDropNewest};
+  // The pose graph's optimisation, off the localization thread: one job in flight.
+  struct OptimisedGraph {
+    PoseGraph graph{BackendParams{}};
+    double seconds = 0;
+  };
+  DropQueue<PoseGraph> optimise_jobs{1, DaemonParams::DropPolicy::kDropNewest};
+  DropQueue<OptimisedGraph> optimised{1, DaemonParams::DropPolicy::kDropNewest};
+  std::atomic<bool> stop_optimiser{false};
+  // Doorbells of the consumer threads (wakeup.hpp); drained_wake: stop() waits on it for localization to drain.
+  Wakeup localization_wake, optimiser_wake, writer_wake, drained_wake;
+  std::atomic<int64_t> optimiser_heartbeat{0};
+  Histograms optimiser_stages;  // written by the optimiser thread
+  std::thread localization_thread, writer_thread, socket_thread, optimiser_thread;
+  Daemon::OnLocalization on_localization;
+  bool started = false, stopped = false;
+
+  Impl(const Config& c, std::string path, std::shared_ptr<spdlog::logger> l)
+      : config(c), config_path(std::move(path)), log(std::move(l)),
+        snapshots(c.daemon.state_dir, c.daemon.snapshots_kept) {}
+
+  Control control_from(const Config& c) const {
+    return {c.localization, or_default(c.daemon.events, c.daemon.state_dir, "localizations.jsonl"),
+            or_default(c.daemon.export_ply, c.daemon.state_dir, "map.ply"), c.daemon.export_threshold,
+            c.daemon.snapshot_interval_s};
+  }
+
+  // robot_thread.cpp
+  void robot_loop(Robot& r);
+  // localization_thread.cpp
+  void localization_loop(Control ctl);
+  void send_corrections(double time);
+  std::string localization_json(const Localization& loc) const;
+  void optimiser_loop();
+  // writer_thread.cpp
+  void writer_loop();
+  bool write_snapshot(const std::string& bytes);
+  void export_map(const WriteJob& job);
+};
+
+}  // namespace segmap::daemon
