@@ -28,10 +28,9 @@ struct LocalizerParams {
   MatchingParams matching;
   RecognizerParams recognition;
   BackendParams backend;
-  // Per robot pair: a closure every so often, not one per scan. 0.5 s found
-  // 147 true localizations and no false one on the five-robot KITTI 00 run
-  // where 1 s found 79 (perf_latency: 0.5 s without the local-map refinement
-  // let one 7-pair cluster through 1.02 m off).
+  // Per robot pair: a closure every so often, not one per scan. 0.5 s: 155
+  // localizations, none false, on the five-robot KITTI 00 run where 1 s gave
+  // 80 (docs/daemon.md, docs/backend.md).
   double min_time_between_localizations_s = 0.5;
   // ICP of the matched segments' points refines the centroid transform; kept
   // when at least this fraction of the source points ends within 0.3 m.
