@@ -268,7 +268,7 @@ TEST(RealEval, ShippedModelOnTheRealScans) {
   EXPECT_GE(sem.by_class.count(50), 1u);  // building
   EXPECT_GE(sem.by_class.count(70), 1u);  // vegetation
   // The revisit's later pass localizes on its earlier one with the shipped
-  // configuration (measured 0.03 m, 0.19 deg, 8 pairs); the far pair never.
+  // configuration (measured 0.029 m, 0.39 deg, 8 pairs); the far pair never.
   size_t revisit_found = 0;
   for (const RealLocated& l : ev->localizations) {
     const bool in_far = l.source.rfind(far, 0) == 0 && l.target.rfind(far, 0) == 0;
