@@ -188,8 +188,7 @@ int main(int argc, char** argv) {
     }
   }
   // One world per robot count above 1: the route split that many ways (one
-  // robot drives the first split's robot 0). --world names them in the order
-  // of the counts above 1 (one folder: every count uses its first robots).
+  // robot drives the first split's robot 0). --world names rendered ones.
   std::vector<int> splits;
   for (int n : robot_counts)
     if (n > 1 && std::find(splits.begin(), splits.end(), n) == splits.end()) splits.push_back(n);
@@ -221,17 +220,19 @@ int main(int argc, char** argv) {
     }
   } else {
     for (size_t k = 0; k < world_dirs.size(); ++k) {
-      const int n = k < splits.size() ? splits[k] : splits.back();
+      int n = 0;  // the robots it holds: robot_0, robot_1, ...
+      while (fs::is_directory(world_dirs[k] + "/robot_" + std::to_string(n))) ++n;
       worlds.push_back({n, world_dirs[k]});
       route_name += (k ? ", " : "") + world_dirs[k];
     }
   }
-  // The world a run of n robots drives: the one split n ways, else the first with enough robots.
+  // The world a run of n robots drives: the one split n ways, else the first
+  // that holds n robots or more (its first n drive).
   auto world_for = [&](int n) -> const World* {
     for (const auto& w : worlds)
       if (w.robots == n) return &w;
     for (const auto& w : worlds)
-      if (world_dirs.size() <= 1 || w.robots >= n) return &w;
+      if (w.robots >= n) return &w;
     return nullptr;
   };
 
