@@ -86,52 +86,109 @@ std::optional<uint64_t> folder_bytes(const std::string& dir) {
   return n;
 }
 
-int run_eval(const std::vector<std::string>& inputs, const std::map<std::string, std::string>& opt) {
+// What every experiment reads: the evaluation views, their correspondences
+// between passes, the network inputs, and the models.
+struct Evaluation {
+  dataset::Dataset data;
+  std::vector<std::pair<size_t, size_t>> seqs;
+  dataset::SequencePairs corr, corr_same_object;
+  eval::Inputs inputs_grid;
+  std::vector<LoadedModel> models, aes;
+  std::optional<dataset::Dataset> training;
+  int turns = 1;
+  size_t max_views = 1000;  // --reconstruction-views
+};
+
+// A descriptor's retrieval between the passes.
+struct Named {
+  std::string name;
+  eval::Descriptors desc;
+  eval::Roc roc, roc_same_object;
+};
+
+struct Retrieval {
+  std::vector<Named> named;  // segmap first
+  std::map<int, std::map<std::string, double>> auc_by_size;
+  const Named* find(const std::string& name) const {
+    for (const auto& n : named)
+      if (n.name == name) return &n;
+    return nullptr;
+  }
+};
+
+struct Reconstruction {
+  std::map<int, std::map<std::string, eval::ReconstructionMatch>> by_size;
+  std::map<std::string, std::vector<eval::ReconstructionMatch>> by_threshold;  // main models only
+  eval::ReconstructionMatch ceiling;
+  size_t views = 0;
+};
+
+struct Semantics {
+  size_t confusion[3][3] = {};
+  size_t total = 0, right = 0;
+};
+
+struct Size {
+  uint64_t raw = 0;
+  std::string raw_missing;  // a source whose scans are gone: no raw size
+  double duration = 0;
+  uint64_t segment_bytes = 0, fp32_bytes = 0, int8_bytes = 0;
+};
+
+struct RealTracks {
+  bool have = false;
+  eval::TrackRanks segmap, eigen, single_segmap, single_eigen;
+};
+
+constexpr double kThreshold = 0.75;  // the reference's decoder threshold: the headline
+const std::vector<double> kSweep = {0.3, 0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9};
+
+// The evaluation data and models from the command line; an exit code on failure.
+std::optional<int> load_evaluation(const std::vector<std::string>& inputs, const std::map<std::string, std::string>& opt,
+                                   Evaluation* ev) {
   if (inputs.empty()) return usage_error("eval", "expected evaluation datasets or labelled robot folders");
   if (!opt.count("--model")) return usage_error("eval", "needs --model M (the SegMap model)");
-  int turns = 1;
-  if (!number(opt, "--turns", &turns) || turns < 1 || turns > kMaxTurns)
+  if (!number(opt, "--turns", &ev->turns) || ev->turns < 1 || ev->turns > kMaxTurns)
     return usage_error("eval", "--turns expects an integer in [1, " + std::to_string(kMaxTurns) + "], got '" + opt.at("--turns") + "'");
-  size_t max_views = 1000;
-  if (!number(opt, "--reconstruction-views", &max_views) || max_views < 1)
+  if (!number(opt, "--reconstruction-views", &ev->max_views) || ev->max_views < 1)
     return usage_error("eval", "--reconstruction-views expects an integer >= 1, got '" + opt.at("--reconstruction-views") + "'");
-
-  std::vector<LoadedModel> models, aes;
-  if (!load_models(opt.at("--model"), &models)) return 1;
-  if (opt.count("--ae") && !load_models(opt.at("--ae"), &aes)) return 1;
-  std::optional<dataset::Dataset> training;
+  if (!load_models(opt.at("--model"), &ev->models)) return 1;
+  if (opt.count("--ae") && !load_models(opt.at("--ae"), &ev->aes)) return 1;
   if (opt.count("--train")) {
     auto t = dataset::load_dataset(opt.at("--train"));
     if (!t) { std::fprintf(stderr, "segmap eval: %s\n", t.error().c_str()); return 1; }
-    training = std::move(*t);
+    ev->training = std::move(*t);
   }
-  dataset::Dataset data;
   for (const auto& in : inputs) {
     std::fprintf(stderr, "segmap eval: reading %s\n", in.c_str());
     auto d = dataset::load_or_build(in, dataset::BuildParams{});
     if (!d) { std::fprintf(stderr, "segmap eval: %s\n", d.error().c_str()); return 1; }
-    dataset::append(&data, std::move(*d));
+    dataset::append(&ev->data, std::move(*d));
   }
-  const auto seqs = dataset::sequence_ranges(data);
-  const auto corr = dataset::correspondences(data);
-  if (corr.empty()) {
+  ev->seqs = dataset::sequence_ranges(ev->data);
+  ev->corr = dataset::correspondences(ev->data);
+  if (ev->corr.empty()) {
     std::fprintf(stderr, "segmap eval: no ground-truth correspondences between passes in the evaluation data\n");
     return 1;
   }
   // Also the pairs of views of one object on two passes wherever they lie
   // (auc_same_object): another facade of a building counted as the same segment.
-  const auto corr_same_object = dataset::correspondences(data, dataset::same_object_correspondence());
+  ev->corr_same_object = dataset::correspondences(ev->data, dataset::same_object_correspondence());
   std::fprintf(stderr, "segmap eval: %zu views, %zu sequences, %zu correspondences (%zu pairs of one object)\n",
-               data.observations.size(), seqs.size(), corr.size(), corr_same_object.size());
-  const eval::Inputs inputs_grid = eval::network_inputs(data);
+               ev->data.observations.size(), ev->seqs.size(), ev->corr.size(), ev->corr_same_object.size());
+  ev->inputs_grid = eval::network_inputs(ev->data);
+  return std::nullopt;
+}
 
-  // 1, 6. Retrieval.
-  struct Named {
-    std::string name;
-    eval::Descriptors desc;
-    eval::Roc roc, roc_same_object;
-  };
-  std::vector<Named> named;
+// 1, 6. Retrieval: ROC and AUC of every descriptor, and per descriptor size (Table I's models).
+Retrieval retrieval(Evaluation& ev) {
+  const auto& data = ev.data;
+  const auto& inputs_grid = ev.inputs_grid;
+  const int turns = ev.turns;
+  auto& models = ev.models;
+  auto& aes = ev.aes;
+  Retrieval r;
+  auto& named = r.named;
   named.push_back({"segmap", eval::describe(*models[0].net, kernels::Precision::kFp32, inputs_grid, data, turns), {}, {}});
   if (models[0].net->has_int8())
     named.push_back({"segmap_int8", eval::describe(*models[0].net, kernels::Precision::kInt8, inputs_grid, data, turns), {}, {}});
@@ -139,57 +196,64 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   named.push_back({"eigen", eval::eigen_descriptors(data), {}, {}});
   eval::Descriptors eigen_standardized = eval::standardized(named.back().desc);
   named.push_back({"eigen_standardized", std::move(eigen_standardized), {}, {}});
-  if (training) {
+  if (ev.training) {
     // The eigen features given the learned scale SegMap's export gives its
     // descriptor: each value's spread within the training set's classes.
-    const dataset::Classes classes = dataset::assign_classes(*training, 2, dataset::ClassBy::segment);
+    const dataset::Classes classes = dataset::assign_classes(*ev.training, 2, dataset::ClassBy::segment);
     named.push_back({"eigen_within_classes",
-                     eval::scaled_within_classes(named[eigen_at].desc, eval::eigen_descriptors(*training), classes.of_observation),
+                     eval::scaled_within_classes(named[eigen_at].desc, eval::eigen_descriptors(*ev.training), classes.of_observation),
                      {}, {}});
   }
   if (!aes.empty()) named.push_back({"ae", eval::describe(*aes[0].net, kernels::Precision::kFp32, inputs_grid, data, turns), {}, {}});
   for (auto& n : named) {
-    n.roc = eval::roc(data, n.desc, corr);
-    n.roc_same_object = eval::roc(data, n.desc, corr_same_object);
+    n.roc = eval::roc(data, n.desc, ev.corr);
+    n.roc_same_object = eval::roc(data, n.desc, ev.corr_same_object);
     std::fprintf(stderr, "segmap eval: AUC %s %.4f (%zu positives, %zu negatives); one object anywhere %.4f\n",
                  n.name.c_str(), n.roc.auc, n.roc.positives, n.roc.negatives, n.roc_same_object.auc);
   }
-  auto find = [&](const std::string& name) -> const Named* {
-    for (const auto& n : named)
-      if (n.name == name) return &n;
-    return nullptr;
-  };
-  // The same retrieval per descriptor size (Table I's models), the first of each kind from above.
-  std::map<int, std::map<std::string, double>> auc_by_size;
-  auc_by_size[models[0].net->descriptor_size()]["segmap"] = named[0].roc.auc;
-  if (const Named* n = find("ae")) auc_by_size[aes[0].net->descriptor_size()]["ae"] = n->roc.auc;
+  // The first of each kind from above; the others described here.
+  r.auc_by_size[models[0].net->descriptor_size()]["segmap"] = named[0].roc.auc;
+  if (const Named* n = r.find("ae")) r.auc_by_size[aes[0].net->descriptor_size()]["ae"] = n->roc.auc;
   for (auto [kind, list] : {std::pair{"segmap", &models}, std::pair{"ae", &aes}})
     for (size_t k = 1; k < list->size(); ++k) {
       (*list)[k].desc = eval::describe(*(*list)[k].net, kernels::Precision::kFp32, inputs_grid, data, turns);
-      const auto roc = eval::roc(data, (*list)[k].desc, corr);
-      auc_by_size[(*list)[k].net->descriptor_size()][kind] = roc.auc;
+      const auto roc = eval::roc(data, (*list)[k].desc, ev.corr);
+      r.auc_by_size[(*list)[k].net->descriptor_size()][kind] = roc.auc;
       std::fprintf(stderr, "segmap eval: AUC %s %d %.4f\n", kind, (*list)[k].net->descriptor_size(), roc.auc);
     }
+  return r;
+}
 
-  // 2. Neighbours needed vs completeness.
+// 2. Neighbours needed vs completeness, per descriptor (int8 left out: it follows fp32).
+std::vector<std::pair<std::string, std::vector<Quartiles>>> neighbours(const Evaluation& ev, const Retrieval& r) {
   std::vector<std::pair<std::string, std::vector<Quartiles>>> ranks;
-  for (const auto& n : named)
-    if (n.name != "segmap_int8") ranks.emplace_back(n.name, rank_bins(eval::neighbours_needed(data, n.desc, corr)));
+  for (const auto& n : r.named)
+    if (n.name != "segmap_int8") ranks.emplace_back(n.name, rank_bins(eval::neighbours_needed(ev.data, n.desc, ev.corr)));
+  return ranks;
+}
 
-  // 3. Reconstruction on evenly spread views, per model and descriptor size.
-  // The same score with the input occupancy as the "decoded" grid is the
-  // ceiling that the 32x32x16 grid itself allows (clipped points, one-voxel
-  // radius), so the network's share of a shortfall can be read off. The
-  // headline reads the reference's threshold; the main models are also
-  // scored at others, which is what choosing `reconstruct --threshold` needs
-  // (the weighted loss leans the decoder's probabilities towards occupied).
-  constexpr double kThreshold = 0.75;
-  const std::vector<double> sweep = {0.3, 0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9};
-  std::map<int, std::map<std::string, eval::ReconstructionMatch>> reconstruction;
-  std::map<std::string, std::vector<eval::ReconstructionMatch>> reconstruction_sweep;  // main models only
+// The main model's descriptors as aligned (with turns > 1 the decoder and the
+// semantics head read each view's descriptor as aligned, as the front end
+// hands it over: SegmentObservation::aligned_descriptor).
+eval::Descriptors aligned(const Evaluation& ev, const kernels::Network& net, const eval::Descriptors& desc) {
+  return ev.turns > 1 ? eval::describe(net, kernels::Precision::kFp32, ev.inputs_grid) : desc;
+}
+
+// 3. Reconstruction on evenly spread views, per model and descriptor size.
+// The same score with the input occupancy as the "decoded" grid is the
+// ceiling that the 32x32x16 grid itself allows (clipped points, one-voxel
+// radius), so the network's share of a shortfall can be read off. The
+// headline reads the reference's threshold; the main models are also
+// scored at others, which is what choosing `reconstruct --threshold` needs
+// (the weighted loss leans the decoder's probabilities towards occupied).
+Reconstruction reconstruction(const Evaluation& ev, const Retrieval& r, const eval::Descriptors& main_aligned) {
+  const auto& data = ev.data;
+  const auto& inputs_grid = ev.inputs_grid;
+  Reconstruction out;
   std::vector<size_t> views;
-  const size_t step = std::max<size_t>(1, data.observations.size() / max_views);
+  const size_t step = std::max<size_t>(1, data.observations.size() / ev.max_views);
   for (size_t i = 0; i < data.observations.size(); i += step) views.push_back(i);
+  out.views = views.size();
   // Mean over the views of the match of decoder(i)'s grid with view i, one per threshold.
   auto mean_match = [&](const std::function<void(size_t, float*)>& decoder, const std::vector<double>& thresholds) {
     const Eigen::Vector3f voxels(kernels::kGridX - 1, kernels::kGridY - 1, kernels::kGridZ - 1);
@@ -209,13 +273,6 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     }
     return sum;
   };
-  // With turns > 1 the decoder reads each view's descriptor as aligned, as the
-  // front end hands it over (SegmentObservation::aligned_descriptor).
-  auto aligned = [&](const kernels::Network& net, const eval::Descriptors& desc) {
-    return turns > 1 ? eval::describe(net, kernels::Precision::kFp32, inputs_grid) : desc;
-  };
-  // The main model's aligned descriptors serve reconstruction and semantics both.
-  const eval::Descriptors main_aligned = aligned(*models[0].net, named[0].desc);
   auto reconstruct = [&](const kernels::Network& net, const eval::Descriptors& desc, const std::vector<double>& thresholds) {
     kernels::Isa isa = kernels::Isa::kScalar;
     std::string why;
@@ -223,84 +280,95 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     kernels::Workspace ws(net, 1);
     return mean_match([&](size_t i, float* prob) { net.decode(isa, desc.row(i), 1, prob, &ws); }, thresholds);
   };
-  const eval::ReconstructionMatch ceiling = mean_match([&](size_t i, float* prob) {
+  out.ceiling = mean_match([&](size_t i, float* prob) {
     const auto& occ = inputs_grid.grids[i].occupancy;
     std::copy(occ.begin(), occ.end(), prob);
   }, {kThreshold})[0];
   // Each size's score at the headline threshold; the main model of each kind (k == 0) over the sweep too.
   auto score = [&](const char* kind, size_t k, const kernels::Network& net, const eval::Descriptors& desc) {
-    const auto matches = reconstruct(net, desc, k == 0 ? sweep : std::vector<double>{kThreshold});
-    const size_t at = k == 0 ? std::find(sweep.begin(), sweep.end(), kThreshold) - sweep.begin() : 0;
-    reconstruction[net.descriptor_size()][kind] = matches[at];
-    if (k == 0) reconstruction_sweep[kind] = matches;
+    const auto matches = reconstruct(net, desc, k == 0 ? kSweep : std::vector<double>{kThreshold});
+    const size_t at = k == 0 ? std::find(kSweep.begin(), kSweep.end(), kThreshold) - kSweep.begin() : 0;
+    out.by_size[net.descriptor_size()][kind] = matches[at];
+    if (k == 0) out.by_threshold[kind] = matches;
   };
-  for (size_t k = 0; k < models.size(); ++k)
-    score("segmap", k, *models[k].net, k == 0 ? main_aligned : aligned(*models[k].net, models[k].desc));
-  for (size_t k = 0; k < aes.size(); ++k)
-    score("ae", k, *aes[k].net, aligned(*aes[k].net, k == 0 ? find("ae")->desc : aes[k].desc));
-  std::fprintf(stderr, "segmap eval: reconstruction ceiling (input occupancy decoded) %.4f\n", ceiling.score());
+  for (size_t k = 0; k < ev.models.size(); ++k)
+    score("segmap", k, *ev.models[k].net, k == 0 ? main_aligned : aligned(ev, *ev.models[k].net, ev.models[k].desc));
+  for (size_t k = 0; k < ev.aes.size(); ++k)
+    score("ae", k, *ev.aes[k].net, aligned(ev, *ev.aes[k].net, k == 0 ? r.find("ae")->desc : ev.aes[k].desc));
+  std::fprintf(stderr, "segmap eval: reconstruction ceiling (input occupancy decoded) %.4f\n", out.ceiling.score());
+  return out;
+}
 
-  // 4. Semantics on views with a known object.
-  size_t confusion[3][3] = {};
-  size_t sem_total = 0, sem_right = 0;
-  {
-    const eval::Descriptors& s = main_aligned;  // as the front end classifies
-    for (size_t i = 0; i < data.observations.size(); ++i) {
-      if (data.observations[i].object == 0) continue;
-      float logits[kernels::kSemanticClasses];
-      models[0].net->classify(s.row(i), 1, logits);
-      const int got = static_cast<int>(std::max_element(logits, logits + 3) - logits);
-      const int want = data.observations[i].semantic;
-      ++confusion[want][got];
-      ++sem_total;
-      sem_right += got == want;
-    }
+// 4. Semantics on views with a known object, read as the front end classifies.
+Semantics semantics(const Evaluation& ev, const eval::Descriptors& main_aligned) {
+  Semantics out;
+  for (size_t i = 0; i < ev.data.observations.size(); ++i) {
+    if (ev.data.observations[i].object == 0) continue;
+    float logits[kernels::kSemanticClasses];
+    ev.models[0].net->classify(main_aligned.row(i), 1, logits);
+    const int got = static_cast<int>(std::max_element(logits, logits + 3) - logits);
+    const int want = ev.data.observations[i].semantic;
+    ++out.confusion[want][got];
+    ++out.total;
+    out.right += got == want;
   }
+  return out;
+}
 
-  // 5. Map size and bandwidth: what a robot would send for the evaluation map.
-  uint64_t raw = 0;
-  std::string raw_missing;  // a source whose scans are gone: no raw size
-  for (const auto& src : data.sources) {
+// 5. Map size and bandwidth: what a robot would send for the evaluation map.
+Size map_size(const Evaluation& ev) {
+  Size out;
+  for (const auto& src : ev.data.sources) {
     const auto bytes = folder_bytes(src);
-    if (!bytes) { raw_missing = src; break; }
-    raw += *bytes;
+    if (!bytes) { out.raw_missing = src; break; }
+    out.raw += *bytes;
   }
-  if (!raw_missing.empty()) std::fprintf(stderr, "segmap eval: %s/velodyne is gone: raw cloud size not measured\n", raw_missing.c_str());
-  double duration = 0;
-  uint64_t segment_bytes = 0;
-  for (const auto& [b, e] : seqs) segment_bytes += data.observations[e - 1].points.size() * 3 * sizeof(float);
-  for (const auto& o : data.observations) duration = std::max(duration, o.time);
-  const int dim = models[0].net->descriptor_size();
+  if (!out.raw_missing.empty())
+    std::fprintf(stderr, "segmap eval: %s/velodyne is gone: raw cloud size not measured\n", out.raw_missing.c_str());
+  for (const auto& [b, e] : ev.seqs) out.segment_bytes += ev.data.observations[e - 1].points.size() * 3 * sizeof(float);
+  for (const auto& o : ev.data.observations) out.duration = std::max(out.duration, o.time);
+  const int dim = ev.models[0].net->descriptor_size();
   const uint64_t per_segment_fp32 = dim * 4 + 3 * 4, per_segment_int8 = dim + 4 + 3 * 4;  // + centroid; int8: + scale
-  const uint64_t fp32_bytes = seqs.size() * per_segment_fp32, int8_bytes = seqs.size() * per_segment_int8;
+  out.fp32_bytes = ev.seqs.size() * per_segment_fp32;
+  out.int8_bytes = ev.seqs.size() * per_segment_int8;
+  return out;
+}
 
-  // Real scans: segments tracked across consecutive scans.
-  bool have_real = false;
-  eval::TrackRanks real_segmap, real_eigen, single_segmap, single_eigen;
-  if (opt.count("--real")) {
-    auto loaded = io::load_scans({opt.at("--real")});
-    if (!loaded) { std::fprintf(stderr, "segmap eval: %s\n", loaded.error().c_str()); return 1; }
-    const std::vector<PointCloud>& scans = *loaded;
-    // Segments of the front end's map on ICP poses (persistent ids), and of single scans followed by centroid.
-    const dataset::Dataset tracks = eval::track_segments_with_odometry(scans, FrontEndParams{}, IcpOdometryParams{});
-    real_segmap = eval::track_ranks(tracks, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(tracks), tracks, turns));
-    real_eigen = eval::track_ranks(tracks, eval::eigen_descriptors(tracks));
-    const dataset::Dataset single = eval::track_segments(scans, FrontEndParams{});
-    single_segmap = eval::track_ranks(single, eval::describe(*models[0].net, kernels::Precision::kFp32, eval::network_inputs(single), single, turns));
-    single_eigen = eval::track_ranks(single, eval::eigen_descriptors(single));
-    have_real = true;
-  }
+// Real scans: segments tracked across consecutive scans (--real).
+Result<RealTracks> real_tracks(const Evaluation& ev, const std::string& folder) {
+  RealTracks out;
+  auto loaded = io::load_scans({folder});
+  if (!loaded) return Error{loaded.error()};
+  const std::vector<PointCloud>& scans = *loaded;
+  const kernels::Network& net = *ev.models[0].net;
+  // Segments of the front end's map on ICP poses (persistent ids), and of single scans followed by centroid.
+  const dataset::Dataset tracks = eval::track_segments_with_odometry(scans, FrontEndParams{}, IcpOdometryParams{});
+  out.segmap = eval::track_ranks(tracks, eval::describe(net, kernels::Precision::kFp32, eval::network_inputs(tracks), tracks, ev.turns));
+  out.eigen = eval::track_ranks(tracks, eval::eigen_descriptors(tracks));
+  const dataset::Dataset single = eval::track_segments(scans, FrontEndParams{});
+  out.single_segmap = eval::track_ranks(single, eval::describe(net, kernels::Precision::kFp32, eval::network_inputs(single), single, ev.turns));
+  out.single_eigen = eval::track_ranks(single, eval::eigen_descriptors(single));
+  out.have = true;
+  return out;
+}
 
-  // Report.
+std::string report_json(const Evaluation& ev, const Retrieval& retrieval,
+                        const std::vector<std::pair<std::string, std::vector<Quartiles>>>& ranks,
+                        const Reconstruction& rec, const Semantics& sem, const Size& size, const RealTracks& real,
+                        const std::map<std::string, std::string>& opt) {
+  const auto& models = ev.models;
+  const auto& data = ev.data;
+  const auto& named = retrieval.named;
+  auto find = [&](const std::string& name) { return retrieval.find(name); };
   JsonWriter j;
   j.begin_object();
   j.key("model").value(models[0].path);
-  j.key("turns").value(static_cast<int64_t>(turns));
+  j.key("turns").value(static_cast<int64_t>(ev.turns));
   j.key("data").begin_object();
   j.key("views").value(static_cast<uint64_t>(data.observations.size()));
-  j.key("sequences").value(static_cast<uint64_t>(seqs.size()));
-  j.key("correspondences").value(static_cast<uint64_t>(corr.size()));
-  j.key("correspondences_same_object").value(static_cast<uint64_t>(corr_same_object.size()));
+  j.key("sequences").value(static_cast<uint64_t>(ev.seqs.size()));
+  j.key("correspondences").value(static_cast<uint64_t>(ev.corr.size()));
+  j.key("correspondences_same_object").value(static_cast<uint64_t>(ev.corr_same_object.size()));
   j.key("sources").array(data.sources.begin(), data.sources.end());
   j.end_object();
   j.key("auc").begin_object();
@@ -351,9 +419,9 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     }
     j.end_object();
   };
-  by_size("auc_by_size", auc_by_size);
+  by_size("auc_by_size", retrieval.auc_by_size);
   std::map<int, std::map<std::string, double>> reconstruction_score;
-  for (const auto& [size, by] : reconstruction)
+  for (const auto& [size, by] : rec.by_size)
     for (const auto& [k, m] : by) reconstruction_score[size][k] = m.score();
   by_size("reconstruction", reconstruction_score);
   auto parts = [&](const eval::ReconstructionMatch& m) {
@@ -361,7 +429,7 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
     j.key("decoded_supported").value(m.decoded_supported);
   };
   j.key("reconstruction_parts").begin_object();  // {"64": {"segmap": {"original_covered": a, "decoded_supported": b}}}
-  for (const auto& [size, by] : reconstruction) {
+  for (const auto& [size, by] : rec.by_size) {
     j.key(std::to_string(size)).begin_object();
     for (const auto& [k, m] : by) {
       j.key(k).begin_object();
@@ -372,16 +440,16 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   }
   j.end_object();
   j.key("reconstruction_ceiling").begin_object();  // the input occupancy decoded: what the grid allows
-  j.key("score").value(ceiling.score());
-  parts(ceiling);
+  j.key("score").value(rec.ceiling.score());
+  parts(rec.ceiling);
   j.end_object();
   // {"segmap": [{"threshold": 0.3, "score": s, "original_covered": a, "decoded_supported": b}, ...], "ae": [...]}
   j.key("reconstruction_by_threshold").begin_object();
-  for (const auto& [k, list] : reconstruction_sweep) {
+  for (const auto& [k, list] : rec.by_threshold) {
     j.key(k).begin_array();
-    for (size_t t = 0; t < sweep.size(); ++t) {
+    for (size_t t = 0; t < kSweep.size(); ++t) {
       j.begin_object();
-      j.key("threshold").value(sweep[t]);
+      j.key("threshold").value(kSweep[t]);
       j.key("score").value(list[t].score());
       parts(list[t]);
       j.end_object();
@@ -390,10 +458,10 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   }
   j.end_object();
   j.key("reconstruction_threshold").value(kThreshold);
-  j.key("reconstruction_views").value(static_cast<uint64_t>(views.size()));
-  j.key("semantics_accuracy").value(sem_total ? double(sem_right) / double(sem_total) : 0.0);
+  j.key("reconstruction_views").value(static_cast<uint64_t>(rec.views));
+  j.key("semantics_accuracy").value(sem.total ? double(sem.right) / double(sem.total) : 0.0);
   j.key("semantics_confusion").begin_array();  // rows: truth other, vehicle, building
-  for (auto& row : confusion) j.array(std::begin(row), std::end(row));
+  for (const auto& row : sem.confusion) j.array(std::begin(row), std::end(row));
   j.end_array();
   j.key("neighbours_needed").begin_object();
   for (const auto& [name, bins] : ranks) {
@@ -409,25 +477,25 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   }
   j.end_object();
   j.key("size").begin_object();
-  j.key("duration_s").value(duration);
-  j.key("segments").value(static_cast<uint64_t>(seqs.size()));
+  j.key("duration_s").value(size.duration);
+  j.key("segments").value(static_cast<uint64_t>(ev.seqs.size()));
   j.key("raw_clouds_bytes");
-  if (raw_missing.empty()) j.value(raw);
-  else j.value("not measured: " + raw_missing + "/velodyne is gone");
-  j.key("segment_points_bytes").value(segment_bytes);
-  j.key("descriptors_fp32_bytes").value(fp32_bytes);
-  j.key("descriptors_int8_bytes").value(int8_bytes);
-  if (duration > 0) {
+  if (size.raw_missing.empty()) j.value(size.raw);
+  else j.value("not measured: " + size.raw_missing + "/velodyne is gone");
+  j.key("segment_points_bytes").value(size.segment_bytes);
+  j.key("descriptors_fp32_bytes").value(size.fp32_bytes);
+  j.key("descriptors_int8_bytes").value(size.int8_bytes);
+  if (size.duration > 0) {
     j.key("bandwidth_bytes_per_s").begin_object();
-    if (raw_missing.empty()) j.key("raw_clouds").value(double(raw) / duration);
-    j.key("segment_points").value(double(segment_bytes) / duration);
-    j.key("descriptors_fp32").value(double(fp32_bytes) / duration);
-    j.key("descriptors_int8").value(double(int8_bytes) / duration);
+    if (size.raw_missing.empty()) j.key("raw_clouds").value(double(size.raw) / size.duration);
+    j.key("segment_points").value(double(size.segment_bytes) / size.duration);
+    j.key("descriptors_fp32").value(double(size.fp32_bytes) / size.duration);
+    j.key("descriptors_int8").value(double(size.int8_bytes) / size.duration);
     j.end_object();
   }
   j.end_object();
-  if (have_real) {
-    auto ranks = [&](const char* key, const char* how, const eval::TrackRanks& a, const eval::TrackRanks& b) {
+  if (real.have) {
+    auto track_ranks = [&](const char* key, const char* how, const eval::TrackRanks& a, const eval::TrackRanks& b) {
       j.key(key).begin_object();
       j.key("source").value(opt.at("--real"));
       j.key("tracking").value(how);
@@ -440,17 +508,18 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
       }
       j.end_object();
     };
-    ranks("real_tracked_segments", "front end on ICP odometry poses: one track per persistent segment id", real_segmap,
-          real_eigen);
-    ranks("real_single_scan_segments", "each scan segmented alone, segments followed by centroid", single_segmap,
-          single_eigen);
+    track_ranks("real_tracked_segments", "front end on ICP odometry poses: one track per persistent segment id",
+                real.segmap, real.eigen);
+    track_ranks("real_single_scan_segments", "each scan segmented alone, segments followed by centroid",
+                real.single_segmap, real.single_eigen);
   }
   j.end_object();
-  const std::string report = j.str() + "\n";
-  if (!emit_report("eval", opt, report)) return 1;
+  return j.str() + "\n";
+}
 
-  if (!opt.count("--plots")) return 0;
-  const std::string dir = opt.at("--plots");
+// The ROC and neighbours-needed plots (gnuplot PNG) into --plots; an exit code.
+int plots(const std::string& dir, const std::vector<Named>& named,
+          const std::vector<std::pair<std::string, std::vector<Quartiles>>>& ranks) {
   std::filesystem::create_directories(dir);
   std::string roc_plot = "set terminal png size 900,800 noenhanced\nset output '" + dir +
                          "/roc.png'\nset xlabel 'false positive rate'\nset ylabel 'true positive rate'\n"
@@ -491,6 +560,27 @@ int run_eval(const std::vector<std::string>& inputs, const std::map<std::string,
   if (int rc = run_gnuplot("eval", dir + "/neighbours.gp", rank_plot + "\n"); rc != 0) return rc;
   std::fprintf(stderr, "segmap eval: wrote %s/roc.png and %s/neighbours_vs_completeness.png\n", dir.c_str(), dir.c_str());
   return 0;
+}
+
+// The experiments in the paper's order, then the report and the plots.
+int run_eval(const std::vector<std::string>& inputs, const std::map<std::string, std::string>& opt) {
+  Evaluation ev;
+  if (auto rc = load_evaluation(inputs, opt, &ev)) return *rc;
+  const Retrieval found = retrieval(ev);
+  const auto ranks = neighbours(ev, found);
+  const eval::Descriptors main_aligned = aligned(ev, *ev.models[0].net, found.named[0].desc);
+  const Reconstruction rec = reconstruction(ev, found, main_aligned);
+  const Semantics sem = semantics(ev, main_aligned);
+  const Size size = map_size(ev);
+  RealTracks real;
+  if (opt.count("--real")) {
+    auto r = real_tracks(ev, opt.at("--real"));
+    if (!r) { std::fprintf(stderr, "segmap eval: %s\n", r.error().c_str()); return 1; }
+    real = std::move(*r);
+  }
+  if (!emit_report("eval", opt, report_json(ev, found, ranks, rec, sem, size, real, opt))) return 1;
+  if (!opt.count("--plots")) return 0;
+  return plots(opt.at("--plots"), found.named, ranks);
 }
 
 }  // namespace
