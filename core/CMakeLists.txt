@@ -7,6 +7,7 @@ add_library(segmap_core STATIC
   io/kitti.cpp
   io/pcd.cpp
   io/ply.cpp
+  io/ply_scan.cpp
   io/scan_source.cpp
   io/text_lines.cpp
   io/trajectory.cpp

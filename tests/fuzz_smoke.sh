@@ -13,17 +13,19 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 "$segmap" sim --route loop:40 --frames 0:3 --threads 2 --out "$tmp/sim" > /dev/null
 "$segmap" replay "$tmp/sim/robot_0" --map-out "$tmp/map.segmap" --out "$tmp/replay" > /dev/null
-for t in pcd kitti config map model frame; do mkdir -p "$tmp/seeds/$t" "$tmp/corpus/$t"; done
+for t in pcd ply kitti config map model frame; do mkdir -p "$tmp/seeds/$t" "$tmp/corpus/$t"; done
 pcd=$(ls "$shared"/data/mulls_demo_16scans/demo_data/pcd/*.pcd 2>/dev/null | head -1)
 [[ -n $pcd ]] && head -c 8192 "$pcd" > "$tmp/seeds/pcd/real.pcd"
 head -c 4096 "$(ls "$tmp"/sim/robot_0/velodyne/*.bin | head -1)" > "$tmp/seeds/kitti/scan.bin"
+"$segmap" segment "$tmp/sim/robot_0" --ply "$tmp/segments.ply" > /dev/null && head -c 8192 "$tmp/segments.ply" > "$tmp/seeds/ply/segments.ply"
+printf 'ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty double z\nproperty float intensity\nend_header\n1 2 3 0.5\n4 5 6 0.1\n' > "$tmp/seeds/ply/ascii.ply"
 cp "$tmp/sim/robot_0/poses.txt" "$tmp/sim/robot_0/calib.txt" "$tmp/sim/robot_0/times.txt" "$tmp/seeds/kitti/"
 cp "$src"/config/*.toml "$tmp/seeds/config/"
 cp "$tmp/map.segmap" "$tmp/seeds/map/"
 head -c 4096 "$src/models/segmap64.segmapnn" > "$tmp/seeds/model/head.segmapnn"
 printf 'SGMF\001\000' > "$tmp/seeds/frame/magic"
 fail=0
-for t in pcd kitti config map model frame; do
+for t in pcd ply kitti config map model frame; do
   out=$("$fuzzdir/tests/fuzz/fuzz_$t" "$tmp/corpus/$t" "$tmp/seeds/$t" -max_total_time="$seconds" -max_len=65536 \
         -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$tmp/" 2>&1)
   rc=$?

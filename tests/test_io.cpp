@@ -1,11 +1,15 @@
 // Readers and writers on real files and on every kind of malformed input.
+#include <bit>
 #include <cstring>
 #include <fstream>
+#include <random>
+#include <sstream>
 
 #include "core/common/files.hpp"
 #include "core/io/kitti.hpp"
 #include "core/io/pcd.hpp"
 #include "core/io/ply.hpp"
+#include "core/io/ply_scan.hpp"
 #include "core/io/scan_source.hpp"
 #include "core/io/trajectory.hpp"
 #include "test_support.hpp"
@@ -255,6 +259,126 @@ TEST(ScanSource, FolderOfPcdFilesAndUnknownFormats) {
   EXPECT_EQ(src->files.size(), 16u);
   EXPECT_THAT(load_scan("x.xyz").error(), HasSubstr("unknown scan format"));
   EXPECT_THAT(open_scan_source({"/nonexistent/a.pcd"}).error(), HasSubstr("no such scan file"));
+}
+
+// PLY as other tools write it: `format` ascii / binary_little_endian /
+// binary_big_endian, x y z of type `xyz` ("float" or "double"), the intensity
+// named `intensity_name` (empty: none) between other properties, and a face
+// element after the vertices.
+std::string ply_of(const PointCloud& c, const std::string& format, const std::string& xyz, const std::string& intensity_name) {
+  std::string h = "ply\nformat " + format + " 1.0\ncomment written by the test\nelement vertex " + std::to_string(c.size()) +
+                  "\nproperty uchar red\nproperty " + xyz + " x\nproperty " + xyz + " y\nproperty " + xyz + " z\n";
+  if (!intensity_name.empty()) h += "property float " + intensity_name + "\n";
+  h += "property ushort ring\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  const bool big = format == "binary_big_endian";
+  auto put = [&](const void* v, size_t n) {
+    std::string b(static_cast<const char*>(v), n);
+    if (big != (std::endian::native == std::endian::big)) std::reverse(b.begin(), b.end());
+    h += b;
+  };
+  std::ostringstream text;
+  text.precision(9);
+  for (size_t i = 0; i < c.size(); ++i) {
+    const uint8_t red = static_cast<uint8_t>(i);
+    const uint16_t ring = static_cast<uint16_t>(i % 64);
+    if (format == "ascii") {
+      text << int(red) << ' ' << c.x[i] << ' ' << c.y[i] << ' ' << c.z[i];
+      if (!intensity_name.empty()) text << ' ' << c.intensity[i];
+      text << ' ' << ring << '\n';
+      continue;
+    }
+    put(&red, 1);
+    for (float v : {c.x[i], c.y[i], c.z[i]}) {
+      if (xyz == "double") { const double d = v; put(&d, 8); } else { put(&v, 4); }
+    }
+    if (!intensity_name.empty()) put(&c.intensity[i], 4);
+    put(&ring, 2);
+  }
+  if (format == "ascii") h += text.str() + "3 0 1 2\n";
+  else h += std::string("\x03\0\0\0\0\x01\0\0\0\x02\0\0\0", 13);
+  return h;
+}
+
+PointCloud random_cloud(std::mt19937& rng, size_t n) {
+  std::uniform_real_distribution<float> u(-80, 80), w(0, 1);
+  PointCloud c;
+  for (size_t i = 0; i < n; ++i) c.push_back(u(rng), u(rng), 0.05f * u(rng), w(rng));
+  return c;
+}
+
+void expect_same_points(const PointCloud& a, const PointCloud& b, bool intensity, const std::string& what) {
+  ASSERT_EQ(a.size(), b.size()) << what;
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a.x[i], b.x[i]) << what << " point " << i;
+    ASSERT_EQ(a.y[i], b.y[i]) << what << " point " << i;
+    ASSERT_EQ(a.z[i], b.z[i]) << what << " point " << i;
+    ASSERT_EQ(intensity ? a.intensity[i] : 0.f, b.intensity[i]) << what << " point " << i;
+  }
+}
+
+TEST(PlyScan, EveryFormatTypeAndLayoutReadsTheSamePoints) {
+  std::mt19937 rng(11);
+  std::vector<std::pair<std::string, PointCloud>> clouds;
+  for (int k = 0; k < 5; ++k) clouds.push_back({"random cloud " + std::to_string(k), random_cloud(rng, 1 + rng() % 3000)});
+  if (std::filesystem::exists(test::shared_path(kMulls))) {  // and a real scan when ../shared is there
+    auto real = read_pcd(test::shared_path(kMulls));
+    ASSERT_TRUE(real.ok()) << real.error();
+    clouds.push_back({"MULLS scan 0", *real});
+  }
+  for (const auto& [what, cloud] : clouds)
+    for (const char* format : {"ascii", "binary_little_endian", "binary_big_endian"})
+      for (const char* xyz : {"float", "double"})
+        for (const char* intensity : {"", "intensity", "scalar_Intensity", "reflectance"}) {
+          const std::string label = what + ", " + format + ", " + xyz + ", intensity '" + intensity + "'";
+          auto got = parse_ply_scan(ply_of(cloud, format, xyz, intensity), "test.ply");
+          ASSERT_TRUE(got.ok()) << label << ": " << got.error();
+          expect_same_points(cloud, *got, *intensity != 0, label);
+        }
+  // Through the scan loader, by extension, and found in a folder.
+  const std::string dir = test::temp_dir("ply_scans");
+  write(dir, "000000.ply", ply_of(clouds[0].second, "binary_little_endian", "float", "intensity"));
+  auto scan = load_scan(dir + "/000000.ply");
+  ASSERT_TRUE(scan.ok()) << scan.error();
+  expect_same_points(clouds[0].second, *scan, true, "load_scan");
+  auto src = open_scan_source({dir});
+  ASSERT_TRUE(src.ok()) << src.error();
+  EXPECT_EQ(src->files.size(), 1u);
+}
+
+TEST(PlyScan, BrokenFilesAreClearErrors) {
+  std::mt19937 rng(12);
+  const PointCloud c = random_cloud(rng, 100);
+  const std::string good = ply_of(c, "binary_little_endian", "float", "intensity");
+  const size_t body = good.find("end_header\n") + 11;
+  // Truncated inside the vertices: the offset where the file ends.
+  auto cut = parse_ply_scan(good.substr(0, body + 50 * 19), "cut.ply");
+  ASSERT_FALSE(cut.ok());
+  EXPECT_THAT(cut.error(), HasSubstr("cut.ply: header declares 100 vertices of 19 bytes from offset " + std::to_string(body)));
+  EXPECT_THAT(cut.error(), HasSubstr("truncated"));
+  // A count that would overflow the byte count.
+  std::string huge = good;
+  huge.replace(huge.find("vertex 100"), 10, "vertex 999999999999999999");
+  EXPECT_THAT(parse_ply_scan(huge, "huge.ply").error(), HasSubstr("truncated"));
+  const std::string ascii = ply_of(c, "ascii", "float", "");
+  const size_t ascii_body = ascii.find("end_header\n") + 11;
+  const size_t third_row = ascii.find('\n', ascii.find('\n', ascii_body) + 1) + 1;  // two whole rows
+  EXPECT_THAT(parse_ply_scan(ascii.substr(0, third_row), "short.ply").error(),
+              HasSubstr("short.ply: vertex 2 of 100 missing (the body ends)"));
+  EXPECT_THAT(parse_ply_scan(ascii.substr(0, third_row + 2), "cut_row.ply").error(),
+              HasSubstr("cut_row.ply: vertex 2 of 100: the row ends before property"));
+  std::string bad_token = ascii;
+  bad_token.replace(bad_token.find("end_header\n") + 11, 1, "x");
+  EXPECT_THAT(parse_ply_scan(bad_token, "tok.ply").error(), HasSubstr("vertex 0, property 'red'"));
+  EXPECT_THAT(parse_ply_scan("solid cube\n", "stl.ply").error(), HasSubstr("not a PLY file"));
+  EXPECT_THAT(parse_ply_scan("ply\nformat binary_middle_endian 1.0\nend_header\n", "f.ply").error(),
+              HasSubstr("header line 2: unknown format 'binary_middle_endian'"));
+  EXPECT_THAT(parse_ply_scan("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n1 2\n",
+                             "xy.ply").error(), HasSubstr("no x, y and z"));
+  EXPECT_THAT(parse_ply_scan("ply\nformat ascii 1.0\nelement face 1\nproperty list uchar int v\nelement vertex 1\n"
+                             "property float x\nend_header\n", "mesh.ply").error(),
+              HasSubstr("first PLY element is not 'vertex'"));
+  EXPECT_THAT(parse_ply_scan("ply\nformat ascii 1.0\nelement vertex 1\nproperty half x\nend_header\n", "h.ply").error(),
+              HasSubstr("unknown property type 'half'"));
 }
 
 }  // namespace

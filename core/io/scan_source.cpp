@@ -5,6 +5,7 @@
 
 #include "core/io/kitti.hpp"
 #include "core/io/pcd.hpp"
+#include "core/io/ply_scan.hpp"
 
 namespace segmap::io {
 
@@ -12,7 +13,8 @@ Result<PointCloud> load_scan(const std::string& path) {
   const std::string ext = std::filesystem::path(path).extension().string();
   if (ext == ".pcd") return read_pcd(path);
   if (ext == ".bin") return read_kitti_bin(path);
-  return Error{path + ": unknown scan format (expected .pcd or KITTI .bin)"};
+  if (ext == ".ply") return read_ply_scan(path);
+  return Error{path + ": unknown scan format (expected .pcd, .ply or KITTI .bin)"};
 }
 
 Result<ScanSource> open_scan_source(const std::vector<std::string>& inputs) {
@@ -33,10 +35,10 @@ Result<ScanSource> open_scan_source(const std::vector<std::string>& inputs) {
     }
     for (const auto& e : fs::directory_iterator(dir)) {
       const auto ext = e.path().extension();
-      if (ext == ".pcd" || ext == ".bin") src.files.push_back(e.path().string());
+      if (ext == ".pcd" || ext == ".bin" || ext == ".ply") src.files.push_back(e.path().string());
     }
     std::sort(src.files.begin(), src.files.end());
-    if (src.files.empty()) return Error{dir + ": holds no velodyne/ folder and no .pcd or .bin scans"};
+    if (src.files.empty()) return Error{dir + ": holds no velodyne/ folder and no .pcd, .ply or .bin scans"};
     return src;
   }
   for (const auto& f : inputs) {

@@ -1,6 +1,6 @@
 #pragma once
 // Where scans come from on the command line: a KITTI-layout sequence folder,
-// a folder of .pcd or .bin files, or a list of such files.
+// a folder of .pcd, .ply or .bin files, or a list of such files.
 #include <string>
 #include <vector>
 
@@ -17,7 +17,7 @@ struct ScanSource {
 };
 
 Result<ScanSource> open_scan_source(const std::vector<std::string>& inputs);
-// Reads a .pcd or KITTI .bin scan by extension.
+// Reads a .pcd, .ply (io/ply_scan.hpp) or KITTI .bin scan by extension.
 Result<PointCloud> load_scan(const std::string& path);
 // Every scan of the inputs (as open_scan_source finds them), in order.
 Result<std::vector<PointCloud>> load_scans(const std::vector<std::string>& inputs);

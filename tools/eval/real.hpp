@@ -31,7 +31,7 @@ std::string kitti_class_name(uint16_t kitti_class);
 //              frame: one place passed twice, b the later pass;
 //  boxes:      the KITTI object layout (velodyne/, label_2/, calib/; or those under training/);
 //  labelled:   a KITTI-layout folder with labels/ for some or all scans, or .bin scans with NAME.label beside them;
-//  unlabelled: .pcd or .bin scans (a folder or a KITTI layout) without labels.
+//  unlabelled: .pcd, .ply or .bin scans (a folder or a KITTI layout) without labels.
 enum class RealKind { kRevisit, kBoxes, kLabelled, kUnlabelled };
 const char* real_kind_name(RealKind kind);
 

@@ -597,7 +597,7 @@ const Command& eval_command() {
        {"--ae", true, "autoencoder baseline model file(s)"},
        {"--json", true, "write the report here"},
        {"--plots", true, "draw roc.png and neighbours_vs_completeness.png (gnuplot) into this folder"},
-       {"--real", true, "real scans (a .pcd/.bin folder) for the tracked-segment ranks"},
+       {"--real", true, "real scans (a .pcd/.ply/.bin folder) for the tracked-segment ranks"},
        {"--train", true, "the training dataset: also the eigen features scaled by their spread within its segment classes"},
        {"--turns", true, "describe each view as the mean over K turns about z, as description.turns does (default 1); reconstruction and semantics read the view as aligned"},
        {"--reconstruction-views", true, "views decoded for the reconstruction score (default 1000)"}},

@@ -240,7 +240,7 @@ const Command& eval_real_command() {
       "The descriptor on real scans. Each SET is a folder, told by its layout: a/ and b/ (a revisit: two\n"
       "labelled KITTI-layout passes whose poses.txt share a frame), label_2/ (KITTI object boxes), velodyne/\n"
       "or .bin with .label beside them (SemanticKITTI labels; a folder with poses.txt is accumulated on them,\n"
-      "else each scan is segmented alone), or unlabelled .pcd/.bin scans (segments tracked on ICP odometry).\n"
+      "else each scan is segmented alone), or unlabelled .pcd/.ply/.bin scans (segments tracked on ICP odometry).\n"
       "Reports semantics (confusion, per class), revisit retrieval among every other set's segments (AUC,\n"
       "ranks) per turns and precision with the eigen features beside it, and tracked-segment ranks.",
       {{"--model", true, "SegMap model file"},

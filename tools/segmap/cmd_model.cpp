@@ -116,7 +116,7 @@ const Command& model_command() {
        {"--classes", true, "standardize: the classes of --spread within, segment (default, as scripts/train-model) or object"},
        {"--seed", true, "weight seed (default 1)"},
        {"--descriptor", true, "descriptor size (default 64)"},
-       {"--calibrate", true, "scan folder (KITTI layout or .pcd/.bin) whose segments calibrate int8 layers"}},
+       {"--calibrate", true, "scan folder (KITTI layout or .pcd/.ply/.bin) whose segments calibrate int8 layers"}},
       run_model};
   return cmd;
 }

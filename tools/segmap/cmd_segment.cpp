@@ -14,7 +14,7 @@ namespace segmap::cli {
 namespace {
 
 int run_segment(const std::vector<std::string>& inputs, const std::map<std::string, std::string>& opt) {
-  if (inputs.empty()) return usage_error("segment", "no input: give a sequence folder or .pcd/.bin files");
+  if (inputs.empty()) return usage_error("segment", "no input: give a sequence folder or .pcd/.ply/.bin files");
   Config config;
   if (opt.count("--config")) {
     auto c = load_config(opt.at("--config"));
@@ -114,7 +114,7 @@ int run_segment(const std::vector<std::string>& inputs, const std::map<std::stri
 const Command& segment_command() {
   static const Command cmd{
       "segment",
-      "segment <sequence-dir | scans.pcd|.bin ...> [--config F] [--frames a:b] [--ply out.ply] [--json out.json]",
+      "segment <sequence-dir | scans.pcd|.ply|.bin ...> [--config F] [--frames a:b] [--ply out.ply] [--json out.json]",
       "Run the front end (filter, local map, incremental segmentation, description input) over scans.\n"
       "A KITTI-layout folder supplies poses (poses.txt); otherwise every scan is at the identity pose.",
       {{"--config", true, "TOML configuration (default: built-in KITTI values, as config/kitti.toml)"},
