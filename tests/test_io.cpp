@@ -369,6 +369,13 @@ TEST(PlyScan, BrokenFilesAreClearErrors) {
   std::string bad_token = ascii;
   bad_token.replace(bad_token.find("end_header\n") + 11, 1, "x");
   EXPECT_THAT(parse_ply_scan(bad_token, "tok.ply").error(), HasSubstr("vertex 0, property 'red'"));
+  // A non-finite coordinate, as in the PCD and KITTI readers.
+  PointCloud with_nan = c;
+  with_nan.y[7] = NAN;
+  EXPECT_THAT(parse_ply_scan(ply_of(with_nan, "binary_big_endian", "double", ""), "nan.ply").error(),
+              HasSubstr("nan.ply: non-finite point at vertex 7 (offset "));
+  EXPECT_THAT(parse_ply_scan(ply_of(with_nan, "ascii", "float", ""), "nan_ascii.ply").error(),
+              HasSubstr("nan_ascii.ply: non-finite point at vertex 7"));
   EXPECT_THAT(parse_ply_scan("solid cube\n", "stl.ply").error(), HasSubstr("not a PLY file"));
   EXPECT_THAT(parse_ply_scan("ply\nformat binary_middle_endian 1.0\nend_header\n", "f.ply").error(),
               HasSubstr("header line 2: unknown format 'binary_middle_endian'"));

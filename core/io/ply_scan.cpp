@@ -166,9 +166,11 @@ Result<PointCloud> parse_ply_scan(const std::string& bytes, const std::string& n
           return Error{name + ": vertex " + std::to_string(i) + ", property '" + v.properties[k].name + "': '" + tok +
                        "' is not a number"};
       }
-      cloud.push_back(static_cast<float>(values[static_cast<size_t>(ix)]), static_cast<float>(values[static_cast<size_t>(iy)]),
-                      static_cast<float>(values[static_cast<size_t>(iz)]),
-                      ii < 0 ? 0.f : static_cast<float>(values[static_cast<size_t>(ii)]));
+      const float x = static_cast<float>(values[static_cast<size_t>(ix)]), y = static_cast<float>(values[static_cast<size_t>(iy)]),
+                  z = static_cast<float>(values[static_cast<size_t>(iz)]);
+      if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z))
+        return Error{name + ": non-finite point at vertex " + std::to_string(i)};
+      cloud.push_back(x, y, z, ii < 0 ? 0.f : static_cast<float>(values[static_cast<size_t>(ii)]));
     }
     return cloud;
   }
@@ -185,8 +187,11 @@ Result<PointCloud> parse_ply_scan(const std::string& bytes, const std::string& n
   for (size_t i = 0; i < v.count; ++i) {
     const char* r = base + i * record;
     const auto at = [&](int k) { return binary_value(r + offset[static_cast<size_t>(k)], P[static_cast<size_t>(k)], swap); };
-    cloud.push_back(static_cast<float>(at(ix)), static_cast<float>(at(iy)), static_cast<float>(at(iz)),
-                    ii < 0 ? 0.f : static_cast<float>(at(ii)));
+    const float x = static_cast<float>(at(ix)), y = static_cast<float>(at(iy)), z = static_cast<float>(at(iz));
+    if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z))
+      return Error{name + ": non-finite point at vertex " + std::to_string(i) + " (offset " +
+                   std::to_string(body + i * record) + ")"};
+    cloud.push_back(x, y, z, ii < 0 ? 0.f : static_cast<float>(at(ii)));
   }
   return cloud;
 }

@@ -4,8 +4,8 @@
 // of any numeric type (float and double the usual ones), an optional
 // intensity (`intensity`, `scalar_intensity` or `reflectance`, any case), any
 // other scalar properties skipped; elements after the vertices (faces of a
-// mesh) ignored. Non-finite coordinates are kept (the front end's filter drops
-// them). Errors name the file and the byte offset, or the line of an ascii body.
+// mesh) ignored. A non-finite coordinate is an error, as in the PCD and KITTI
+// readers. Errors name the file and the vertex, and the byte offset of a binary body.
 #include <string>
 
 #include "core/common/point_cloud.hpp"
