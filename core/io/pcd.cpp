@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/common/files.hpp"
+#include "core/io/binary_number.hpp"
 
 namespace segmap::io {
 namespace {
@@ -37,25 +38,6 @@ bool parse_int(const std::string& s, long long* v) {
 bool parse_double(const char* b, const char* e, double* v) {
   auto [p, ec] = std::from_chars(b, e, *v);
   return ec == std::errc() && p == e;
-}
-
-// Reads one binary value of the field's type as double.
-double load_value(const char* p, const Field& f) {
-  switch (f.type) {
-    case 'F':
-      if (f.size == 4) { float v; std::memcpy(&v, p, 4); return v; }
-      { double v; std::memcpy(&v, p, 8); return v; }
-    case 'I':
-      if (f.size == 1) { int8_t v; std::memcpy(&v, p, 1); return v; }
-      if (f.size == 2) { int16_t v; std::memcpy(&v, p, 2); return v; }
-      if (f.size == 4) { int32_t v; std::memcpy(&v, p, 4); return v; }
-      { int64_t v; std::memcpy(&v, p, 8); return static_cast<double>(v); }
-    default:
-      if (f.size == 1) { uint8_t v; std::memcpy(&v, p, 1); return v; }
-      if (f.size == 2) { uint16_t v; std::memcpy(&v, p, 2); return v; }
-      if (f.size == 4) { uint32_t v; std::memcpy(&v, p, 4); return v; }
-      { uint64_t v; std::memcpy(&v, p, 8); return static_cast<double>(v); }
-  }
 }
 
 }  // namespace
@@ -173,9 +155,9 @@ Result<PointCloud> parse_pcd(const std::string& bytes, const std::string& name) 
                    " bytes of data) but " + std::to_string(have) + " bytes follow offset " + std::to_string(pos)};
     for (long long k = 0; k < points; ++k) {
       const char* r = bytes.data() + pos + record * static_cast<size_t>(k);
-      const double in = ii >= 0 ? load_value(r + fields[ii].offset, fields[ii]) : 0.0;
-      auto s = add(load_value(r + fields[ix].offset, fields[ix]), load_value(r + fields[iy].offset, fields[iy]),
-                   load_value(r + fields[iz].offset, fields[iz]), in,
+      const auto value = [&](int i) { return load_number(r + fields[i].offset, fields[i].type, fields[i].size); };
+      const double in = ii >= 0 ? value(ii) : 0.0;
+      auto s = add(value(ix), value(iy), value(iz), in,
                    "offset", pos + record * static_cast<size_t>(k));
       if (!s) return Error{s.error()};
     }

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "core/common/files.hpp"
+#include "core/io/binary_number.hpp"
 
 namespace segmap::io {
 namespace {
@@ -18,7 +19,7 @@ enum class Format { kAscii, kLittle, kBig };
 struct Property {
   std::string name;
   int size = 0;  // bytes in a binary body
-  char kind = 'f';  // 'i' signed, 'u' unsigned, 'f' floating
+  char kind = 'F';  // load_number's: 'F' floating, 'I' signed, 'U' unsigned
   bool list = false;
 };
 
@@ -31,10 +32,10 @@ struct Element {
 // PLY's type names, old and new spellings.
 bool scalar_type(const std::string& t, Property* p) {
   static const struct { const char* name; int size; char kind; } types[] = {
-      {"char", 1, 'i'},   {"int8", 1, 'i'},    {"uchar", 1, 'u'},  {"uint8", 1, 'u'},   {"short", 2, 'i'},
-      {"int16", 2, 'i'},  {"ushort", 2, 'u'},  {"uint16", 2, 'u'}, {"int", 4, 'i'},     {"int32", 4, 'i'},
-      {"uint", 4, 'u'},   {"uint32", 4, 'u'},  {"float", 4, 'f'},  {"float32", 4, 'f'}, {"double", 8, 'f'},
-      {"float64", 8, 'f'}};
+      {"char", 1, 'I'},   {"int8", 1, 'I'},    {"uchar", 1, 'U'},  {"uint8", 1, 'U'},   {"short", 2, 'I'},
+      {"int16", 2, 'I'},  {"ushort", 2, 'U'},  {"uint16", 2, 'U'}, {"int", 4, 'I'},     {"int32", 4, 'I'},
+      {"uint", 4, 'U'},   {"uint32", 4, 'U'},  {"float", 4, 'F'},  {"float32", 4, 'F'}, {"double", 8, 'F'},
+      {"float64", 8, 'F'}};
   for (const auto& ty : types)
     if (t == ty.name) {
       p->size = ty.size;
@@ -47,26 +48,6 @@ bool scalar_type(const std::string& t, Property* p) {
 std::string lower(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   return s;
-}
-
-// One binary value as double, in the file's byte order.
-double binary_value(const char* p, const Property& prop, bool swap) {
-  unsigned char b[8];
-  std::memcpy(b, p, static_cast<size_t>(prop.size));
-  if (swap) std::reverse(b, b + prop.size);
-  switch (prop.kind) {
-    case 'i':
-      if (prop.size == 1) { int8_t v; std::memcpy(&v, b, 1); return v; }
-      if (prop.size == 2) { int16_t v; std::memcpy(&v, b, 2); return v; }
-      { int32_t v; std::memcpy(&v, b, 4); return v; }
-    case 'u':
-      if (prop.size == 1) return b[0];
-      if (prop.size == 2) { uint16_t v; std::memcpy(&v, b, 2); return v; }
-      { uint32_t v; std::memcpy(&v, b, 4); return v; }
-    default:
-      if (prop.size == 4) { float v; std::memcpy(&v, b, 4); return v; }
-      { double v; std::memcpy(&v, b, 8); return v; }
-  }
 }
 
 }  // namespace
@@ -186,7 +167,10 @@ Result<PointCloud> parse_ply_scan(const std::string& bytes, const std::string& n
   const auto& P = v.properties;
   for (size_t i = 0; i < v.count; ++i) {
     const char* r = base + i * record;
-    const auto at = [&](int k) { return binary_value(r + offset[static_cast<size_t>(k)], P[static_cast<size_t>(k)], swap); };
+    const auto at = [&](int k) {
+      const Property& p = P[static_cast<size_t>(k)];
+      return load_number(r + offset[static_cast<size_t>(k)], p.kind, p.size, swap);
+    };
     const float x = static_cast<float>(at(ix)), y = static_cast<float>(at(iy)), z = static_cast<float>(at(iz));
     if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z))
       return Error{name + ": non-finite point at vertex " + std::to_string(i) + " (offset " +
