@@ -18,6 +18,14 @@ constexpr size_t kMaxRefinementPoints = 1024;
 // The local-map pass starts from the matched segments' refinement, close to
 // its end: a few iterations settle it.
 constexpr int kLocalMapIterations = 10;
+
+// Keeps at most n of the points, spread evenly over them.
+void keep_spread(std::vector<Eigen::Vector3f>* pts, size_t n) {
+  if (pts->size() <= n) return;
+  const double step = static_cast<double>(pts->size()) / static_cast<double>(n);
+  for (size_t k = 0; k < n; ++k) (*pts)[k] = (*pts)[static_cast<size_t>(static_cast<double>(k) * step)];
+  pts->resize(n);
+}
 }  // namespace
 
 PoseError pose_error(const Eigen::Isometry3d& estimate, const Eigen::Isometry3d& truth) {
@@ -180,11 +188,7 @@ std::optional<Localization> Localizer::verify(const SegmentBatch& batch, NodeId 
     src_pts.insert(src_pts.end(), a.begin(), a.end());
     tgt_pts.insert(tgt_pts.end(), b.begin(), b.end());
   }
-  if (src_pts.size() > kMaxRefinementPoints) {
-    const double step = static_cast<double>(src_pts.size()) / static_cast<double>(kMaxRefinementPoints);
-    for (size_t k = 0; k < kMaxRefinementPoints; ++k) src_pts[k] = src_pts[static_cast<size_t>(static_cast<double>(k) * step)];
-    src_pts.resize(kMaxRefinementPoints);
-  }
+  keep_spread(&src_pts, kMaxRefinementPoints);
   const IcpResult icp = refine_icp(src_pts, tgt_pts, r.transform, 0.3, 30);
   if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) {
     loc.transform = icp.transform;
@@ -223,11 +227,7 @@ void Localizer::refine_on_local_maps(const SegmentBatch& batch, int target_robot
     const auto b = world_sample(it->second);
     tgt_pts.insert(tgt_pts.end(), b.begin(), b.end());
   }
-  if (src_pts.size() > kMaxRefinementPoints) {
-    const double step = static_cast<double>(src_pts.size()) / static_cast<double>(kMaxRefinementPoints);
-    for (size_t k = 0; k < kMaxRefinementPoints; ++k) src_pts[k] = src_pts[static_cast<size_t>(static_cast<double>(k) * step)];
-    src_pts.resize(kMaxRefinementPoints);
-  }
+  keep_spread(&src_pts, kMaxRefinementPoints);
   const IcpResult icp = refine_icp(src_pts, tgt_pts, *transform, 0.3, kLocalMapIterations);
   ++counts_.local_map_refinements;
   if (icp.inlier_fraction >= params_.icp_min_inlier_fraction) {

@@ -109,8 +109,9 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     const auto& found = localizer.process(batch);
     const RobotStepTimes& st = rb.pipeline->times();
     const LocalizerTimes& lt = localizer.last_times();
-    result.costs.push_back({first + pick, batch.described.size(), rb.pipeline->front_end().history().waiting(), st.odometry_ms, st.filter_ms, st.voxel_ms, st.segment_ms, st.preprocess_ms,
-                            st.describe_ms, lt.match_ms, lt.verify_ms, lt.optimise_ms});
+    result.costs.push_back({first + pick, batch.described.size(), rb.pipeline->front_end().history().waiting(),
+                            st.odometry_ms, st.filter_ms, st.voxel_ms, st.segment_ms, st.preprocess_ms, st.describe_ms,
+                            lt.match_ms, lt.verify_ms, lt.optimise_ms});
     for (const Localization& loc : found) {
       ReplayLocalization rl{loc};
       // Ground truth is known for the replayed robots (not for a loaded map's).
@@ -160,35 +161,27 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
   result.counts = localizer.counts();
   std::vector<std::vector<double>> times;
   std::vector<std::vector<Eigen::Vector3d>> truth;
-  for (size_t r = 0; r < robots.size(); ++r) {
+  for (const ReplayRobot& r : result.robots) {
     times.emplace_back();
-    for (size_t i = 0; i < robots[r].nodes.size(); ++i) times.back().push_back(time_of(robots[r], i));
-    truth.push_back(result.robots[r].truth_positions);
+    for (const StampedPose& p : r.optimised) times.back().push_back(p.time);
+    truth.push_back(r.truth_positions);
   }
   result.revisits = count_revisits(times, truth, first, options.revisit_radius_m,
                                    config.localization.matching.min_time_between_segments_s,
                                    config.localization.min_time_between_localizations_s);
-  for (Revisit& v : result.revisits)
-    for (const ReplayLocalization& rl : result.localizations)
-      if (rl.localization.source_robot == v.source_robot && rl.localization.target_robot == v.target_robot) {
-        ++v.localizations;
-        v.true_localizations += rl.is_true;
-      }
+  // Each localization tallied on its pair; a pair the truth saw no revisit of
+  // is listed too (0 windows).
   for (const ReplayLocalization& rl : result.localizations) {
     const auto& l = rl.localization;
-    const bool listed = std::any_of(result.revisits.begin(), result.revisits.end(), [&](const Revisit& v) {
-      return v.source_robot == l.source_robot && v.target_robot == l.target_robot;
+    auto v = std::find_if(result.revisits.begin(), result.revisits.end(), [&](const Revisit& r) {
+      return r.source_robot == l.source_robot && r.target_robot == l.target_robot;
     });
-    // A localization where the truth saw no revisit: listed too (with 0 windows).
-    if (!listed && rl.truth_known) {
-      Revisit v{l.source_robot, l.target_robot, 0, 0, 0};
-      for (const ReplayLocalization& o : result.localizations)
-        if (o.localization.source_robot == v.source_robot && o.localization.target_robot == v.target_robot) {
-          ++v.localizations;
-          v.true_localizations += o.is_true;
-        }
-      result.revisits.push_back(v);
+    if (v == result.revisits.end()) {
+      if (!rl.truth_known) continue;
+      v = result.revisits.insert(result.revisits.end(), Revisit{l.source_robot, l.target_robot, 0, 0, 0});
     }
+    ++v->localizations;
+    v->true_localizations += rl.is_true;
   }
   if (!options.map_out.empty()) {
     auto s = localizer.save(options.map_out, &result.map_bytes);
