@@ -14,18 +14,14 @@
 #include "core/common/json.hpp"
 #include "core/io/scan_source.hpp"
 #include "core/pipeline/front_end.hpp"
+#include "perf/stats.hpp"
 #include "segmap/kernels/cpu_features.hpp"
 
 using namespace segmap;
 
 namespace {
 
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
-  return v[i];
-}
+using perf::quantile;
 
 PointCloud every_kth(const PointCloud& in, size_t k) {
   PointCloud out;

@@ -30,6 +30,7 @@
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "core/pipeline/replay.hpp"
+#include "perf/stats.hpp"
 #include "daemon/daemon.hpp"
 #include "segmap/kernels/cpu_features.hpp"
 #include "tools/sim/simulate.hpp"
@@ -76,14 +77,31 @@ struct RunResult {
 };
 
 
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
-  return v[k];
+using perf::quantile;
+
+// One ScanCost figure of every scan.
+template <typename F>
+std::vector<double> per_scan(const std::vector<ScanCost>& costs, F figure) {
+  std::vector<double> v;
+  v.reserve(costs.size());
+  for (const auto& c : costs) v.push_back(static_cast<double>(figure(c)));
+  return v;
 }
 
-// CPU per scan by stage (the replay twin: one thread, no waiting), p50/p99 ms.
+// {"p50": …, "p99": …, then "mean" or "max"}
+void write_summary(JsonWriter& j, const char* name, const std::vector<double>& v, bool mean) {
+  j.key(name).begin_object().key("p50").value(quantile(v, 0.5)).key("p99").value(quantile(v, 0.99));
+  if (mean) {
+    double sum = 0;
+    for (double x : v) sum += x;
+    j.key("mean").value(v.empty() ? 0.0 : sum / static_cast<double>(v.size()));
+  } else {
+    j.key("max").value(v.empty() ? 0.0 : *std::max_element(v.begin(), v.end()));
+  }
+  j.end_object();
+}
+
+// CPU per scan by stage (the replay twin: one thread, no waiting), and the views a scan described and left waiting.
 void write_costs(JsonWriter& j, const std::vector<ScanCost>& costs) {
   using Field = double ScanCost::*;
   const std::pair<const char*, Field> stages[] = {
@@ -92,29 +110,32 @@ void write_costs(JsonWriter& j, const std::vector<ScanCost>& costs) {
       {"describe", &ScanCost::describe_ms}, {"match", &ScanCost::match_ms},       {"verify", &ScanCost::verify_ms},
       {"optimise", &ScanCost::optimise_ms}};
   j.key("cpu_per_scan_ms").begin_object();
-  for (const auto& [name, field] : stages) {
-    std::vector<double> v;
-    for (const auto& c : costs) v.push_back(c.*field);
-    double sum = 0;
-    for (double x : v) sum += x;
-    j.key(name).begin_object().key("p50").value(quantile(v, 0.5)).key("p99").value(quantile(v, 0.99));
-    j.key("mean").value(v.empty() ? 0.0 : sum / static_cast<double>(v.size())).end_object();
-  }
-  std::vector<double> total;
-  for (const auto& c : costs) total.push_back(c.total_ms());
-  double sum = 0;
-  for (double x : total) sum += x;
-  j.key("total").begin_object().key("p50").value(quantile(total, 0.5)).key("p99").value(quantile(total, 0.99));
-  j.key("mean").value(total.empty() ? 0.0 : sum / static_cast<double>(total.size())).end_object();
+  for (const auto& [name, field] : stages)
+    write_summary(j, name, per_scan(costs, [f = field](const ScanCost& c) { return c.*f; }), true);
+  write_summary(j, "total", per_scan(costs, [](const ScanCost& c) { return c.total_ms(); }), true);
   j.end_object();
-  std::vector<double> views;
-  for (const auto& c : costs) views.push_back(static_cast<double>(c.views));
-  j.key("views_per_scan").begin_object().key("p50").value(quantile(views, 0.5)).key("p99").value(quantile(views, 0.99));
-  j.key("max").value(views.empty() ? 0.0 : *std::max_element(views.begin(), views.end())).end_object();
-  std::vector<double> waiting;
-  for (const auto& c : costs) waiting.push_back(static_cast<double>(c.views_waiting));
-  j.key("views_waiting").begin_object().key("p50").value(quantile(waiting, 0.5)).key("p99").value(quantile(waiting, 0.99));
-  j.key("max").value(waiting.empty() ? 0.0 : *std::max_element(waiting.begin(), waiting.end())).end_object();
+  write_summary(j, "views_per_scan", per_scan(costs, [](const ScanCost& c) { return c.views; }), false);
+  write_summary(j, "views_waiting", per_scan(costs, [](const ScanCost& c) { return c.views_waiting; }), false);
+}
+
+// The replay's localizations against the truth, summed over robot pairs.
+struct Tally {
+  size_t windows = 0, found = 0, good = 0, bad = 0;
+  double worst_m = 0, worst_deg = 0;
+};
+Tally tally(const ReplayResult& r) {
+  Tally t;
+  for (const auto& v : r.revisits) {
+    t.windows += v.windows;
+    t.found += v.localizations;
+    t.good += v.true_localizations;
+  }
+  for (const auto& l : r.localizations) {
+    t.bad += l.truth_known && !l.is_true;
+    t.worst_m = std::max(t.worst_m, l.translation_error_m);
+    t.worst_deg = std::max(t.worst_deg, l.rotation_error_deg);
+  }
+  return t;
 }
 
 // What became of the views on their way to a localization, and the revisits
@@ -128,22 +149,11 @@ void write_breakdown(JsonWriter& j, const ReplayResult& r) {
   j.key("rate_limited").value(c.rate_limited).key("refined").value(c.refined);
   j.key("refinement_refused").value(c.refinement_refused).key("localizations").value(c.localizations);
   j.key("by_pairs_from_min").array(c.by_pairs.begin(), c.by_pairs.end());
-  size_t windows = 0, found = 0, good = 0, false_ = 0;
-  for (const auto& v : r.revisits) {
-    windows += v.windows;
-    found += v.localizations;
-    good += v.true_localizations;
-  }
-  double worst_m = 0, worst_deg = 0;
-  for (const auto& l : r.localizations) {
-    false_ += l.truth_known && !l.is_true;
-    worst_m = std::max(worst_m, l.translation_error_m);
-    worst_deg = std::max(worst_deg, l.rotation_error_deg);
-  }
-  j.key("worst_error").begin_object().key("m").value(worst_m).key("deg").value(worst_deg).end_object();
-  j.key("revisit_windows").value(static_cast<uint64_t>(windows));
-  j.key("replay_localizations").value(static_cast<uint64_t>(found)).key("replay_true").value(static_cast<uint64_t>(good));
-  j.key("replay_false").value(static_cast<uint64_t>(false_));
+  const Tally t = tally(r);
+  j.key("worst_error").begin_object().key("m").value(t.worst_m).key("deg").value(t.worst_deg).end_object();
+  j.key("revisit_windows").value(static_cast<uint64_t>(t.windows));
+  j.key("replay_localizations").value(static_cast<uint64_t>(t.found)).key("replay_true").value(static_cast<uint64_t>(t.good));
+  j.key("replay_false").value(static_cast<uint64_t>(t.bad));
   j.key("pairs").begin_array();
   for (const auto& v : r.revisits) {
     j.begin_object().key("source").value(v.source_robot).key("target").value(v.target_robot);
@@ -336,14 +346,9 @@ int main(int argc, char** argv) {
               "localizations daemon/replay", "replay: revisit windows, recognitions, rate-limited, false; ATE odo/opt m");
   for (size_t k = 0; k < runs.size(); ++k) {
     const ReplayResult& t = twins[k];
-    std::vector<double> total, describe;
-    for (const auto& c : t.costs) {
-      total.push_back(c.total_ms());
-      describe.push_back(c.describe_ms);
-    }
-    size_t windows = 0, false_ = 0;
-    for (const auto& v : t.revisits) windows += v.windows;
-    for (const auto& l : t.localizations) false_ += l.truth_known && !l.is_true;
+    const auto total = per_scan(t.costs, [](const ScanCost& c) { return c.total_ms(); });
+    const auto describe = per_scan(t.costs, [](const ScanCost& c) { return c.describe_ms; });
+    const Tally sum = tally(t);
     double ate_odo = 0, ate_opt = 0;
     for (const auto& rb : t.robots) {
       ate_odo = std::max(ate_odo, rb.ate_odometry_m);
@@ -351,9 +356,9 @@ int main(int argc, char** argv) {
     }
     std::printf("%-6s %6d | %8.1f (%.1f)%9s | %12llu / %-11zu | %zu, %llu, %llu, %zu; worst %.1f / %.1f\n",
                 runs[k].descriptor.c_str(), runs[k].robots, quantile(total, 0.5), quantile(describe, 0.5), "",
-                static_cast<unsigned long long>(runs[k].report.localizations), t.localizations.size(), windows,
+                static_cast<unsigned long long>(runs[k].report.localizations), t.localizations.size(), sum.windows,
                 static_cast<unsigned long long>(t.counts.recognitions), static_cast<unsigned long long>(t.counts.rate_limited),
-                false_, ate_odo, ate_opt);
+                sum.bad, ate_odo, ate_opt);
   }
   if (!json_out.empty())
     if (auto s = write_file_atomically(json_out, j.str() + "\n", false); !s) {
