@@ -5,6 +5,7 @@ add_library(segmap_core STATIC
   common/latency_histogram.cpp
   common/point_cloud.cpp
   io/kitti.cpp
+  io/map_file.cpp
   io/pcd.cpp
   io/ply.cpp
   io/ply_scan.cpp

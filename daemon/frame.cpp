@@ -4,14 +4,12 @@
 #include <cstring>
 
 #include "core/common/binary.hpp"
-#include "segmap/kernels/model.hpp"
 
 namespace segmap::daemon {
 
 std::string encode_frame(const Frame& f, bool with_intensity) {
   ByteWriter w;
-  w.put_bytes(kFrameMagic, 4);
-  w.put(kFrameVersion);
+  format::begin(&w.str(), kFrameEnvelope);
   w.put(f.robot);
   w.put(f.time);
   for (int r = 0; r < 3; ++r)
@@ -24,7 +22,7 @@ std::string encode_frame(const Frame& f, bool with_intensity) {
     w.put(f.points.z[i]);
     if (with_intensity) w.put(f.points.intensity.empty() ? 0.f : f.points.intensity[i]);
   }
-  w.put(kernels::crc32(w.str().data(), w.str().size()));
+  format::seal(&w.str());
   return w.str();
 }
 
@@ -50,10 +48,10 @@ bool FrameParser::parse_one(std::vector<Frame>* out) {
   const size_t avail = buffer_.size() - start_;
   if (avail < 4) return false;
   const char* p = buffer_.data() + start_;
-  if (std::memcmp(p, kFrameMagic, 4) != 0) {
+  if (!format::has_magic(p, kFrameEnvelope)) {
     // Resynchronise on the next magic (or keep the last 3 bytes: it may start there).
     size_t k = 1;
-    while (k + 4 <= avail && std::memcmp(p + k, kFrameMagic, 4) != 0) ++k;
+    while (k + 4 <= avail && !format::has_magic(p + k, kFrameEnvelope)) ++k;
     if (k + 4 > avail) k = avail - 3;
     stats_.skipped_bytes += k;
     if (resyncing_) start_ += k;  // the rest of a frame refused already
@@ -63,13 +61,12 @@ bool FrameParser::parse_one(std::vector<Frame>* out) {
   }
   resyncing_ = false;
   if (avail < kFrameHeaderBytes) return false;
-  uint16_t version = 0;
+  const uint32_t version = format::version_at(p, kFrameEnvelope);
   uint32_t count = 0, flags = 0;
-  std::memcpy(&version, p + 4, 2);
   std::memcpy(&count, p + 112, 4);
   std::memcpy(&flags, p + 116, 4);
-  if (version != kFrameVersion) {
-    reject(&stats_.bad_version, "frame version " + std::to_string(version) + " (this build reads 1)", 4);
+  if (!format::readable_version(version, kFrameEnvelope)) {
+    reject(&stats_.bad_version, format::version_refusal(version, kFrameEnvelope), 4);
     return true;
   }
   if (count > max_points_) {  // refused from the header: nothing is allocated for it
@@ -79,9 +76,7 @@ bool FrameParser::parse_one(std::vector<Frame>* out) {
   const size_t per_point = (flags & 1u) ? 16 : 12;
   const size_t total = kFrameHeaderBytes + size_t(count) * per_point + 4;
   if (avail < total) return false;
-  uint32_t crc = 0;
-  std::memcpy(&crc, p + total - 4, 4);
-  if (crc != kernels::crc32(p, total - 4)) {
+  if (!format::checksum_ok(p, total)) {
     reject(&stats_.bad_checksum, "frame checksum mismatch", 4);
     return true;
   }

@@ -25,11 +25,13 @@
 #include <Eigen/Geometry>
 
 #include "core/common/point_cloud.hpp"
+#include "segmap/format/envelope.hpp"
 
 namespace segmap::daemon {
 
-inline constexpr char kFrameMagic[4] = {'S', 'G', 'M', 'F'};
-inline constexpr uint16_t kFrameVersion = 1;
+// The shared envelope (segmap/format/envelope.hpp) with a 4-byte magic and a
+// 16-bit version, so that a frame's header stays 8-byte aligned.
+inline constexpr format::Envelope kFrameEnvelope{"SGMF", 2, 1, 1, "frame"};
 inline constexpr size_t kFrameHeaderBytes = 120;
 
 struct Frame {

@@ -1,4 +1,4 @@
-# Descriptor inference. Depends on nothing of ours.
+# Descriptor inference. Depends only on the file envelope (format/).
 add_library(segmap_kernels STATIC
   src/cpu_features.cpp
   src/model.cpp
@@ -11,6 +11,7 @@ add_library(segmap_kernels STATIC
   src/path_avx512.cpp
 )
 target_include_directories(segmap_kernels PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(segmap_kernels PUBLIC segmap_format)
 # Only the ISA paths get ISA flags; dispatch picks one at run time (cpuid).
 set_source_files_properties(src/path_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
 set_source_files_properties(src/path_avxvnni.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma;-mavxvnni")

@@ -100,7 +100,7 @@ TEST(Dataset, FileRoundTripAndDamageIsRefused) {
   ASSERT_TRUE(write_file_atomically(dir + "/short.ds", bytes.substr(0, bytes.size() / 3)).ok());
   EXPECT_THAT(load_dataset(dir + "/short.ds").error(), ::testing::HasSubstr("short.ds"));
   ASSERT_TRUE(write_file_atomically(dir + "/magic.ds", "SEGMAPNN" + bytes.substr(8)).ok());
-  EXPECT_THAT(load_dataset(dir + "/magic.ds").error(), ::testing::HasSubstr("magic SEGMAPDS"));
+  EXPECT_THAT(load_dataset(dir + "/magic.ds").error(), ::testing::HasSubstr("bad magic at offset 0, \"SEGMAPDS\" expected"));
 }
 
 void write(const std::string& path, const std::string& text) {

@@ -4,6 +4,7 @@
 #include <cstring>
 #include <random>
 
+#include "segmap/format/envelope.hpp"
 #include "core/io/scan_source.hpp"
 #include "daemon/frame.hpp"
 #include "segmap/kernels/model.hpp"
@@ -70,7 +71,7 @@ TEST(Frame, DamagedFramesAreRefusedAndCountedAndTheStreamGoesOn) {
       case 2: b = b.substr(0, b.size() / 2); break;  // truncated: the next frame's bytes are taken as its rest
       case 3: b = std::string(1 + rng() % 50, 'x') + b; break;  // garbage before a good frame
       case 4: { const double nan = NAN; std::memcpy(b.data() + 16, &nan, 8);  // NaN pose, valid checksum
-                const uint32_t crc = kernels::crc32(b.data(), b.size() - 4);
+                const uint32_t crc = format::crc32(b.data(), b.size() - 4);
                 std::memcpy(b.data() + b.size() - 4, &crc, 4);
                 want.bad_values = 1; break; }
     }

@@ -8,6 +8,7 @@
 #include <set>
 #include <thread>
 
+#include "segmap/format/envelope.hpp"
 #include "core/description/preprocess.hpp"
 #include "core/io/pcd.hpp"
 #include "core/description/turns.hpp"
@@ -604,7 +605,7 @@ TEST(KernelsStandardized, FileKeepsItAndRefusesABrokenOne) {
   const size_t at = bytes.find("enc.descriptor.mean");
   ASSERT_NE(at, std::string::npos);
   bytes[at + 4] = 'D';
-  const uint32_t c = crc32(bytes.data(), bytes.size() - 4);
+  const uint32_t c = segmap::format::crc32(bytes.data(), bytes.size() - 4);
   std::memcpy(bytes.data() + bytes.size() - 4, &c, 4);
   Model x;
   EXPECT_FALSE(parse_model(bytes, "s.bin", &x, &error));
@@ -628,7 +629,7 @@ TEST(ModelFile, RoundTripAndEveryKindOfDamage) {
     bytes.assign(std::istreambuf_iterator<char>(in), {});
   }
   auto reseal = [](std::string b) {  // recompute the checksum after an edit
-    const uint32_t c = crc32(b.data(), b.size() - 4);
+    const uint32_t c = segmap::format::crc32(b.data(), b.size() - 4);
     std::memcpy(b.data() + b.size() - 4, &c, 4);
     return b;
   };

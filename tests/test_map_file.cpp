@@ -4,6 +4,7 @@
 #include <fstream>
 #include <random>
 
+#include "segmap/format/envelope.hpp"
 #include "core/common/files.hpp"
 #include "core/pipeline/localizer.hpp"
 #include "segmap/kernels/model.hpp"
@@ -129,7 +130,7 @@ TEST(MapFile, DescriptorIdentityIsRecordedAndAMapOfAnotherIsRefused) {
 
   // A map of version 3 (no identity) loads under any; its descriptors are taken to be ours.
   std::string v3 = bytes.substr(0, 8) + std::string("\x03\0\0\0", 4) + bytes.substr(12 + 13);
-  const uint32_t crc = kernels::crc32(v3.data(), v3.size() - 4);
+  const uint32_t crc = format::crc32(v3.data(), v3.size() - 4);
   std::memcpy(v3.data() + v3.size() - 4, &crc, 4);
   Localizer other{LocalizerParams{}, {"cnn", 7, 8, 1}};
   ASSERT_TRUE(other.deserialize(v3, "v3.segmap").ok());

@@ -7,6 +7,7 @@
 #include <random>
 #include <tuple>
 
+#include "segmap/format/envelope.hpp"
 #include "core/common/files.hpp"
 #include "core/pipeline/replay.hpp"
 #include "segmap/kernels/model.hpp"
@@ -224,7 +225,7 @@ TEST(Replay, SavedMapLocalizesANewSequenceAndCorruptFilesAreRefused) {
   refuse("SEGMAPXX" + saved.substr(8), "bad magic");
   std::string version = saved;
   version[8] = 7;
-  const uint32_t crc = kernels::crc32(version.data(), version.size() - 4);
+  const uint32_t crc = format::crc32(version.data(), version.size() - 4);
   std::memcpy(version.data() + version.size() - 4, &crc, 4);
   refuse(version, "map format version 7");
   // The map records what described it; a replay describing otherwise refuses

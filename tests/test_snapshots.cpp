@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "segmap/format/envelope.hpp"
 #include "core/common/files.hpp"
 #include "daemon/snapshots.hpp"
 #include "segmap/kernels/model.hpp"
@@ -79,7 +80,7 @@ TEST(Snapshots, ACycleOfComponentRootsIsRefusedNotFollowed) {
   ASSERT_EQ(id1, 1);
   std::memcpy(bytes.data() + robot0 + 4, &one, 4);
   std::memcpy(bytes.data() + robot1 + 4, &zero, 4);
-  const uint32_t crc = kernels::crc32(bytes.data(), bytes.size() - 4);
+  const uint32_t crc = format::crc32(bytes.data(), bytes.size() - 4);
   std::memcpy(bytes.data() + bytes.size() - 4, &crc, 4);
   Localizer other{LocalizerParams{}};
   auto s = other.deserialize(bytes, "cycle.segmap");

@@ -1,15 +1,11 @@
 #include "core/pipeline/localizer.hpp"
 
 #include <algorithm>
-#include <cstring>
 #include <optional>
 
-#include "core/common/binary.hpp"
 #include "core/common/files.hpp"
 #include "core/common/stage_timer.hpp"
-#include "core/description/turns.hpp"
 #include "core/recognition/refine.hpp"
-#include "segmap/kernels/model.hpp"
 
 namespace segmap {
 
@@ -264,75 +260,6 @@ void Localizer::extend_map(const SegmentBatch& batch) {
   for (SegmentId id : map_.filter_duplicates()) placed_.erase(id);
 }
 
-}  // namespace segmap
-
-namespace segmap {
-namespace {
-constexpr char kMapMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'M', 'P'};
-// Version 2 adds each segment's alignment and local_T_odometry (reconstruction);
-// version 3 its descriptor as aligned when the map's is the mean over turns;
-// version 4 what made the descriptors (DescriptorIdentity) after the version.
-constexpr uint32_t kMapVersion = 4;
-constexpr const char* kMethods[] = {"", "eigen", "cnn"};  // DescriptorIdentity::method by its code in the file
-
-void put_identity(ByteWriter* w, const DescriptorIdentity& d) {
-  uint8_t code = 0;
-  for (uint8_t c = 1; c < 3; ++c)
-    if (d.method == kMethods[c]) code = c;
-  w->put(code);
-  w->put(d.model_crc);
-  w->put(static_cast<uint32_t>(d.size));
-  w->put(static_cast<uint32_t>(d.turns));
-}
-
-bool get_identity(ByteReader* r, DescriptorIdentity* d) {
-  uint8_t code = 0;
-  uint32_t size = 0, turns = 0;
-  if (!r->get(&code, "descriptor method") || !r->get(&d->model_crc, "model crc") || !r->get(&size, "descriptor size") ||
-      !r->get(&turns, "turns"))
-    return false;
-  if (code > 2) return r->fail("descriptor method code " + std::to_string(code));
-  if (size > 4096 || turns < 1 || turns > static_cast<uint32_t>(kMaxTurns))
-    return r->fail("descriptor size " + std::to_string(size) + " or turns " + std::to_string(turns) + " out of range");
-  d->method = kMethods[code];
-  d->size = static_cast<int>(size);
-  d->turns = static_cast<int>(turns);
-  return true;
-}
-
-// Magic, version and checksum of a map file's bytes checked; its version.
-Result<uint32_t> check_header(const std::string& b, const std::string& path) {
-  if (b.size() < 16 || std::memcmp(b.data(), kMapMagic, 8) != 0) return Error{path + ": not a segmap map file (bad magic at offset 0)"};
-  uint32_t version, crc;
-  std::memcpy(&version, b.data() + 8, 4);
-  if (version < 1 || version > kMapVersion)
-    return Error{path + ": map format version " + std::to_string(version) + " (this build reads versions 1 to " +
-                 std::to_string(kMapVersion) + ")"};
-  std::memcpy(&crc, b.data() + b.size() - 4, 4);
-  if (crc != kernels::crc32(b.data(), b.size() - 4)) return Error{path + ": checksum mismatch (file truncated or corrupt)"};
-  return version;
-}
-
-void put_alignment(ByteWriter* w, const Alignment& a, const Eigen::Isometry3f& T) {
-  w->put(a.angle);
-  for (const Eigen::Vector3f* v : {&a.min_corner, &a.scale, &a.fit, &a.centre_shift}) w->put_bytes(v->data(), 12);
-  const Eigen::Matrix<float, 3, 4> m = T.matrix().topRows<3>();
-  w->put_bytes(m.data(), 48);
-}
-
-bool get_alignment(ByteReader* r, Alignment* a, Eigen::Isometry3f* T) {
-  Eigen::Matrix<float, 3, 4> m;
-  bool ok = r->get(&a->angle, "alignment");
-  for (Eigen::Vector3f* v : {&a->min_corner, &a->scale, &a->fit, &a->centre_shift}) ok = ok && r->get_bytes(v->data(), 12, "alignment");
-  ok = ok && r->get_bytes(m.data(), 48, "local_T_odometry");
-  if (!ok) return false;
-  T->matrix().topRows<3>() = m;
-  T->matrix().row(3) << 0, 0, 0, 1;
-  if (!m.allFinite() || !a->fit.allFinite()) return r->fail("alignment is not finite");
-  return true;
-}
-}  // namespace
-
 std::vector<Localizer::Decodable> Localizer::decodable() const {
   std::vector<Decodable> out;
   for (const auto& [id, s] : map_.segments()) {
@@ -356,114 +283,18 @@ Status Localizer::load(const std::string& path) {
   return deserialize(*bytes, path);
 }
 
-std::string Localizer::serialize() const {
-  ByteWriter w;
-  w.put_bytes(kMapMagic, 8);
-  w.put(kMapVersion);
-  put_identity(&w, descriptor_);
-  graph_.serialize(&w);
-  w.put(static_cast<uint32_t>(map_.size()));
-  for (const auto& [id, s] : map_.segments()) {
-    const Placed& p = placed_.at(id);
-    w.put(static_cast<int64_t>(id));
-    w.put(static_cast<int32_t>(s.robot));
-    w.put(s.time);
-    w.put_bytes(s.centroid.data(), 12);
-    w.put(static_cast<uint32_t>(s.descriptor.size()));
-    w.put_bytes(s.descriptor.data(), s.descriptor.size() * 4);
-    w.put(static_cast<int32_t>(s.semantic));
-    w.put(static_cast<uint64_t>(s.points));
-    w.put(static_cast<int32_t>(p.link.robot));
-    w.put(static_cast<uint64_t>(p.link.index));
-    w.put_bytes(p.local.data(), 12);
-    w.put(static_cast<uint32_t>(p.local_sample.size()));
-    for (const auto& q : p.local_sample) w.put_bytes(q.data(), 12);
-    w.put(static_cast<uint8_t>(p.has_alignment));
-    put_alignment(&w, p.alignment, p.local_T_odometry);
-    w.put(static_cast<uint32_t>(p.aligned_descriptor.size()));
-    w.put_bytes(p.aligned_descriptor.data(), p.aligned_descriptor.size() * 4);
-  }
-  w.put(kernels::crc32(w.str().data(), w.str().size()));
-  return w.str();
-}
+std::string Localizer::serialize() const { return encode_map_file(descriptor_, graph_, map_, placed_); }
 
-Result<DescriptorIdentity> read_map_descriptor(const std::string& b, const std::string& path) {
-  auto version = check_header(b, path);
-  if (!version) return Error{version.error()};
-  DescriptorIdentity d;
-  ByteReader r(b, b.size() - 4, path);
-  if (!r.skip(12, "header")) return Error{r.error()};
-  if (*version >= 4 && !get_identity(&r, &d)) return Error{r.error()};
-  return d;
-}
-
-Status Localizer::deserialize(const std::string& b, const std::string& path) {
-  auto version_read = check_header(b, path);
-  if (!version_read) return Error{version_read.error()};
-  const uint32_t version = *version_read;
-  ByteReader r(b, b.size() - 4, path);
-  if (!r.skip(12, "header")) return Error{r.error()};
-  DescriptorIdentity made_by;  // unknown before version 4
-  if (version >= 4 && !get_identity(&r, &made_by)) return Error{r.error()};
-  if (const std::string no = identity_refusal(path, made_by, descriptor_, "this process"); !no.empty())
+Status Localizer::deserialize(const std::string& bytes, const std::string& name) {
+  MapState read(params_.backend, params_.matching);
+  if (Status s = decode_map_file(bytes, name, &read); !s) return s;
+  if (const std::string no = identity_refusal(name, read.made_by, descriptor_, "this process"); !no.empty())
     return Error{no + ": they would match each other silently worse, if at all"};
-  PoseGraph graph(params_.backend);
-  if (!graph.deserialize(&r)) return Error{r.error()};
-  TargetMap map(params_.matching);
-  std::map<SegmentId, Placed> placed;
-  uint32_t n = 0;
-  if (!r.get_count(&n, 64, "segment count")) return Error{r.error()};
-  for (uint32_t k = 0; k < n; ++k) {
-    MapSegment s;
-    Placed p;
-    int64_t id = 0;
-    int32_t robot = 0, semantic = 0, link_robot = 0;
-    uint32_t dim = 0, samples = 0;
-    uint64_t points = 0, link_index = 0;
-    if (!r.get(&id, "segment id") || !r.get(&robot, "segment robot") || !r.get(&s.time, "segment time") ||
-        !r.get_bytes(s.centroid.data(), 12, "segment centroid") || !r.get_count(&dim, 4, "descriptor size"))
-      return Error{r.error()};
-    if (made_by.known() && dim != static_cast<uint32_t>(made_by.size))
-      return Error{path + ": segment " + std::to_string(id) + " has a descriptor of " + std::to_string(dim) +
-                   " values in a map of " + made_by.describe()};
-    s.descriptor.resize(dim);
-    if (!r.get_bytes(s.descriptor.data(), dim * 4u, "descriptor") || !r.get(&semantic, "semantic") ||
-        !r.get(&points, "points") || !r.get(&link_robot, "link robot") || !r.get(&link_index, "link keyframe") ||
-        !r.get_bytes(p.local.data(), 12, "local centroid") || !r.get_count(&samples, 12, "sample size"))
-      return Error{r.error()};
-    p.local_sample.resize(samples);
-    for (auto& q : p.local_sample)
-      if (!r.get_bytes(q.data(), 12, "sample point")) return Error{r.error()};
-    if (version >= 2) {
-      uint8_t has = 0;
-      if (!r.get(&has, "alignment flag") || !get_alignment(&r, &p.alignment, &p.local_T_odometry)) return Error{r.error()};
-      p.has_alignment = has != 0;
-    }
-    if (version >= 3) {
-      uint32_t aligned = 0;
-      if (!r.get_count(&aligned, 4, "aligned descriptor size")) return Error{r.error()};
-      if (aligned != 0 && aligned != dim)
-        return Error{path + ": segment " + std::to_string(id) + " has an aligned descriptor of " +
-                     std::to_string(aligned) + " values beside one of " + std::to_string(dim)};
-      p.aligned_descriptor.resize(aligned);
-      if (!r.get_bytes(p.aligned_descriptor.data(), aligned * 4u, "aligned descriptor")) return Error{r.error()};
-    }
-    if (link_index >= graph.keyframes(link_robot)) return Error{path + ": segment " + std::to_string(id) + " links to an unknown keyframe"};
-    s.id = id;
-    s.robot = robot;
-    s.semantic = semantic;
-    s.points = points;
-    p.link = {link_robot, static_cast<size_t>(link_index)};
-    p.time = s.time;
-    map.upsert(s);
-    placed[id] = std::move(p);
-  }
-  if (r.offset() != b.size() - 4) return Error{path + ": " + std::to_string(b.size() - 4 - r.offset()) + " unexpected bytes at offset " + std::to_string(r.offset())};
   // Everything parsed: only now replace the state.
-  graph_ = std::move(graph);
-  map_ = std::move(map);
-  placed_ = std::move(placed);
-  if (!descriptor_.known()) descriptor_ = made_by;
+  graph_ = std::move(read.graph);
+  map_ = std::move(read.map);
+  placed_ = std::move(read.placed);
+  if (!descriptor_.known()) descriptor_ = read.made_by;
   sources_.clear();
   recognizers_.clear();
   return Status::Ok();

@@ -19,6 +19,7 @@
 #include "core/common/result.hpp"
 #include "core/description/descriptor_identity.hpp"
 #include "core/description/preprocess.hpp"
+#include "core/io/map_file.hpp"
 #include "core/matching/target_map.hpp"
 #include "core/recognition/recognition.hpp"
 
@@ -109,11 +110,6 @@ struct LocalizerCounts {
   std::array<uint64_t, 5> by_pairs{};
 };
 
-// What made the descriptors of a map file's bytes (unknown for versions
-// before 4), after its magic, version and checksum are checked: lets the
-// daemon tell a map of another model from a damaged one.
-Result<DescriptorIdentity> read_map_descriptor(const std::string& bytes, const std::string& name);
-
 class Localizer {
  public:
   // `descriptor`: what describes the batches this localizer gets (the
@@ -165,16 +161,7 @@ class Localizer {
   std::vector<Decodable> decodable() const;
 
  private:
-  struct Placed {
-    NodeId link;
-    Eigen::Vector3f local = Eigen::Vector3f::Zero();
-    double time = 0.0;
-    std::vector<Eigen::Vector3f> local_sample;  // relative to the link keyframe
-    bool has_alignment = false;
-    Alignment alignment;                        // odometry frame at the observation
-    Eigen::Isometry3f local_T_odometry = Eigen::Isometry3f::Identity();
-    std::vector<float> aligned_descriptor;       // with the alignment: what decodes (empty: the map's descriptor)
-  };
+  using Placed = SegmentPlacement;
   std::vector<Eigen::Vector3f> world_sample(const Placed& p) const;
   // The steps of process().
   void update_live_segments(const SegmentBatch& batch, NodeId here);

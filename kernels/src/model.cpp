@@ -9,13 +9,13 @@
 #include <cstring>
 #include <random>
 
+#include "segmap/format/envelope.hpp"
 #include "segmap/kernels/network_input.hpp"
 
 namespace segmap::kernels {
 namespace {
 
-constexpr char kMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'N', 'N'};
-constexpr uint32_t kVersion = 1;
+constexpr format::Envelope kModelFile{"SEGMAPNN", 4, 1, 1, "model"};
 constexpr uint8_t kF32 = 1;
 constexpr uint8_t kI8 = 2;
 
@@ -128,22 +128,6 @@ void put(std::string& out, T v) { out.append(reinterpret_cast<const char*>(&v), 
 
 }  // namespace
 
-uint32_t crc32(const void* data, size_t n, uint32_t crc) {
-  static const auto table = [] {
-    std::array<uint32_t, 256> t{};
-    for (uint32_t i = 0; i < 256; ++i) {
-      uint32_t c = i;
-      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      t[i] = c;
-    }
-    return t;
-  }();
-  crc = ~crc;
-  const auto* p = static_cast<const uint8_t*>(data);
-  for (size_t i = 0; i < n; ++i) crc = table[(crc ^ p[i]) & 0xFF] ^ (crc >> 8);
-  return ~crc;
-}
-
 Model random_model(uint64_t seed, int descriptor_size) {
   Model m;
   m.descriptor_size = descriptor_size;
@@ -246,8 +230,8 @@ bool save_model(const Model& model, const std::string& path, std::string* error)
   for (const auto& [name, v] : scales.scalars) outs.push_back({name, kF32, reinterpret_cast<const char*>(v), 4});
   for (const auto& [name, data] : standardization_of(m))
     outs.push_back({name, kF32, reinterpret_cast<const char*>(data->data()), data->size() * 4});
-  std::string head(kMagic, 8);
-  put(head, kVersion);
+  std::string head;
+  format::begin(&head, kModelFile);
   put(head, static_cast<uint32_t>(outs.size()));
   // First pass sizes the table, so that payload offsets are known.
   size_t table = 0;
@@ -268,7 +252,7 @@ bool save_model(const Model& model, const std::string& path, std::string* error)
   }
   head.resize(offset, '\0');
   std::string bytes = head + payload;
-  put(bytes, crc32(bytes.data(), bytes.size()));
+  format::seal(&bytes);
 
   // Atomic replace: temp file, fsync, rename, fsync of the directory.
   const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
@@ -313,18 +297,12 @@ bool load_model(const std::string& path, Model* m, std::string* error, uint32_t*
 
 bool parse_model(const std::string& bytes, const std::string& name, Model* out, std::string* error, uint32_t* file_crc) {
   auto fail = [&](const std::string& why) { *error = name + ": " + why; return false; };
-  if (bytes.size() < 20) return fail("file of " + std::to_string(bytes.size()) + " bytes is too short for a model");
-  if (std::memcmp(bytes.data(), kMagic, 8) != 0) return fail("not a segmap model (bad magic at offset 0)");
-  uint32_t version, count, stored_crc;
-  std::memcpy(&version, bytes.data() + 8, 4);
-  std::memcpy(&count, bytes.data() + 12, 4);
-  if (version != kVersion)
-    return fail("model format version " + std::to_string(version) + " (this build reads version 1)");
-  std::memcpy(&stored_crc, bytes.data() + bytes.size() - 4, 4);
-  const uint32_t crc = crc32(bytes.data(), bytes.size() - 4);
-  if (crc != stored_crc) return fail("checksum mismatch (file truncated or corrupt)");
+  uint32_t version = 0, count = 0;
+  if (!format::open(bytes, kModelFile, name, &version, error)) return false;
+  if (bytes.size() < kModelFile.min_bytes() + 4) return fail("file of " + std::to_string(bytes.size()) + " bytes is too short for a model");
+  std::memcpy(&count, bytes.data() + kModelFile.header_bytes(), 4);
   const size_t end = bytes.size() - 4;
-  size_t pos = 16;
+  size_t pos = kModelFile.header_bytes() + 4;  // after the tensor count
   auto need = [&](size_t n) { return pos + n <= end; };
   Model m;
   struct Found {
@@ -409,7 +387,7 @@ bool parse_model(const std::string& bytes, const std::string& name, Model* out, 
   if (!validate(m, error)) return fail(*error);
   if (m.has_int8) prepare_int8(&m);
   *out = std::move(m);
-  if (file_crc) *file_crc = stored_crc;
+  if (file_crc) std::memcpy(file_crc, bytes.data() + bytes.size() - 4, 4);
   return true;
 }
 

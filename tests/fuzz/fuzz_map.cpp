@@ -3,6 +3,7 @@
 #include <cstring>
 #include <string>
 
+#include "segmap/format/envelope.hpp"
 #include "segmap/kernels/model.hpp"
 
 #include "core/pipeline/localizer.hpp"
@@ -12,7 +13,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   // Half the inputs get a valid checksum, so that mutations reach the parser
   // behind the CRC (damaged files with a matching CRC: a buggy writer).
   if (size > 4 && (data[0] & 1)) {
-    const uint32_t crc = segmap::kernels::crc32(bytes.data(), size - 4);
+    const uint32_t crc = segmap::format::crc32(bytes.data(), size - 4);
     std::memcpy(bytes.data() + size - 4, &crc, 4);
   }
   segmap::Localizer loc{segmap::LocalizerParams{}};

@@ -2,6 +2,7 @@
 #include <cstring>
 #include <string>
 
+#include "segmap/format/envelope.hpp"
 #include "segmap/kernels/model.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -9,7 +10,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   // Half the inputs get a valid checksum, so that mutations reach the layer
   // table and shape checks behind the CRC.
   if (size > 4 && (data[size / 2] & 1)) {
-    const uint32_t crc = segmap::kernels::crc32(bytes.data(), size - 4);
+    const uint32_t crc = segmap::format::crc32(bytes.data(), size - 4);
     std::memcpy(bytes.data() + size - 4, &crc, 4);
   }
   segmap::kernels::Model m;

@@ -16,13 +16,14 @@
 #include "core/io/kitti.hpp"
 #include "tools/dataset/label_votes.hpp"
 #include "tools/dataset/point_index.hpp"
+#include "segmap/format/envelope.hpp"
 #include "segmap/kernels/model.hpp"
 
 namespace segmap::dataset {
 namespace {
 
-constexpr char kMagic[8] = {'S', 'E', 'G', 'M', 'A', 'P', 'D', 'S'};
-constexpr uint32_t kVersion = 1;
+// "SEGMAPDS" | u32 version | sources | observations | CRC-32 (segmap/format/envelope.hpp).
+constexpr format::Envelope kDatasetFile{"SEGMAPDS", 4, 1, 1, "dataset"};
 
 }  // namespace
 
@@ -147,8 +148,7 @@ Result<Dataset> load_or_build(const std::string& path, const BuildParams& params
 
 Status save_dataset(const Dataset& d, const std::string& path) {
   ByteWriter w;
-  w.put_bytes(kMagic, 8);
-  w.put(kVersion);
+  format::begin(&w.str(), kDatasetFile);
   w.put(static_cast<uint32_t>(d.sources.size()));
   for (const auto& s : d.sources) {
     w.put(static_cast<uint32_t>(s.size()));
@@ -161,7 +161,7 @@ Status save_dataset(const Dataset& d, const std::string& path) {
     w.put(static_cast<uint32_t>(o.points.size()));
     w.put_bytes(o.points.data(), o.points.size() * sizeof(Eigen::Vector3f));
   }
-  w.put(kernels::crc32(w.str().data(), w.str().size()));
+  format::seal(&w.str());
   return write_file_atomically(path, w.str());
 }
 
@@ -169,18 +169,11 @@ Result<Dataset> load_dataset(const std::string& path) {
   auto bytes = read_file(path);
   if (!bytes) return Error{bytes.error()};
   const std::string& b = *bytes;
-  if (b.size() < 8 + 4 + 4 + 8 + 4 || b.compare(0, 8, std::string(kMagic, 8)) != 0)
-    return Error{path + ": not a segmap dataset file (magic SEGMAPDS expected)"};
-  uint32_t crc = 0;
-  std::memcpy(&crc, b.data() + b.size() - 4, 4);
-  if (crc != kernels::crc32(b.data(), b.size() - 4)) return Error{path + ": checksum mismatch (file truncated or corrupt)"};
-  ByteReader r(b, b.size() - 4, path);
-  char magic[8];
   uint32_t version = 0, nsources = 0;
-  r.get_bytes(magic, 8, "magic");
-  r.get(&version, "version");
-  if (version != kVersion)
-    return Error{path + ": dataset version " + std::to_string(version) + ", this build reads " + std::to_string(kVersion)};
+  std::string error;
+  if (!format::open(b, kDatasetFile, path, &version, &error)) return Error{error};
+  ByteReader r(b, b.size() - 4, path);
+  r.skip(kDatasetFile.header_bytes(), "header");
   Dataset d;
   if (!r.get_count(&nsources, 4, "source count")) return Error{r.error()};
   for (uint32_t i = 0; i < nsources; ++i) {

@@ -98,6 +98,4 @@ bool load_model(const std::string& path, Model* m, std::string* error, uint32_t*
 bool parse_model(const std::string& bytes, const std::string& name, Model* m, std::string* error,
                  uint32_t* file_crc = nullptr);
 
-uint32_t crc32(const void* data, size_t n, uint32_t crc = 0);
-
 }  // namespace segmap::kernels
