@@ -37,6 +37,7 @@ endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)  # command lines (core/common/command_line.hpp)
 find_package(Threads REQUIRED)
 # libtorch (Debian's libtorch-dev, or a CUDA build through CMAKE_PREFIX_PATH)
 # only for the optional trainer: scripts/install-deps --train.

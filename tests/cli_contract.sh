@@ -75,7 +75,7 @@ read -r n75b t75b <<< "$(points_of)"
 [[ $t75 == 0.75 && $t50 == 0.50 && $t75b == 0.75 && $n75b == "$n75" && $n50 -gt $n75 ]] \
   || { echo "FAIL: reconstruct thresholds: 0.75 -> '$n75 $t75', config 0.5 -> '$n50 $t50', --threshold 0.75 -> '$n75b $t75b'"; fail=1; }
 check 2 "reconstruct with a threshold that is not a number" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m.bin" --ply "$tmp/rec4.ply" --threshold abc
-echo "$LAST_OUT" | grep -q "threshold expects a probability in (0, 1\], got 'abc'" || { echo "FAIL: threshold text: $LAST_OUT"; fail=1; }
+echo "$LAST_OUT" | grep -q "segmap reconstruct: --threshold: expects a number in \[0, 1\], not 'abc' (see 'segmap reconstruct --help')" || { echo "FAIL: threshold text: $LAST_OUT"; fail=1; }
 check 2 "reconstruct with a threshold above 1" "$segmap" reconstruct "$tmp/cnn.map" --model "$tmp/m.bin" --ply "$tmp/rec4.ply" --threshold 1.5
 check 1 "replay against a map of another model" "$segmap" replay "$tmp/sim/robot_0" --map-in "$tmp/cnn.map" --out "$tmp/replay3"
 expect_text "replay names both descriptors" "cnn.map: its descriptors were made by cnn, 32 values, model crc 0x[0-9a-f]\{8\}, 1 turn, this process describes with eigen features, 7 values"
@@ -140,9 +140,9 @@ assert d['turns'] == 3 and e['turns'] == 1, (d['turns'], e['turns'])
 assert d['auc']['eigen'] == e['auc']['eigen'] and d['auc']['segmap'] != e['auc']['segmap'], (d['auc'], e['auc'])
 " "$tmp/eval3.json" "$tmp/eval.json" || { echo "FAIL: eval --turns JSON"; fail=1; }
 check 2 "eval with --turns 0" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --turns 0
-echo "$LAST_OUT" | grep -q "turns expects an integer in \[1, 32\], got '0'" || { echo "FAIL: --turns text: $LAST_OUT"; fail=1; }
+echo "$LAST_OUT" | grep -q "segmap eval: --turns: expects an integer in \[1, 32\], not '0'" || { echo "FAIL: --turns text: $LAST_OUT"; fail=1; }
 check 2 "eval with --reconstruction-views x" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --reconstruction-views x
-echo "$LAST_OUT" | grep -q "reconstruction-views expects an integer >= 1, got 'x'" || { echo "FAIL: --reconstruction-views text: $LAST_OUT"; fail=1; }
+echo "$LAST_OUT" | grep -q "segmap eval: --reconstruction-views: expects an integer >= 1, not 'x'" || { echo "FAIL: --reconstruction-views text: $LAST_OUT"; fail=1; }
 check 1 "eval with a missing training set" "$segmap" eval "$tmp/sim.ds" --model "$tmp/m.bin" --train "$tmp/absent.ds"
 echo "$LAST_OUT" | grep -q "absent.ds: cannot open" || { echo "FAIL: missing training set text: $LAST_OUT"; fail=1; }
 mv "$tmp/sim" "$tmp/sim_moved"

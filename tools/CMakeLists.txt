@@ -35,7 +35,7 @@ add_executable(segmap
   segmap/cmd_reconstruct.cpp
   segmap/cmd_send.cpp
 )
-target_link_libraries(segmap PRIVATE segmap_core segmap_sim segmap_dataset segmap_eval segmap_frame)
+target_link_libraries(segmap PRIVATE segmap_core segmap_sim segmap_dataset segmap_eval segmap_frame CLI11::CLI11)
 
 # The trainer (libtorch) is optional: its own executable, so that the product's
 # binaries never load libtorch; 'segmap train' runs it from beside itself.

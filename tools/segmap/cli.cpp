@@ -23,38 +23,26 @@ int usage_error(const std::string& command, const std::string& reason) {
   return 2;
 }
 
-void print_help(const Command& cmd) {
-  std::printf("usage: segmap %s\n\n%s\n", cmd.synopsis.c_str(), cmd.summary.c_str());
-  if (!cmd.options.empty()) std::printf("\noptions:\n");
-  for (const auto& o : cmd.options)
-    std::printf("  %-22s %s\n", (o.name + (o.takes_value ? " VALUE" : "")).c_str(), o.help.c_str());
-  std::printf("  %-22s %s\n", "--help", "show this help");
-}
-
 std::optional<Parsed> parse(const Command& cmd, int argc, char** argv) {
   Parsed p;
-  for (int i = 0; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") { p.help = true; return p; }
-    if (a.rfind("--", 0) == 0) {
-      std::string name = a, value;
-      const size_t eq = a.find('=');
-      if (eq != std::string::npos) { name = a.substr(0, eq); value = a.substr(eq + 1); }
-      const OptionSpec* spec = nullptr;
-      for (const auto& o : cmd.options)
-        if (o.name == name) spec = &o;
-      if (!spec) { usage_error(cmd.name, "unknown option " + name); return std::nullopt; }
-      if (spec->takes_value && eq == std::string::npos) {
-        if (i + 1 >= argc) { usage_error(cmd.name, name + " needs a value"); return std::nullopt; }
-        value = argv[++i];
-      } else if (!spec->takes_value && eq != std::string::npos) {
-        usage_error(cmd.name, name + " takes no value");
-        return std::nullopt;
-      }
-      p.options[name] = spec->takes_value ? value : "1";
-    } else {
-      p.positional.push_back(a);
+  CLI::App app("segmap " + cmd.synopsis + "\n\n" + cmd.summary, "segmap " + cmd.name);
+  app.add_option("arguments", p.positional, "the command's inputs (see usage)")->type_name("ARG");
+  for (const OptionSpec& o : cmd.options) {
+    const std::string name = o.name;
+    if (!o.takes_value) {
+      app.add_flag_callback(name, [&p, name] { p.options[name] = "1"; }, o.help)->disable_flag_override();
+      continue;
     }
+    app.add_option_function<std::string>(name, [&p, name](const std::string& v) { p.options[name] = v; }, o.help)
+        ->check(command_line::value_check(o.kind, o.min, o.max))
+        ->type_name(command_line::type_name(o.kind));
+  }
+  // argv[0] is the program; CLI11 parses from argv[1], so hand it the command's name in front.
+  std::vector<char*> args{const_cast<char*>(cmd.name.c_str())};
+  args.insert(args.end(), argv, argv + argc);
+  if (auto exit_code = command_line::parse(app, static_cast<int>(args.size()), args.data(), "segmap " + cmd.name)) {
+    if (*exit_code != 0) return std::nullopt;
+    p.help = true;
   }
   return p;
 }

@@ -148,10 +148,8 @@ std::optional<int> load_evaluation(const std::vector<std::string>& inputs, const
                                    Evaluation* ev) {
   if (inputs.empty()) return usage_error("eval", "expected evaluation datasets or labelled robot folders");
   if (!opt.count("--model")) return usage_error("eval", "needs --model M (the SegMap model)");
-  if (!number(opt, "--turns", &ev->turns) || ev->turns < 1 || ev->turns > kMaxTurns)
-    return usage_error("eval", "--turns expects an integer in [1, " + std::to_string(kMaxTurns) + "], got '" + opt.at("--turns") + "'");
-  if (!number(opt, "--reconstruction-views", &ev->max_views) || ev->max_views < 1)
-    return usage_error("eval", "--reconstruction-views expects an integer >= 1, got '" + opt.at("--reconstruction-views") + "'");
+  ev->turns = value(opt, "--turns", ev->turns);
+  ev->max_views = value(opt, "--reconstruction-views", ev->max_views);
   if (!load_models(opt.at("--model"), &ev->models)) return 1;
   if (opt.count("--ae") && !load_models(opt.at("--ae"), &ev->aes)) return 1;
   if (opt.count("--train")) {
@@ -599,8 +597,9 @@ const Command& eval_command() {
        {"--plots", true, "draw roc.png and neighbours_vs_completeness.png (gnuplot) into this folder"},
        {"--real", true, "real scans (a .pcd/.ply/.bin folder) for the tracked-segment ranks"},
        {"--train", true, "the training dataset: also the eigen features scaled by their spread within its segment classes"},
-       {"--turns", true, "describe each view as the mean over K turns about z, as description.turns does (default 1); reconstruction and semantics read the view as aligned"},
-       {"--reconstruction-views", true, "views decoded for the reconstruction score (default 1000)"}},
+       {"--turns", true, "describe each view as the mean over K turns about z, as description.turns does (default 1); reconstruction and semantics read the view as aligned",
+        Kind::kInteger, 1, kMaxTurns},
+       {"--reconstruction-views", true, "views decoded for the reconstruction score (default 1000)", Kind::kInteger, 1}},
       run_eval};
   return cmd;
 }

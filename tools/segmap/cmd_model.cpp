@@ -20,8 +20,7 @@ namespace {
 int run_standardize(const std::vector<std::string>& args, const std::map<std::string, std::string>& opt) {
   if (args.size() != 2) return usage_error("model", "standardize takes one model file");
   if (!opt.count("--on") || !opt.count("--out")) return usage_error("model", "standardize needs --on DATASET and --out FILE");
-  size_t max_views = dataset::kStandardizationViews;
-  if (!number(opt, "--views", &max_views) || max_views < 2) return usage_error("model", "--views expects an integer >= 2");
+  const size_t max_views = value(opt, "--views", dataset::kStandardizationViews);
   const std::string spread = opt.count("--spread") ? opt.at("--spread") : "within";
   if (spread != "within" && spread != "all") return usage_error("model", "--spread must be within or all, not '" + spread + "'");
   dataset::ClassBy by = dataset::ClassBy::segment;
@@ -69,10 +68,8 @@ int run_model(const std::vector<std::string>& args, const std::map<std::string, 
   if (verb != "random") return usage_error("model", "unknown verb '" + verb + "' (random, info, standardize)");
   if (args.size() != 1) return usage_error("model", "random takes no positional argument");
   if (!opt.count("--out")) return usage_error("model", "random needs --out FILE");
-  uint64_t seed = 1;
-  int size = 64;
-  if (!number(opt, "--seed", &seed)) return usage_error("model", "--seed expects an integer");
-  if (!number(opt, "--descriptor", &size) || size < 1 || size > 4096) return usage_error("model", "--descriptor expects 1..4096");
+  const uint64_t seed = value<uint64_t>(opt, "--seed", 1);
+  const int size = value(opt, "--descriptor", 64);
   kernels::Model m = kernels::random_model(seed, size);
   if (opt.count("--calibrate")) {
     // Calibration grids: the front end's network inputs on the given scans.
@@ -111,11 +108,11 @@ const Command& model_command() {
       "all views, as 'segmap train' exports SegMap or the autoencoder).",
       {{"--out", true, "model file to write"},
        {"--on", true, "standardize: the training dataset ('segmap dataset build')"},
-       {"--views", true, "standardize: views spread over it (default 4096)"},
+       {"--views", true, "standardize: views spread over it (default 4096)", Kind::kInteger, 2},
        {"--spread", true, "standardize: within (the classes' views about their mean; default) or all (every view)"},
        {"--classes", true, "standardize: the classes of --spread within, segment (default, as scripts/train-model) or object"},
-       {"--seed", true, "weight seed (default 1)"},
-       {"--descriptor", true, "descriptor size (default 64)"},
+       {"--seed", true, "weight seed (default 1)", Kind::kInteger, 0},
+       {"--descriptor", true, "descriptor size (default 64)", Kind::kInteger, 1, 4096},
        {"--calibrate", true, "scan folder (KITTI layout or .pcd/.ply/.bin) whose segments calibrate int8 layers"}},
       run_model};
   return cmd;

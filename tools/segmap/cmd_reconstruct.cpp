@@ -21,9 +21,8 @@ int run_reconstruct(const std::vector<std::string>& args, const std::map<std::st
     config = *c;
   }
   // Without --threshold the config's, so that a service's map decodes here as its SIGUSR1 export does.
-  float threshold = static_cast<float>(config.daemon.export_threshold);
-  if (!number(opt, "--threshold", &threshold) || !(threshold > 0.f && threshold <= 1.f))
-    return usage_error("reconstruct", "--threshold expects a probability in (0, 1], got '" + opt.at("--threshold") + "'");
+  const float threshold = value(opt, "--threshold", static_cast<float>(config.daemon.export_threshold));
+  if (!(threshold > 0.f)) return usage_error("reconstruct", "--threshold expects a probability in (0, 1], not 0");
   std::string model_path = opt.count("--model") ? opt.at("--model") : config.front_end.description.model;
   if (model_path.empty()) return usage_error("reconstruct", "needs --model M (or a config whose description.model is set)");
   kernels::Model model;
@@ -91,7 +90,8 @@ const Command& reconstruct_command() {
       {{"--model", true, "model file whose descriptor built the map (default: the config's description.model)"},
        {"--ply", true, "write the points here"},
        {"--png", true, "draw the bird's-eye view here (gnuplot)"},
-       {"--threshold", true, "decoder probability threshold P (default: the config's daemon.export_threshold, 0.75)"},
+       {"--threshold", true, "decoder probability threshold P (default: the config's daemon.export_threshold, 0.75)",
+        Kind::kNumber, 0, 1},
        {"--config", true, "TOML configuration (the map's back-end parameters)"}},
       run_reconstruct};
   return cmd;

@@ -118,7 +118,7 @@ const Command& segment_command() {
       "Run the front end (filter, local map, incremental segmentation, description input) over scans.\n"
       "A KITTI-layout folder supplies poses (poses.txt); otherwise every scan is at the identity pose.",
       {{"--config", true, "TOML configuration (default: built-in KITTI values, as config/kitti.toml)"},
-       {"--frames", true, "frame range a:b, b exclusive (default: all)"},
+       {"--frames", true, "frame range a:b, b exclusive (default: all)", Kind::kRange},
        {"--ply", true, "write the segments' points as binary PLY, coloured by segment id"},
        {"--json", true, "write per-scan counts/timings and per-segment summaries as JSON"},
        {"--quiet", false, "no per-scan lines"}},

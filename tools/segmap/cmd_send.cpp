@@ -34,10 +34,8 @@ int run_send(const std::vector<std::string>& positional, const std::map<std::str
   if (positional.size() != 1) return usage_error("send", "expects exactly one ROBOT_DIR");
   if (!opt.count("--socket")) return usage_error("send", "--socket is required");
   if (!opt.count("--robot")) return usage_error("send", "--robot is required (the daemon's [[robot]] index)");
-  unsigned robot = 0;
-  double rate = 10.0;
-  if (!number(opt, "--robot", &robot) || robot > 65535) return usage_error("send", "--robot expects an integer in [0, 65535]");
-  if (!number(opt, "--rate", &rate) || !(rate >= 0)) return usage_error("send", "--rate expects Hz >= 0 (0: as fast as the socket takes)");
+  const unsigned robot = value(opt, "--robot", 0u);
+  const double rate = value(opt, "--rate", 10.0);
   auto seq = io::open_kitti_sequence(positional[0]);
   if (!seq) { std::fprintf(stderr, "segmap send: %s\n", seq.error().c_str()); return 1; }
   const auto& poses = !seq->odometry.empty() ? seq->odometry : seq->poses;
@@ -99,8 +97,8 @@ const Command& send_command() {
       "Stream a KITTI-layout sequence (velodyne/*.bin, times.txt, odometry.txt or poses.txt) into a running\n"
       "segmapd as live robot N ([[robot]] index without a dir), one framed scan per period.",
       {{"--socket", true, "the daemon's socket (daemon.socket)"},
-       {"--robot", true, "robot id: the index of a live [[robot]] in the daemon's config"},
-       {"--rate", true, "frames per second (default 10; 0: as fast as the socket takes them)"}},
+       {"--robot", true, "robot id: the index of a live [[robot]] in the daemon's config", Kind::kInteger, 0, 65535},
+       {"--rate", true, "frames per second (default 10; 0: as fast as the socket takes them)", Kind::kNumber, 0}},
       run_send};
   return cmd;
 }

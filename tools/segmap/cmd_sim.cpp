@@ -16,15 +16,12 @@ int run_sim(const std::vector<std::string>& positional, const std::map<std::stri
   if (!opt.count("--route")) return usage_error("sim", "--route is required (a KITTI/TUM poses file or loop:N)");
   if (!opt.count("--out")) return usage_error("sim", "--out is required");
   sim::SimParams p;
-  uint64_t seed = 7;
-  if (!number(opt, "--seed", &seed)) return usage_error("sim", "--seed expects a non-negative integer");
-  if (!number(opt, "--robots", &p.robots) || p.robots < 1) return usage_error("sim", "--robots expects an integer >= 1");
-  if (!number(opt, "--threads", &p.threads) || p.threads < 1 || p.threads > 256)
-    return usage_error("sim", "--threads expects an integer in [1, 256]");
-  if (!number(opt, "--change-fraction", &p.world.change_fraction) ||
-      !number(opt, "--drift-translation", &p.drift.translation) ||
-      !number(opt, "--drift-yaw-deg-per-m", &p.drift.yaw_deg_per_m))
-    return usage_error("sim", "--change-fraction/--drift-* expect numbers");
+  const uint64_t seed = value<uint64_t>(opt, "--seed", 7);
+  p.robots = value(opt, "--robots", p.robots);
+  p.threads = value(opt, "--threads", p.threads);
+  p.world.change_fraction = value(opt, "--change-fraction", p.world.change_fraction);
+  p.drift.translation = value(opt, "--drift-translation", p.drift.translation);
+  p.drift.yaw_deg_per_m = value(opt, "--drift-yaw-deg-per-m", p.drift.yaw_deg_per_m);
   std::string why;
   if (!p.world.IsValid(&why) || !p.drift.IsValid(&why)) return usage_error("sim", why);
   p.world.seed = seed;
@@ -83,13 +80,13 @@ const Command& sim_command() {
       "odometry.txt (drifting), times.txt, calib.txt, world.json.",
       {{"--route", true, "trajectory file (KITTI 3x4 camera poses or TUM) or loop:N (N frames)"},
        {"--out", true, "output folder (robot_K/ below it)"},
-       {"--frames", true, "route frames a:b to render (default all); the world always covers the whole route"},
-       {"--robots", true, "split the frames into N robots driving at the same time (default 1)"},
-       {"--seed", true, "world and noise seed (default 7)"},
-       {"--threads", true, "render with T threads (default 1)"},
-       {"--change-fraction", true, "fraction of parked cars moved or removed between passes (default 0.3)"},
-       {"--drift-translation", true, "odometry scale error, fraction of distance (default 0.01)"},
-       {"--drift-yaw-deg-per-m", true, "odometry heading drift (default 0.01)"}},
+       {"--frames", true, "route frames a:b to render (default all); the world always covers the whole route", Kind::kRange},
+       {"--robots", true, "split the frames into N robots driving at the same time (default 1)", Kind::kInteger, 1},
+       {"--seed", true, "world and noise seed (default 7)", Kind::kInteger, 0},
+       {"--threads", true, "render with T threads (default 1)", Kind::kInteger, 1, 256},
+       {"--change-fraction", true, "fraction of parked cars moved or removed between passes (default 0.3)", Kind::kNumber},
+       {"--drift-translation", true, "odometry scale error, fraction of distance (default 0.01)", Kind::kNumber},
+       {"--drift-yaw-deg-per-m", true, "odometry heading drift (default 0.01)", Kind::kNumber}},
       run_sim};
   return cmd;
 }

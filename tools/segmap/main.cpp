@@ -44,10 +44,7 @@ int main(int argc, char** argv) {
     if (c->name != name) continue;
     auto parsed = parse(*c, argc - 2, argv + 2);
     if (!parsed) return 2;
-    if (parsed->help) {
-      print_help(*c);
-      return 0;
-    }
+    if (parsed->help) return 0;
     return c->run(parsed->positional, parsed->options);
   }
   std::fprintf(stderr, "segmap: unknown command '%s' (see 'segmap --help')\n", name.c_str());
