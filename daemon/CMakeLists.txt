@@ -15,4 +15,4 @@ if(SEGMAP_SANITIZE MATCHES "thread" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
 endif()
 
 add_executable(segmapd segmapd.cpp)
-target_link_libraries(segmapd PRIVATE segmap_daemon PkgConfig::SYSTEMD)
+target_link_libraries(segmapd PRIVATE segmap_daemon PkgConfig::SYSTEMD CLI11::CLI11)

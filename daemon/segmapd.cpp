@@ -18,22 +18,13 @@
 #include <spdlog/sinks/stdout_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include "core/common/command_line.hpp"
 #include "core/common/files.hpp"
 #include "core/pipeline/robot.hpp"
 #include "daemon/daemon.hpp"
 #include "daemon/snapshots.hpp"
 
 namespace {
-
-int usage(const std::string& why) {
-  std::fprintf(stderr,
-               "segmapd: %s\n"
-               "usage: segmapd --config FILE [--state-dir DIR] [--rate recorded|fast] [--check-config] [--check-state]\n"
-               "  --check-config  validate the config (and model, replay folders) and exit\n"
-               "  --check-state   load the newest valid snapshot of the state directory, say which, and exit\n",
-               why.c_str());
-  return 2;
-}
 
 void write_reports(const segmap::daemon::Daemon& d, spdlog::logger& log, bool to_log) {
   using segmap::daemon::Daemon;
@@ -57,22 +48,15 @@ void write_reports(const segmap::daemon::Daemon& d, spdlog::logger& log, bool to
 int main(int argc, char** argv) {
   std::string config_path, state_dir, rate;
   bool check_only = false, check_state = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&](std::string* out) {
-      if (i + 1 >= argc) return false;
-      *out = argv[++i];
-      return true;
-    };
-    if (a == "--config") { if (!value(&config_path)) return usage("--config needs a file"); }
-    else if (a == "--state-dir") { if (!value(&state_dir)) return usage("--state-dir needs a folder"); }
-    else if (a == "--rate") { if (!value(&rate) || (rate != "recorded" && rate != "fast")) return usage("--rate is recorded or fast"); }
-    else if (a == "--check-config") check_only = true;
-    else if (a == "--check-state") check_state = true;
-    else if (a == "--help" || a == "-h") { usage("the SegMap daemon"); return 0; }
-    else return usage("unknown argument '" + a + "'");
-  }
-  if (config_path.empty()) return usage("--config is required");
+  CLI::App app("The SegMap daemon: robots' scans in, segments described, matched and closed into one map (docs/daemon.md).",
+               "segmapd");
+  app.add_option("--config", config_path, "TOML configuration (config/segmapd.toml is the service's)")->required();
+  app.add_option("--state-dir", state_dir, "state directory (overrides daemon.state_dir)");
+  app.add_option("--rate", rate, "replayed robots at their recorded rate or as fast as they go (overrides daemon.rate)")
+      ->check(CLI::IsMember({"recorded", "fast"}));
+  app.add_flag("--check-config", check_only, "validate the config (and model, replay folders) and exit");
+  app.add_flag("--check-state", check_state, "load the newest valid snapshot of the state directory, say which, and exit");
+  if (auto exit_code = segmap::command_line::parse(app, argc, argv, "segmapd")) return *exit_code;
 
   auto log = spdlog::stderr_logger_mt("segmapd");
   // journald stamps lines itself; keep ours short and uncoloured.

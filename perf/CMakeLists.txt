@@ -1,9 +1,9 @@
 add_executable(perf_frontend frontend.cpp)
-target_link_libraries(perf_frontend PRIVATE segmap_core)
+target_link_libraries(perf_frontend PRIVATE segmap_core CLI11::CLI11)
 target_compile_definitions(perf_frontend PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}")
 
 add_executable(perf_sim sim.cpp)
-target_link_libraries(perf_sim PRIVATE segmap_sim)
+target_link_libraries(perf_sim PRIVATE segmap_sim CLI11::CLI11)
 
 find_package(benchmark REQUIRED)
 add_executable(perf_kernels kernels.cpp peak_avx2.cpp)
@@ -21,15 +21,15 @@ else()
 endif()
 
 add_executable(perf_knn knn.cpp)
-target_link_libraries(perf_knn PRIVATE segmap_core lz4)
+target_link_libraries(perf_knn PRIVATE segmap_core lz4 CLI11::CLI11)
 
 add_executable(perf_icp icp.cpp)
-target_link_libraries(perf_icp PRIVATE segmap_core)
+target_link_libraries(perf_icp PRIVATE segmap_core CLI11::CLI11)
 target_compile_definitions(perf_icp PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}")
 
 # The daemon's latency suite (docs/performance.md): simulated KITTI 00 robots at 10 Hz.
 add_executable(perf_latency latency.cpp)
-target_link_libraries(perf_latency PRIVATE segmap_daemon segmap_sim)
+target_link_libraries(perf_latency PRIVATE segmap_daemon segmap_sim CLI11::CLI11)
 target_compile_definitions(perf_latency PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHARED_DIR}" SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # A training step, the trainer's network vs the same written with libtorch's
@@ -37,5 +37,5 @@ target_compile_definitions(perf_latency PRIVATE SEGMAP_SHARED_DIR="${SEGMAP_SHAR
 # that no test needs; `cmake --build build --target perf_train_step`.
 if(TARGET segmap_train)
   add_executable(perf_train_step EXCLUDE_FROM_ALL train_step.cpp)
-  target_link_libraries(perf_train_step PRIVATE segmap_train)
+  target_link_libraries(perf_train_step PRIVATE segmap_train CLI11::CLI11)
 endif()

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "core/common/command_line.hpp"
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "core/io/scan_source.hpp"
@@ -19,13 +20,11 @@ int main(int argc, char** argv) {
   std::string data = std::string(SEGMAP_SHARED_DIR) + "/data/mulls_demo_16scans/demo_data/pcd";
   std::string json_out;
   int repeats = 5;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--data" && i + 1 < argc) data = argv[++i];
-    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
-    else if (a == "--repeats" && i + 1 < argc) repeats = std::max(1, std::atoi(argv[++i]));
-    else { std::fprintf(stderr, "usage: perf_icp [--data DIR] [--repeats N] [--json out.json]\n"); return 2; }
-  }
+  CLI::App app("ICP odometry per scan on real scans.", "perf_icp");
+  app.add_option("--data", data, "scan folder (default: the shared MULLS scans)");
+  app.add_option("--repeats", repeats, "passes over the scans (default 5)")->check(segmap::command_line::value_check(segmap::command_line::Kind::kInteger, 1));
+  app.add_option("--json", json_out, "write the results here");
+  if (auto exit_code = segmap::command_line::parse(app, argc, argv, "perf_icp")) return *exit_code;
   auto loaded = io::load_scans({data});
   if (!loaded) { std::fprintf(stderr, "perf_icp: %s\n", loaded.error().c_str()); return 1; }
   const std::vector<PointCloud> scans = std::move(*loaded);

@@ -10,14 +10,16 @@
 #include <random>
 #include <string>
 
+#include "core/common/command_line.hpp"
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "segmap/kernels/cpu_features.hpp"
 
 int main(int argc, char** argv) {
   std::string json_out;
-  for (int i = 1; i < argc; ++i)
-    if (std::string(argv[i]) == "--json" && i + 1 < argc) json_out = argv[++i];
+  CLI::App app("kNN in descriptor space (k = 40) over maps of growing size.", "perf_knn");
+  app.add_option("--json", json_out, "write the results here");
+  if (auto exit_code = segmap::command_line::parse(app, argc, argv, "perf_knn")) return *exit_code;
   segmap::JsonWriter j;
   j.begin_object().key("cpu").value(segmap::kernels::detect_cpu_features().brand).key("k").value(40).key("results").begin_array();
   std::mt19937 rng(1);

@@ -27,6 +27,7 @@
 #include <spdlog/sinks/null_sink.h>
 #include <spdlog/spdlog.h>
 
+#include "core/common/command_line.hpp"
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "core/pipeline/replay.hpp"
@@ -39,13 +40,6 @@ using namespace segmap;
 namespace fs = std::filesystem;
 
 namespace {
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream in(s);
-  for (std::string item; std::getline(in, item, ',');) out.push_back(item);
-  return out;
-}
 
 // A run's configuration, section by section: the descriptor's ("eigen",
 // "fp32", "int8", the CNN ones with "xK" for description.turns = K), the
@@ -180,22 +174,33 @@ int main(int argc, char** argv) {
   std::vector<int> robot_counts = {1, 5};
   std::vector<std::string> descriptors = {"eigen", "fp32", "int8"};
   Sections extra;  // --set section.key=value
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--world" && i + 1 < argc) world_dirs = split(argv[++i]);
-    else if (a == "--frames" && i + 1 < argc) frames = argv[++i];
-    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
-    else if (a == "--robots" && i + 1 < argc) { robot_counts.clear(); for (auto& s : split(argv[++i])) robot_counts.push_back(std::stoi(s)); }
-    else if (a == "--descriptors" && i + 1 < argc) descriptors = split(argv[++i]);
-    else if (a == "--set" && i + 1 < argc && std::string(argv[i + 1]).find('.') < std::string(argv[i + 1]).find('=')) {
-      const std::string kv = argv[++i];
-      const size_t dot = kv.find('.'), eq = kv.find('=');
-      extra[kv.substr(0, dot)].push_back(kv.substr(dot + 1, eq - dot - 1) + " = " + kv.substr(eq + 1));
-    } else {
-      std::fprintf(stderr, "usage: perf_latency [--world DIR[,DIR…]] [--frames a:b] [--robots 1,5,10] "
-                           "[--descriptors eigen,fp32,int8,int8x8] [--set section.key=value]… [--json F]\n");
-      return 2;
-    }
+  std::vector<std::string> sets;
+  CLI::App app("segmapd's end-to-end latency on simulated KITTI 00 worlds, per robot count and descriptor (docs/daemon.md).",
+               "perf_latency");
+  app.add_option("--world", world_dirs, "rendered world folders, comma-separated (default: render KITTI 00, seed 17)")
+      ->delimiter(',');
+  app.add_option("--frames", frames, "route frames a:b (default 0:4541)")
+      ->check(segmap::command_line::value_check(segmap::command_line::Kind::kRange));
+  app.add_option("--robots", robot_counts, "robot counts, comma-separated (default 1,5)")->delimiter(',')->check(segmap::command_line::value_check(segmap::command_line::Kind::kInteger, 1));
+  app.add_option("--descriptors", descriptors, "eigen, fp32, int8, or a CNN one with xK for K turns (int8x8), comma-separated")
+      ->delimiter(',')
+      ->check([](const std::string& d) {
+        const std::string base = d.substr(0, d.find('x'));
+        const std::string turns = d.find('x') == std::string::npos ? "1" : d.substr(d.find('x') + 1);
+        const bool ok = d == "eigen" || ((base == "fp32" || base == "int8") && !turns.empty() &&
+                                         turns.find_first_not_of("0123456789") == std::string::npos);
+        return ok ? std::string{} : "expects eigen, fp32[xK] or int8[xK], not '" + d + "'";
+      });
+  app.add_option("--set", sets, "section.key=value added to every run's configuration (repeatable)")
+      ->check([](const std::string& kv) {
+        return kv.find('.') < kv.find('=') && kv.find('=') != std::string::npos ? std::string{}
+                                                                                : "expects section.key=value, not '" + kv + "'";
+      });
+  app.add_option("--json", json_out, "write the results here");
+  if (auto exit_code = segmap::command_line::parse(app, argc, argv, "perf_latency")) return *exit_code;
+  for (const std::string& kv : sets) {
+    const size_t dot = kv.find('.'), eq = kv.find('=');
+    extra[kv.substr(0, dot)].push_back(kv.substr(dot + 1, eq - dot - 1) + " = " + kv.substr(eq + 1));
   }
   // One world per robot count above 1: the route split that many ways (one
   // robot drives the first split's robot 0). --world names rendered ones.

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "core/common/command_line.hpp"
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "segmap/kernels/cpu_features.hpp"
@@ -20,17 +21,13 @@ int main(int argc, char** argv) {
   std::string route_spec = "loop:2000", json_out;
   int scans = 20;
   sim::LidarParams lidar;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--route" && i + 1 < argc) route_spec = argv[++i];
-    else if (a == "--scans" && i + 1 < argc) scans = std::max(1, std::atoi(argv[++i]));
-    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
-    else if (a == "--max-range" && i + 1 < argc) lidar.max_range_m = std::atof(argv[++i]);
-    else {
-      std::fprintf(stderr, "usage: perf_sim [--route loop:N|FILE] [--scans N] [--max-range M] [--json out.json]\n");
-      return 2;
-    }
-  }
+  CLI::App app("The simulator's LiDAR ray casting per scan.", "perf_sim");
+  app.add_option("--route", route_spec, "loop:N or a KITTI/TUM poses file (default loop:2000)");
+  app.add_option("--scans", scans, "scans rendered (default 20)")->check(segmap::command_line::value_check(segmap::command_line::Kind::kInteger, 1));
+  app.add_option("--max-range", lidar.max_range_m, "the LiDAR's range, m")
+      ->check(segmap::command_line::value_check(segmap::command_line::Kind::kNumber, 1));
+  app.add_option("--json", json_out, "write the results here");
+  if (auto exit_code = segmap::command_line::parse(app, argc, argv, "perf_sim")) return *exit_code;
   auto route = sim::load_route(route_spec);
   if (!route) { std::fprintf(stderr, "perf_sim: %s\n", route.error().c_str()); return 1; }
   using clock = std::chrono::steady_clock;

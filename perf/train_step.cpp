@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "core/common/command_line.hpp"
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "segmap/kernels/cpu_features.hpp"
@@ -55,19 +56,14 @@ struct Times {
 int main(int argc, char** argv) {
   int steps = 7, threads = 2, batch = 64, classes = 876;  // the shipped model's classes
   std::string json_out;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&] { return std::max(1, std::atoi(argv[++i])); };
-    if (a == "--steps" && i + 1 < argc) steps = next();
-    else if (a == "--threads" && i + 1 < argc) threads = next();
-    else if (a == "--batch" && i + 1 < argc) batch = next();
-    else if (a == "--classes" && i + 1 < argc) classes = next();
-    else if (a == "--json" && i + 1 < argc) json_out = argv[++i];
-    else {
-      std::fprintf(stderr, "usage: perf_train_step [--steps N] [--threads T] [--batch B] [--classes C] [--json out.json]\n");
-      return 2;
-    }
-  }
+  CLI::App app("One training step of the trainer (libtorch), timed.", "perf_train_step");
+  app.add_option("--steps", steps, "steps timed (default 7)")->check(segmap::command_line::value_check(segmap::command_line::Kind::kInteger, 1));
+  app.add_option("--threads", threads, "libtorch threads (default 2)")->check(segmap::command_line::value_check(segmap::command_line::Kind::kInteger, 1));
+  app.add_option("--batch", batch, "views per batch (default 64)")->check(segmap::command_line::value_check(segmap::command_line::Kind::kInteger, 1));
+  app.add_option("--classes", classes, "segment classes of the classifier head (default 876, the shipped model's)")
+      ->check(segmap::command_line::value_check(segmap::command_line::Kind::kInteger, 1));
+  app.add_option("--json", json_out, "write the results here");
+  if (auto exit_code = segmap::command_line::parse(app, argc, argv, "perf_train_step")) return *exit_code;
   // As the trainer does (tools/train/trainer.cpp): no heap given back.
   mallopt(M_MMAP_MAX, 0);
   mallopt(M_TRIM_THRESHOLD, -1);

@@ -18,6 +18,11 @@ expect_text "unknown key message" "bad.toml:3: daemon.snapshot_every: unknown ke
 printf '[daemon]\ncpus = "0-3"\n' > "$tmp/cpus.toml"
 check 2 "CPU list of the wrong type" "$segmapd" --config "$tmp/cpus.toml"
 expect_text "CPU list message" "cpus.toml:2: daemon.cpus: expected an array of integers"
+check 0 "segmapd --help" "$segmapd" --help
+check 2 "segmapd without --config" "$segmapd"
+expect_text "missing --config message" "segmapd: --config is required (see 'segmapd --help')"
+check 2 "segmapd with an unknown rate" "$segmapd" --config x --rate slow
+[[ $(echo "$LAST_OUT" | wc -l) -eq 1 ]] || { echo "FAIL: segmapd misuse must print one line: $LAST_OUT"; fail=1; }
 check 2 "the service's config without the installed model" "$segmapd" --config "$src/config/segmapd.toml" --check-config
 expect_text "missing model message" "segmapd.toml:9: description.model: /usr/local/share/segmap/models/segmap64.segmapnn: cannot open"
 

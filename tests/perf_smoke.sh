@@ -6,6 +6,8 @@ bench=$1; shared=$2
 data="$shared/data/mulls_demo_16scans/demo_data/pcd"
 [[ -d $data ]] || { echo "SKIP: $data absent (../shared not beside the project)"; exit 77; }
 out=$(mktemp)
+if "$bench" --repeats 0 2> "$out"; then echo "FAIL: --repeats 0 accepted"; exit 1; fi
+grep -q "perf_frontend: --repeats: expects an integer >= 1, not '0'" "$out" || { echo "FAIL: misuse text: $(cat "$out")"; exit 1; }
 "$bench" --data "$data" --repeats 1 --json "$out"
 python3 - "$out" <<'PY'
 import json, sys

@@ -3,6 +3,7 @@
 // options with their ranges checked by the parser, generated help, and one
 // way to say a usage error — one line on stderr, "PROG: reason (see 'PROG
 // --help')", exit code 2. Header-only; an executable links CLI11::CLI11.
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -41,13 +42,17 @@ inline CLI::Validator value_check(Kind kind, double min = -kUnbounded, double ma
         if (!side.empty() && side.find_first_not_of("0123456789") != std::string::npos) return refusal;
       return {};
     }
+    // Read as the commands read them (std::from_chars, base 10, the whole text).
     double v = 0;
+    const char* end = text.data() + text.size();
     if (kind == Kind::kInteger) {
       long long i = 0;
-      if (!CLI::detail::lexical_cast(text, i)) return refusal;
+      auto [p, ec] = std::from_chars(text.data(), end, i);
+      if (ec != std::errc() || p != end) return refusal;
       v = static_cast<double>(i);
-    } else if (!CLI::detail::lexical_cast(text, v) || !std::isfinite(v)) {
-      return refusal;
+    } else {
+      auto [p, ec] = std::from_chars(text.data(), end, v);
+      if (ec != std::errc() || p != end || !std::isfinite(v)) return refusal;
     }
     return v < min || v > max ? refusal : std::string{};
   };

@@ -23,13 +23,17 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
   if (args.size() != 1) return cli::usage_error("train", "expected one dataset file");
   if (!opt.count("--out")) return cli::usage_error("train", "needs --out DIR");
   train::TrainParams p;
-  if (!cli::number(opt, "--epochs", &p.epochs) || !cli::number(opt, "--descriptor", &p.descriptor_size) ||
-      !cli::number(opt, "--batch", &p.batch) || !cli::number(opt, "--threads", &p.threads) || !cli::number(opt, "--seed", &p.seed) ||
-      !cli::number(opt, "--semantics-epochs", &p.semantics_epochs) || !cli::number(opt, "--learning-rate", &p.learning_rate) ||
-      !cli::number(opt, "--decoder-epochs", &p.decoder.epochs) ||
-      !cli::number(opt, "--decoder-learning-rate", &p.decoder.learning_rate) ||
-      !cli::number(opt, "--decoder-gamma", &p.decoder.gamma))
-    return cli::usage_error("train", "a numeric option has a value that is not a number");
+  // Kinds and ranges were checked by the parser (train_options); IsValid checks the rest.
+  p.epochs = cli::value(opt, "--epochs", p.epochs);
+  p.descriptor_size = cli::value(opt, "--descriptor", p.descriptor_size);
+  p.batch = cli::value(opt, "--batch", p.batch);
+  p.threads = cli::value(opt, "--threads", p.threads);
+  p.seed = cli::value(opt, "--seed", p.seed);
+  p.semantics_epochs = cli::value(opt, "--semantics-epochs", p.semantics_epochs);
+  p.learning_rate = cli::value(opt, "--learning-rate", p.learning_rate);
+  p.decoder.epochs = cli::value(opt, "--decoder-epochs", p.decoder.epochs);
+  p.decoder.learning_rate = cli::value(opt, "--decoder-learning-rate", p.decoder.learning_rate);
+  p.decoder.gamma = cli::value(opt, "--decoder-gamma", p.decoder.gamma);
   p.autoencoder = opt.count("--autoencoder") > 0;
   p.decoder.augment = opt.count("--decoder-augment") > 0;
   if (opt.count("--decoder-of") && p.decoder.epochs < 1)
@@ -88,6 +92,6 @@ int main(int argc, char** argv) {
   const cli::Command cmd{"train", train::kTrainSynopsis, train::kTrainSummary, train::train_options(), run};
   auto parsed = cli::parse(cmd, argc - 1, argv + 1);
   if (!parsed) return 2;
-  if (parsed->help) { cli::print_help(cmd); return 0; }
+  if (parsed->help) return 0;
   return cmd.run(parsed->positional, parsed->options);
 }
