@@ -66,6 +66,8 @@ segmap_test(test_replay LONG "Replay.FiveRobotsOnTheKittiRevisitsAreLinked"
             OUTSIDE "Replay.KittiRouteSplitIntoFiveRobotsIsLinkedAndCorrected")
 target_link_libraries(test_replay PRIVATE segmap_sim)
 target_link_libraries(test_sim PRIVATE segmap_sim)
+segmap_test(test_sensor)
+target_link_libraries(test_sensor PRIVATE segmap_sim)
 target_link_libraries(test_segment_history PRIVATE segmap_sim)
 segmap_test(test_dataset)
 target_link_libraries(test_dataset PRIVATE segmap_dataset segmap_sim)

@@ -28,7 +28,7 @@ enum class Render { kOwn, kShared };
 // so the route's samples, the world's parameters and the frames and robots do.
 inline std::string render_key(const sim::Route& route, const sim::SimParams& p) {
   static_assert(sizeof(sim::WorldParams) == 64, "a new world parameter: add it to the render key");
-  static_assert(sizeof(sim::LidarParams) == 48 && sizeof(sim::OdometryDrift) == 16,
+  static_assert(sizeof(sim::LidarParams) == 112 && sizeof(sim::OdometryDrift) == 16,
                 "a new sensor or drift parameter: add it to the render key");
   uint64_t h = 1469598103934665603ull;  // FNV-1a
   auto mix = [&](const void* data, size_t n) {
@@ -43,8 +43,9 @@ inline std::string render_key(const sim::Route& route, const sim::SimParams& p) 
                         w.parked_car_probability, w.change_fraction, w.moving_car_spacing_m};
   mix(&w.seed, sizeof w.seed);
   mix(wd, sizeof wd);
-  const double ld[5] = {p.lidar.max_range_m, p.lidar.min_range_m, p.lidar.range_noise_m, p.lidar.dropout,
-                        p.lidar.mount_height_m};
+  const double ld[6] = {p.lidar.max_range_m, p.lidar.min_range_m, p.lidar.range_noise_m, p.lidar.dropout,
+                        p.lidar.mount_height_m, p.lidar.rate_hz};
+  mix(p.lidar.elevations_deg.data(), p.lidar.elevations_deg.size() * sizeof(float));
   mix(&p.lidar.azimuth_steps, sizeof p.lidar.azimuth_steps);
   mix(ld, sizeof ld);
   const double dd[2] = {p.drift.translation, p.drift.yaw_deg_per_m};

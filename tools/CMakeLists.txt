@@ -3,10 +3,11 @@ add_library(segmap_sim STATIC
   sim/lidar.cpp
   sim/raycast.cpp
   sim/route.cpp
+  sim/sensor.cpp
   sim/simulate.cpp
   sim/world.cpp
 )
-target_link_libraries(segmap_sim PUBLIC segmap_core Threads::Threads)
+target_link_libraries(segmap_sim PUBLIC segmap_core Threads::Threads PRIVATE tomlplusplus::tomlplusplus)
 
 # Training data: observation sequences with ground-truth objects, augmentation.
 add_library(segmap_dataset STATIC

@@ -6,6 +6,7 @@
 #include <cstdio>
 
 #include "tools/segmap/cli.hpp"
+#include "tools/sim/sensor.hpp"
 #include "tools/sim/simulate.hpp"
 
 namespace segmap::cli {
@@ -26,8 +27,13 @@ int run_sim(const std::vector<std::string>& positional, const std::map<std::stri
   if (!p.world.IsValid(&why) || !p.drift.IsValid(&why)) return usage_error("sim", why);
   p.world.seed = seed;
 
+  auto sensor = sim::load_sensor(opt.count("--sensor") ? opt.at("--sensor") : "hdl64e");
+  if (!sensor) { std::fprintf(stderr, "segmap sim: %s\n", sensor.error().c_str()); return 2; }
+  p.lidar = *sensor;
   auto route = sim::load_route(opt.at("--route"));
   if (!route) { std::fprintf(stderr, "segmap sim: %s\n", route.error().c_str()); return 2; }
+  // One scan per turn of the sensor: the route at its rate (--frames count scans at that rate).
+  *route = sim::resample_route(*route, p.lidar.rate_hz);
   p.first_frame = 0;
   p.last_frame = route->samples.size();
   if (opt.count("--frames")) {
@@ -41,8 +47,9 @@ int run_sim(const std::vector<std::string>& positional, const std::map<std::stri
   const auto t0 = std::chrono::steady_clock::now();
   auto world = sim::generate_world(*route, p.world);
   if (!world) { std::fprintf(stderr, "segmap sim: %s\n", world.error().c_str()); return 1; }
-  std::printf("world: %zu objects around %.0f m of road (seed %llu)\n", world->objects.size(), world->road.length(),
-              static_cast<unsigned long long>(seed));
+  std::printf("world: %zu objects around %.0f m of road (seed %llu); sensor %s: %zu beams, %d columns, %.0f Hz\n",
+              world->objects.size(), world->road.length(), static_cast<unsigned long long>(seed), p.lidar.name.c_str(),
+              p.lidar.elevations_deg.size(), p.lidar.azimuth_steps, p.lidar.rate_hz);
   const bool tty = ::isatty(STDOUT_FILENO);
   size_t last_pct = 0;
   auto progress = [&](size_t done, size_t total) {
@@ -74,11 +81,13 @@ int run_sim(const std::vector<std::string>& positional, const std::map<std::stri
 const Command& sim_command() {
   static const Command cmd{
       "sim",
-      "sim --route FILE|loop:N --out DIR [--frames a:b] [--robots N] [--seed S] [--threads T]",
-      "Render a synthetic 64-beam LiDAR sequence with exact ground truth along a route (KITTI or TUM poses,\n"
-      "or the built-in loop:N). Each robot gets a KITTI-odometry folder: velodyne/, labels/, poses.txt,\n"
-      "odometry.txt (drifting), times.txt, calib.txt, world.json.",
+      "sim --route FILE|loop:N --out DIR [--sensor NAME|FILE] [--frames a:b] [--robots N] [--seed S] [--threads T]",
+      "Render a synthetic LiDAR sequence with exact ground truth along a route (KITTI or TUM poses,\n"
+      "or the built-in loop:N), by default with KITTI's HDL-64E, one scan per turn of the sensor. Each robot\n"
+      "gets a KITTI-odometry folder: velodyne/, labels/, poses.txt, odometry.txt (drifting), times.txt,\n"
+      "calib.txt, world.json.",
       {{"--route", true, "trajectory file (KITTI 3x4 camera poses or TUM) or loop:N (N frames)"},
+       {"--sensor", true, "LiDAR: hdl64e (default), hdl32e, vlp16, os1-64, os1-128, or a sensor description (TOML, docs/sim.md)"},
        {"--out", true, "output folder (robot_K/ below it)"},
        {"--frames", true, "route frames a:b to render (default all); the world always covers the whole route", Kind::kRange},
        {"--robots", true, "split the frames into N robots driving at the same time (default 1)", Kind::kInteger, 1},

@@ -7,7 +7,11 @@
 namespace segmap::sim {
 
 bool LidarParams::IsValid(std::string* error) const {
+  if (elevations_deg.empty() || elevations_deg.size() > 512) { *error = "a sensor needs 1 to 512 beams"; return false; }
+  for (float e : elevations_deg)
+    if (!(e > -90.f && e < 90.f)) { *error = "beam elevations must lie in (-90, 90) degrees"; return false; }
   if (azimuth_steps < 16 || azimuth_steps > 100000) { *error = "azimuth_steps must be in [16, 100000]"; return false; }
+  if (!(rate_hz >= 1 && rate_hz <= 100)) { *error = "rate_hz must be in [1, 100]"; return false; }
   if (!(max_range_m > min_range_m && min_range_m >= 0)) { *error = "need 0 <= min_range_m < max_range_m"; return false; }
   if (!(range_noise_m >= 0 && dropout >= 0 && dropout < 1)) { *error = "noise must be >= 0, dropout in [0, 1)"; return false; }
   return true;
@@ -69,7 +73,7 @@ Eigen::Isometry3d sensor_pose(const World& world, const RouteSample& s, double m
 void render_scan(const Scene& scene, const LidarParams& lidar, const Eigen::Isometry3d& pose, double time,
                  uint64_t scan_key, PointCloud* out) {
   out->clear();
-  const auto& elev = hdl64_elevations_deg();
+  const auto& elev = lidar.elevations_deg;
   const int beams = static_cast<int>(elev.size());
   out->reserve(static_cast<size_t>(beams) * lidar.azimuth_steps);
   const PrimitiveGrid dynamic = scene.dynamic_grid(time, pose.translation(), lidar.max_range_m);

@@ -1,8 +1,11 @@
 #pragma once
-// A spinning 64-beam LiDAR modelled on the Velodyne HDL-64E: 32 upper beams
-// from +2.0 deg to -8.33 deg and 32 lower beams to -24.8 deg, 0.1728 deg
-// azimuth steps (2083 per turn, 10 Hz), 120 m range, Gaussian range noise and
-// random dropouts. A scan is taken at one pose (motion-compensated, as KITTI's).
+// A spinning LiDAR: beams at fixed elevations, swept in azimuth steps, Gaussian
+// range noise and random dropouts. The default is the Velodyne HDL-64E (32
+// upper beams from +2.0 deg to -8.33 deg and 32 lower beams to -24.8 deg,
+// 0.1728 deg azimuth steps: 2083 per turn at 10 Hz, 120 m range); other
+// sensors come from descriptions (tools/sim/sensor.hpp). A scan is taken at
+// one pose (motion-compensated, as KITTI's).
+#include <string>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -13,8 +16,13 @@
 
 namespace segmap::sim {
 
+const std::vector<float>& hdl64_elevations_deg();
+
 struct LidarParams {
-  int azimuth_steps = 2083;
+  std::string name = "HDL-64E";
+  std::vector<float> elevations_deg = hdl64_elevations_deg();  // one per beam, any order
+  int azimuth_steps = 2083;   // columns per turn
+  double rate_hz = 10.0;      // turns per second: one scan each
   double max_range_m = 120.0;
   double min_range_m = 1.0;
   double range_noise_m = 0.02;
@@ -47,7 +55,5 @@ Eigen::Isometry3d sensor_pose(const World& world, const RouteSample& s, double m
 // (class | instance << 16). `scan_key` makes the noise of this scan unique.
 void render_scan(const Scene& scene, const LidarParams& lidar, const Eigen::Isometry3d& pose, double time,
                  uint64_t scan_key, PointCloud* out);
-
-const std::vector<float>& hdl64_elevations_deg();
 
 }  // namespace segmap::sim

@@ -1,5 +1,6 @@
 #include "tools/sim/route.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <filesystem>
@@ -116,6 +117,27 @@ Result<Route> load_route(const std::string& spec) {
   }
   return Error{spec + ":" + std::to_string(lines->front().line) + ": " + std::to_string(width) +
                " numbers: neither a KITTI pose (12) nor a TUM pose (8)"};
+}
+
+Route resample_route(const Route& route, double rate_hz) {
+  const auto& in = route.samples;
+  if (in.size() < 2 || !(rate_hz > 0)) return route;
+  const double span = in.back().time - in.front().time;
+  const double interval = span / static_cast<double>(in.size() - 1);
+  if (std::abs(interval * rate_hz - 1.0) < 0.01) return route;
+  Route out{route.name + " at " + std::to_string(static_cast<int>(std::lround(rate_hz))) + " Hz", {}};
+  size_t j = 0;
+  for (size_t k = 0;; ++k) {
+    const double t = in.front().time + static_cast<double>(k) / rate_hz;
+    if (t > in.back().time + 1e-9) break;
+    while (j + 2 < in.size() && in[j + 1].time < t) ++j;
+    const RouteSample& a = in[j];
+    const RouteSample& b = in[j + 1];
+    const double w = b.time > a.time ? std::clamp((t - a.time) / (b.time - a.time), 0.0, 1.0) : 0.0;
+    const double dyaw = std::remainder(b.yaw - a.yaw, 2 * M_PI);
+    out.samples.push_back({a.xy + w * (b.xy - a.xy), std::remainder(a.yaw + w * dyaw, 2 * M_PI), t - in.front().time});
+  }
+  return out;
 }
 
 }  // namespace segmap::sim

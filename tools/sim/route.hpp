@@ -38,4 +38,9 @@ Result<Route> load_route(const std::string& spec);
 // the start, more laps make several robots of one run share streets.
 Route loop_route(int frames, double laps = 1.25);
 
+// The route sampled at `rate_hz` (a sensor's scan rate) over the same span of
+// time: positions interpolated linearly, headings the short way round. A route
+// already at that rate (within 1 %) comes back unchanged.
+Route resample_route(const Route& route, double rate_hz);
+
 }  // namespace segmap::sim
