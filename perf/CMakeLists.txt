@@ -39,3 +39,7 @@ if(TARGET segmap_train)
   add_executable(perf_train_step EXCLUDE_FROM_ALL train_step.cpp)
   target_link_libraries(perf_train_step PRIVATE segmap_train CLI11::CLI11)
 endif()
+
+add_executable(perf_overload overload.cpp)
+target_link_libraries(perf_overload PRIVATE segmap_daemon segmap_sim CLI11::CLI11)
+target_compile_definitions(perf_overload PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

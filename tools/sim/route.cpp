@@ -124,7 +124,7 @@ Route resample_route(const Route& route, double rate_hz) {
   if (in.size() < 2 || !(rate_hz > 0)) return route;
   const double span = in.back().time - in.front().time;
   const double interval = span / static_cast<double>(in.size() - 1);
-  if (std::abs(interval * rate_hz - 1.0) < 0.01) return route;
+  if (std::abs(interval * rate_hz - 1.0) < 0.1) return route;
   Route out{route.name + " at " + std::to_string(static_cast<int>(std::lround(rate_hz))) + " Hz", {}};
   size_t j = 0;
   for (size_t k = 0;; ++k) {

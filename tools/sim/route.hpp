@@ -40,7 +40,8 @@ Route loop_route(int frames, double laps = 1.25);
 
 // The route sampled at `rate_hz` (a sensor's scan rate) over the same span of
 // time: positions interpolated linearly, headings the short way round. A route
-// already at that rate (within 1 %) comes back unchanged.
+// within 10 % of that rate comes back unchanged (KITTI's recorded 9.65 Hz is
+// the HDL-64E's 10 Hz: one scan per recorded pose).
 Route resample_route(const Route& route, double rate_hz);
 
 }  // namespace segmap::sim
