@@ -8,22 +8,27 @@
 namespace segmap::daemon {
 
 std::string encode_frame(const Frame& f, bool with_intensity) {
+  const size_t n = f.points.size(), per_point = with_intensity ? 16 : 12;
   ByteWriter w;
+  w.str().reserve(kFrameHeaderBytes + n * per_point + 4);  // one allocation: a dense scan is megabytes
   format::begin(&w.str(), kFrameEnvelope);
   w.put(f.robot);
   w.put(f.time);
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 4; ++c) w.put(f.pose.matrix()(r, c));
-  w.put(static_cast<uint32_t>(f.points.size()));
+  w.put(static_cast<uint32_t>(n));
   w.put(static_cast<uint32_t>(with_intensity ? 1u : 0u));
-  for (size_t i = 0; i < f.points.size(); ++i) {
-    w.put(f.points.x[i]);
-    w.put(f.points.y[i]);
-    w.put(f.points.z[i]);
-    if (with_intensity) w.put(f.points.intensity.empty() ? 0.f : f.points.intensity[i]);
+  std::string& out = w.str();
+  const size_t at = out.size();
+  out.resize(at + n * per_point);
+  char* q = out.data() + at;
+  const bool has_intensity = !f.points.intensity.empty();
+  for (size_t i = 0; i < n; ++i, q += per_point) {
+    const float v[4] = {f.points.x[i], f.points.y[i], f.points.z[i], has_intensity ? f.points.intensity[i] : 0.f};
+    std::memcpy(q, v, per_point);
   }
-  format::seal(&w.str());
-  return w.str();
+  format::seal(&out);
+  return std::move(out);
 }
 
 void FrameParser::reject(uint64_t* counter, std::string why, size_t skip) {
@@ -92,12 +97,18 @@ bool FrameParser::parse_one(std::vector<Frame>* out) {
     return true;
   }
   f.pose.matrix().topRows<3>() = m;
-  f.points.reserve(count);
+  f.points.x.resize(count);
+  f.points.y.resize(count);
+  f.points.z.resize(count);
+  f.points.intensity.resize(count);
   const char* q = p + kFrameHeaderBytes;
   for (uint32_t i = 0; i < count; ++i, q += per_point) {
     float v[4] = {0, 0, 0, 0};
     std::memcpy(v, q, per_point);
-    f.points.push_back(v[0], v[1], v[2], v[3]);
+    f.points.x[i] = v[0];
+    f.points.y[i] = v[1];
+    f.points.z[i] = v[2];
+    f.points.intensity[i] = v[3];
   }
   start_ += total;
   resyncing_ = false;

@@ -18,6 +18,7 @@
 #include <spdlog/sinks/stdout_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include "core/common/allocator.hpp"
 #include "core/common/command_line.hpp"
 #include "core/common/files.hpp"
 #include "core/pipeline/robot.hpp"
@@ -46,6 +47,7 @@ void write_reports(const segmap::daemon::Daemon& d, spdlog::logger& log, bool to
 }  // namespace
 
 int main(int argc, char** argv) {
+  segmap::keep_freed_memory_for_reuse();  // frames are megabytes: core/common/allocator.hpp
   std::string config_path, state_dir, rate;
   bool check_only = false, check_state = false;
   CLI::App app("The SegMap daemon: robots' scans in, segments described, matched and closed into one map (docs/daemon.md).",

@@ -27,6 +27,7 @@
 #include <spdlog/sinks/null_sink.h>
 #include <spdlog/spdlog.h>
 
+#include "core/common/allocator.hpp"
 #include "core/common/command_line.hpp"
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
@@ -169,6 +170,7 @@ struct World {
 }  // namespace
 
 int main(int argc, char** argv) {
+  keep_freed_memory_for_reuse();  // as segmapd does
   std::string json_out, frames = "0:4541";
   std::vector<std::string> world_dirs;
   std::vector<int> robot_counts = {1, 5};

@@ -25,6 +25,7 @@
 #include <spdlog/sinks/null_sink.h>
 #include <spdlog/spdlog.h>
 
+#include "core/common/allocator.hpp"
 #include "core/common/command_line.hpp"
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
@@ -96,15 +97,22 @@ Result<Recording> open_recording(const std::string& dir) {
   return Recording{seq->scan_files, seq->odometry.empty() ? seq->poses : seq->odometry};
 }
 
-// A scan `copies` times denser: its points repeated with 1 cm of jitter.
-PointCloud densify(const PointCloud& scan, int copies, std::mt19937* rng) {
-  std::uniform_real_distribution<float> jitter(-0.01f, 0.01f);
+// A scan `copies` times denser: its points repeated, each copy 1 cm off the
+// last (no random numbers: the senders share the daemon's cores).
+PointCloud densify(const PointCloud& scan, int copies) {
   PointCloud dense = scan;
   dense.reserve(scan.size() * static_cast<size_t>(copies));
-  for (int c = 1; c < copies; ++c)
-    for (size_t i = 0; i < scan.size(); ++i)
-      dense.push_back(scan.x[i] + jitter(*rng), scan.y[i] + jitter(*rng), scan.z[i] + jitter(*rng), scan.intensity[i]);
+  for (int c = 1; c < copies; ++c) {
+    const float d = 0.01f * static_cast<float>(c);
+    for (size_t i = 0; i < scan.size(); ++i) dense.push_back(scan.x[i] + d, scan.y[i] - d, scan.z[i] + d, scan.intensity[i]);
+  }
   return dense;
+}
+
+double thread_cpu_s() {
+  timespec ts{};
+  ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 struct Phase {
@@ -141,6 +149,7 @@ HistogramSnapshot minus(HistogramSnapshot a, const HistogramSnapshot& b) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  keep_freed_memory_for_reuse();  // as segmapd does
   std::string world_dir, json_out, route_spec = "loop:1200:3";
   int robots = 2, points = 3, turns = 8;
   double rate = 20, seconds = 30, recover_seconds = 15, max_stall_s = 5;
@@ -222,6 +231,8 @@ int main(int argc, char** argv) {
   });
 
   std::vector<uint64_t> sent_per_phase(std::size(phases), 0);
+  std::vector<double> phase_s(std::size(phases), 0.0);  // how long the senders took: longer when the socket pushes back
+  std::vector<double> sender_cpu_s(std::size(phases), 0.0);  // the load generator's share of the cores
   std::vector<Totals> after;
   std::vector<std::thread> senders;
   std::atomic<uint64_t> sent{0};
@@ -234,13 +245,15 @@ int main(int argc, char** argv) {
   for (size_t p = 0; p < std::size(phases); ++p) {
     const Phase& ph = phases[p];
     const uint64_t before = sent.load();
+    const auto phase_start = Clock::now();
+    std::vector<double> cpu_of_robot(static_cast<size_t>(robots), 0.0);
     senders.clear();
     for (int r = 0; r < robots; ++r)
       senders.emplace_back([&, r] {
         const auto start = Clock::now();
         const size_t frames = static_cast<size_t>(ph.rate_hz * ph.seconds);
         const Recording& rec = recordings[static_cast<size_t>(r)];
-        std::mt19937 rng(static_cast<unsigned>(r));
+        const double cpu0 = thread_cpu_s();
         for (size_t k = 0; k < frames; ++k) {
           const size_t i = next_scan[static_cast<size_t>(r)]++ % rec.scans.size();
           auto scan = io::read_kitti_bin(rec.scans[i]);
@@ -249,14 +262,18 @@ int main(int argc, char** argv) {
           f.robot = static_cast<uint16_t>(r);
           f.time = (stamp[static_cast<size_t>(r)] += 1.0 / ph.rate_hz);
           f.pose = rec.poses[i];
-          f.points = ph.dense ? densify(*scan, points, &rng) : std::move(*scan);
+          f.points = ph.dense ? densify(*scan, points) : std::move(*scan);
           std::this_thread::sleep_until(start + std::chrono::duration<double>(static_cast<double>(k) / ph.rate_hz));
-          if (!write_all(fds[static_cast<size_t>(r)], daemon::encode_frame(f, true))) return;
+          if (!write_all(fds[static_cast<size_t>(r)], daemon::encode_frame(f, true))) break;
           ++sent;
         }
+        // Reading, densifying, encoding and sending (sleeping and blocking on the socket cost none).
+        cpu_of_robot[static_cast<size_t>(r)] = thread_cpu_s() - cpu0;
       });
     for (auto& t : senders) t.join();
     sent_per_phase[p] = sent.load() - before;
+    phase_s[p] = std::chrono::duration<double>(Clock::now() - phase_start).count();
+    for (double c : cpu_of_robot) sender_cpu_s[p] += c;
     after.push_back(totals(d.report()));
   }
   // Caught up: every accepted frame described or dropped, every batch localized or dropped.
@@ -289,15 +306,18 @@ int main(int argc, char** argv) {
   for (size_t p = 0; p < std::size(phases); ++p) {
     const Totals& t = after[p];
     const HistogramSnapshot e2e = minus(t.end_to_end, prev.end_to_end);
-    std::printf("%-9s %5.0f Hz x%d points, %4.0f s: sent %llu, accepted %llu, frames dropped %llu, batches dropped %llu; "
-                "kept end-to-end p50 %.0f ms p99 %.0f ms\n",
+    const double achieved_hz = static_cast<double>(sent_per_phase[p]) / robots / std::max(phase_s[p], 1e-9);
+    std::printf("%-9s %5.0f Hz x%d points, %4.0f s: sent %llu in %.0f s (%.1f Hz a robot; senders' CPU %.0f s), accepted %llu, "
+                "frames dropped %llu, batches dropped %llu; kept end-to-end p50 %.0f ms p99 %.0f ms\n",
                 phases[p].name, phases[p].rate_hz, phases[p].dense ? points : 1, phases[p].seconds,
-                static_cast<unsigned long long>(sent_per_phase[p]), static_cast<unsigned long long>(t.accepted - prev.accepted),
+                static_cast<unsigned long long>(sent_per_phase[p]), phase_s[p], achieved_hz, sender_cpu_s[p], static_cast<unsigned long long>(t.accepted - prev.accepted),
                 static_cast<unsigned long long>(t.input_dropped - prev.input_dropped),
                 static_cast<unsigned long long>(t.dropped - prev.dropped), e2e.quantile(0.5) * 1e3, e2e.quantile(0.99) * 1e3);
     j.begin_object().key("name").value(phases[p].name).key("rate_hz").value(phases[p].rate_hz);
     j.key("points_factor").value(phases[p].dense ? points : 1).key("seconds").value(phases[p].seconds);
-    j.key("sent").value(sent_per_phase[p]).key("accepted").value(t.accepted - prev.accepted);
+    j.key("sent").value(sent_per_phase[p]).key("sending_s").value(phase_s[p]).key("achieved_hz").value(achieved_hz);
+    j.key("sender_cpu_s").value(sender_cpu_s[p]);
+    j.key("accepted").value(t.accepted - prev.accepted);
     j.key("frames_dropped").value(t.input_dropped - prev.input_dropped).key("batches_dropped").value(t.dropped - prev.dropped);
     j.key("end_to_end_ms").begin_object().key("count").value(e2e.count).key("p50").value(e2e.quantile(0.5) * 1e3);
     j.key("p99").value(e2e.quantile(0.99) * 1e3).end_object().end_object();

@@ -26,6 +26,25 @@ TEST(Envelope, Crc32IsTheIeeeCheckValue) {
   EXPECT_EQ(format::crc32("6789", 4, format::crc32("12345", 5)), 0xCBF43926u);
 }
 
+// The eight-table loop against the definition, bit by bit, at every length and alignment.
+TEST(Envelope, Crc32EqualsTheBitwiseDefinition) {
+  auto bitwise = [](const std::string& s, size_t from, size_t n) {
+    uint32_t crc = ~0u;
+    for (size_t i = from; i < from + n; ++i) {
+      crc ^= static_cast<uint8_t>(s[i]);
+      for (int k = 0; k < 8; ++k) crc = (crc & 1) ? 0xEDB88320u ^ (crc >> 1) : crc >> 1;
+    }
+    return ~crc;
+  };
+  std::mt19937 rng(5);
+  std::string bytes(4096, '\0');
+  for (char& c : bytes) c = static_cast<char>(rng());
+  for (int trial = 0; trial < 500; ++trial) {
+    const size_t from = rng() % 16, n = trial < 64 ? static_cast<size_t>(trial) : rng() % 4000;
+    ASSERT_EQ(format::crc32(bytes.data() + from, n), bitwise(bytes, from, n)) << "from " << from << " n " << n;
+  }
+}
+
 TEST(Envelope, SealsOpensAndRefusesEveryDamage) {
   std::mt19937 rng(11);
   constexpr format::Envelope kWide{"TESTFILE", 4, 2, 5, "test"};

@@ -12,6 +12,7 @@
 #include <cstring>
 #include <thread>
 
+#include "core/common/allocator.hpp"
 #include "core/io/kitti.hpp"
 #include "daemon/frame.hpp"
 #include "tools/segmap/cli.hpp"
@@ -31,6 +32,7 @@ bool write_all(int fd, const std::string& bytes) {
 }
 
 int run_send(const std::vector<std::string>& positional, const std::map<std::string, std::string>& opt) {
+  keep_freed_memory_for_reuse();  // a frame a scan, megabytes each
   if (positional.size() != 1) return usage_error("send", "expects exactly one ROBOT_DIR");
   if (!opt.count("--socket")) return usage_error("send", "--socket is required");
   if (!opt.count("--robot")) return usage_error("send", "--robot is required (the daemon's [[robot]] index)");
