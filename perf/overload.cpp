@@ -8,7 +8,7 @@
 // (Daemon::healthy, as segmapd asks it); and how long the daemon took to
 // catch up once the senders stopped. JSON with --json.
 //   perf_overload [--world DIR | --route R] [--robots N] [--rate HZ] [--points K] [--seconds S] [--recover-seconds S]
-//                 [--turns T] [--json F]
+//                 [--turns T] [--queue-capacity N] [--max-stall S] [--json F]
 #include <dirent.h>
 #include <sys/socket.h>
 #include <sys/un.h>
@@ -151,7 +151,7 @@ HistogramSnapshot minus(HistogramSnapshot a, const HistogramSnapshot& b) {
 int main(int argc, char** argv) {
   keep_freed_memory_for_reuse();  // as segmapd does
   std::string world_dir, json_out, route_spec = "loop:1200:3";
-  int robots = 2, points = 3, turns = 8;
+  int robots = 2, points = 3, turns = 8, queue_capacity = 32;
   double rate = 20, seconds = 30, recover_seconds = 15, max_stall_s = 5;
   CLI::App app("segmapd under overload: faster and denser live input, then the recorded rate, then none.", "perf_overload");
   using command_line::Kind;
@@ -163,6 +163,8 @@ int main(int argc, char** argv) {
   app.add_option("--points", points, "overload: each scan's points this many times (default 3)")->check(value_check(Kind::kInteger, 1, 10));
   app.add_option("--seconds", seconds, "overload phase, s (default 30)")->check(value_check(Kind::kNumber, 1, 3600));
   app.add_option("--recover-seconds", recover_seconds, "10 Hz phase after it, s (default 15)")->check(value_check(Kind::kNumber, 0, 3600));
+  app.add_option("--queue-capacity", queue_capacity, "daemon.queue_capacity (default 32, the service's)")
+      ->check(value_check(Kind::kInteger, 1, 100000));
   app.add_option("--turns", turns, "description.turns (default 8, the service's)")->check(value_check(Kind::kInteger, 1, 32));
   app.add_option("--max-stall", max_stall_s, "a thread this long without progress starves the watchdog, s (default 5)")
       ->check(value_check(Kind::kNumber, 0.1, 600));
@@ -198,7 +200,8 @@ int main(int argc, char** argv) {
   std::string toml = "[description]\ndescriptor = \"cnn\"\nmodel = \"" SEGMAP_SOURCE_DIR "/models/segmap64.segmapnn\"\n"
                      "int8 = true\nturns = " + std::to_string(turns) + "\nmax_views_per_scan = 8\n"
                      "[daemon]\nstate_dir = \"" + tmp + "/state\"\nsocket = \"" + sock + "\"\nsnapshot_interval_s = 0\n"
-                     "max_points_per_frame = " + std::to_string(400000 * points) + "\n";
+                     "max_points_per_frame = " + std::to_string(400000 * points) + "\nqueue_capacity = " +
+                     std::to_string(queue_capacity) + "\n";
   for (int r = 0; r < robots; ++r) toml += "[[robot]]\nname = \"robot_" + std::to_string(r) + "\"\n";
   auto cfg = parse_config(toml, "perf_overload.toml");
   if (!cfg) { std::fprintf(stderr, "perf_overload: %s\n", cfg.error().c_str()); return 1; }
