@@ -91,4 +91,5 @@ include(GNUInstallDirs)
 install(TARGETS segmapd segmap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(FILES systemd/segmapd.service DESTINATION ${CMAKE_INSTALL_PREFIX}/lib/systemd/system)
 install(FILES models/segmap64.segmapnn models/MODEL_CARD.md DESTINATION ${CMAKE_INSTALL_DATADIR}/segmap/models)
-install(FILES config/segmapd.toml config/kitti.toml DESTINATION ${CMAKE_INSTALL_DATADIR}/segmap/config)
+install(FILES config/segmapd.toml config/kitti.toml config/hdl32e.toml config/vlp16.toml config/os1-64.toml
+              config/os1-128.toml DESTINATION ${CMAKE_INSTALL_DATADIR}/segmap/config)

@@ -1,6 +1,11 @@
 // Configuration: the shipped file equals the documented defaults; every kind
 // of mistake is reported as file:line: key: reason.
 #include "core/config/config.hpp"
+
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
 #include "test_support.hpp"
 
 namespace segmap {
@@ -28,6 +33,33 @@ TEST(Config, ShippedKittiFileEqualsTheDefaults) {
   EXPECT_EQ(c->odometry.icp.max_range_m, icp.max_range_m);
   EXPECT_EQ(c->odometry.icp.voxel_size_m, icp.voxel_size_m);
   EXPECT_EQ(c->odometry.icp.max_points_per_voxel, icp.max_points_per_voxel);
+}
+
+// Each sensor's configuration holds the front end its measurement chose
+// (docs/sensors.json, from scripts/eval-sensors): of the candidates, the one
+// with the most true localizations whose false ones, if any, are within 1 m.
+TEST(Config, SensorConfigsHoldTheMeasuredChoice) {
+  std::ifstream in(std::string(SEGMAP_SOURCE_DIR) + "/docs/sensors.json");
+  ASSERT_TRUE(in) << "docs/sensors.json";
+  const auto runs = nlohmann::json::parse(in).at("runs");
+  for (const std::string sensor : {"hdl32e", "vlp16", "os1-64", "os1-128"}) {
+    const nlohmann::json* best = nullptr;
+    size_t candidates = 0;
+    for (const auto& r : runs) {
+      if (r.at("sensor") != sensor) continue;
+      ++candidates;
+      if (r.at("worst_false_m").get<double>() > 1.0) continue;
+      if (!best || r.at("true").get<int>() > best->at("true").get<int>()) best = &r;
+    }
+    ASSERT_GE(candidates, 2u) << sensor << ": a choice needs candidates";
+    ASSERT_NE(best, nullptr) << sensor;
+    auto c = load_config(std::string(SEGMAP_SOURCE_DIR) + "/config/" + sensor + ".toml");
+    ASSERT_TRUE(c.ok()) << c.error();
+    EXPECT_EQ(c->front_end.filter.decimation_step, best->at("decimation_step").get<int>()) << sensor;
+    EXPECT_EQ(c->front_end.segmentation.min_cluster_size, best->at("min_cluster_size").get<int>()) << sensor;
+    EXPECT_EQ(c->localization.recognition.min_cluster_size, best->at("recognition_min_cluster_size").get<int>()) << sensor;
+    EXPECT_EQ(c->front_end.description.descriptor, DescriptionParams::Descriptor::kCnn) << sensor;
+  }
 }
 
 TEST(Config, ShippedModelConfigNamesTheShippedModel) {
