@@ -13,7 +13,7 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 "$segmap" sim --route loop:40 --frames 0:3 --threads 2 --out "$tmp/sim" > /dev/null
 "$segmap" replay "$tmp/sim/robot_0" --map-out "$tmp/map.segmap" --out "$tmp/replay" > /dev/null
-for t in pcd ply kitti config map model frame; do mkdir -p "$tmp/seeds/$t" "$tmp/corpus/$t"; done
+for t in pcd ply kitti config map model frame sensor; do mkdir -p "$tmp/seeds/$t" "$tmp/corpus/$t"; done
 pcd=$(ls "$shared"/data/mulls_demo_16scans/demo_data/pcd/*.pcd 2>/dev/null | head -1)
 [[ -n $pcd ]] && head -c 8192 "$pcd" > "$tmp/seeds/pcd/real.pcd"
 head -c 4096 "$(ls "$tmp"/sim/robot_0/velodyne/*.bin | head -1)" > "$tmp/seeds/kitti/scan.bin"
@@ -24,8 +24,10 @@ cp "$src"/config/*.toml "$tmp/seeds/config/"
 cp "$tmp/map.segmap" "$tmp/seeds/map/"
 head -c 4096 "$src/models/segmap64.segmapnn" > "$tmp/seeds/model/head.segmapnn"
 printf 'SGMF\001\000' > "$tmp/seeds/frame/magic"
+printf '[sensor]\nname = "VLP-16"\nbeams = 16\nelevation_max_deg = 15.0\nelevation_min_deg = -15.0\nazimuth_steps = 1800\nrate_hz = 10\nmax_range_m = 100.0\n' > "$tmp/seeds/sensor/vlp16.toml"
+printf '[sensor]\nelevations_deg = [2.0, -1.5, 0]\nmin_range_m = 0.5\nrange_noise_m = 0.03\ndropout = 0.1\nmount_height_m = 0.5\n' > "$tmp/seeds/sensor/listed.toml"
 fail=0
-for t in pcd ply kitti config map model frame; do
+for t in pcd ply kitti config map model frame sensor; do
   out=$("$fuzzdir/tests/fuzz/fuzz_$t" "$tmp/corpus/$t" "$tmp/seeds/$t" -max_total_time="$seconds" -max_len=65536 \
         -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$tmp/" 2>&1)
   rc=$?
