@@ -222,6 +222,11 @@ int main(int argc, char** argv) {
     uint64_t map_segments;
   };
   std::vector<Sample> memory;
+  // The senders connect first: the descriptors sampled are those of a daemon serving them.
+  std::vector<int> fds;
+  for (int r = 0; r < robots; ++r) fds.push_back(connect_to(sock));
+  for (int fd : fds)
+    if (fd < 0) { std::fprintf(stderr, "perf_overload: cannot connect to %s\n", sock.c_str()); return 1; }
   const auto t0 = Clock::now();
   std::thread sampler([&] {
     for (int k = 0; sampling.load(); ++k) {
@@ -241,10 +246,6 @@ int main(int argc, char** argv) {
   std::atomic<uint64_t> sent{0};
   std::vector<size_t> next_scan(static_cast<size_t>(robots), 0);
   std::vector<double> stamp(static_cast<size_t>(robots), 0.0);
-  std::vector<int> fds;
-  for (int r = 0; r < robots; ++r) fds.push_back(connect_to(sock));
-  for (int fd : fds)
-    if (fd < 0) { std::fprintf(stderr, "perf_overload: cannot connect to %s\n", sock.c_str()); return 1; }
   for (size_t p = 0; p < std::size(phases); ++p) {
     const Phase& ph = phases[p];
     const uint64_t before = sent.load();

@@ -19,7 +19,7 @@ assert f["scans"] + f["frames_dropped"] == f["accepted"], f
 assert f["batches"] + f["batches_dropped"] == f["scans"], f
 assert d["catch_up_s"] >= 0, d["catch_up_s"]
 assert d["watchdog"]["samples"] > 0 and d["watchdog"]["starved"] == 0, d["watchdog"]
-fds = {s["open_fds"] for s in d["every_second"]}
-assert fds and max(fds) - min(fds) <= 4, fds
+fds = {s["open_fds"] for s in d["every_second"]}  # sampled once the senders are connected
+assert fds and max(fds) - min(fds) <= 2, fds
 print("ok: perf_overload counts every frame and batch, catches up, feeds the watchdog")
 PY
