@@ -66,33 +66,9 @@ class Section {
     return -1;
   }
   void integers(const char* key, std::vector<int>* out, long long lo, long long hi) {
-    const toml::node* n = take(key);
-    if (!n) return;
-    const toml::array* a = n->as_array();
-    if (!a) return fail(n, key, "expected an array of integers, got " + type_name(*n));
-    std::vector<int> v;
-    for (const toml::node& e : *a) {
-      if (!e.is_integer()) return fail(&e, key, "expected an array of integers, found " + type_name(e));
-      const long long x = e.as_integer()->get();
-      if (x < lo || x > hi) return fail(&e, key, range(static_cast<double>(lo), static_cast<double>(hi), static_cast<double>(x)));
-      v.push_back(static_cast<int>(x));
-    }
-    *out = std::move(v);
+    array_of(key, out, static_cast<double>(lo), static_cast<double>(hi), true);
   }
-  void numbers(const char* key, std::vector<double>* out, double lo, double hi) {
-    const toml::node* n = take(key);
-    if (!n) return;
-    const toml::array* a = n->as_array();
-    if (!a) return fail(n, key, "expected an array of numbers, got " + type_name(*n));
-    std::vector<double> v;
-    for (const toml::node& e : *a) {
-      if (!e.is_number()) return fail(&e, key, "expected an array of numbers, found " + type_name(e));
-      const double x = e.is_integer() ? static_cast<double>(e.as_integer()->get()) : e.as_floating_point()->get();
-      if (!(x >= lo && x <= hi)) return fail(&e, key, range(lo, hi, x));
-      v.push_back(x);
-    }
-    *out = std::move(v);
-  }
+  void numbers(const char* key, std::vector<double>* out, double lo, double hi) { array_of(key, out, lo, hi, false); }
   // Whether the table sets `key` (without binding it).
   bool has(const char* key) const { return table_ && table_->get(key); }
   // Reports keys of the table that no binder asked for.
@@ -123,6 +99,23 @@ class Section {
   }
 
  private:
+  // An array whose every element is an integer (or any number) in [lo, hi].
+  template <typename T>
+  void array_of(const char* key, std::vector<T>* out, double lo, double hi, bool integers_only) {
+    const toml::node* n = take(key);
+    if (!n) return;
+    const std::string kind = integers_only ? "integers" : "numbers";
+    const toml::array* a = n->as_array();
+    if (!a) return fail(n, key, "expected an array of " + kind + ", got " + type_name(*n));
+    std::vector<T> v;
+    for (const toml::node& e : *a) {
+      if (integers_only ? !e.is_integer() : !e.is_number()) return fail(&e, key, "expected an array of " + kind + ", found " + type_name(e));
+      const double x = e.is_integer() ? static_cast<double>(e.as_integer()->get()) : e.as_floating_point()->get();
+      if (!(x >= lo && x <= hi)) return fail(&e, key, range(lo, hi, x));
+      v.push_back(static_cast<T>(x));
+    }
+    *out = std::move(v);
+  }
   const toml::node* take(const char* key) {
     bound_.insert(key);
     return table_ ? table_->get(key) : nullptr;
