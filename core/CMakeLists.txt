@@ -6,9 +6,12 @@ add_library(segmap_core STATIC
   common/point_cloud.cpp
   io/kitti.cpp
   io/map_file.cpp
+  io/mcap.cpp
   io/pcd.cpp
   io/ply.cpp
   io/ply_scan.cpp
+  io/recording.cpp
+  io/ros2_messages.cpp
   io/scan_source.cpp
   io/text_lines.cpp
   io/trajectory.cpp
@@ -38,4 +41,4 @@ add_library(segmap_core STATIC
 target_include_directories(segmap_core PUBLIC ${PROJECT_SOURCE_DIR})
 find_package(Ceres REQUIRED)
 target_link_libraries(segmap_core PUBLIC segmap_kernels Eigen3::Eigen
-                      PRIVATE tomlplusplus::tomlplusplus Ceres::ceres lz4)
+                      PRIVATE tomlplusplus::tomlplusplus Ceres::ceres lz4 zstd)

@@ -56,13 +56,18 @@ Result<std::unique_ptr<Daemon>> Daemon::create(const Config& config, const std::
   for (size_t i = 0; i < config.robots.size(); ++i) {
     const RobotInput& in = config.robots[i];
     auto r = std::make_unique<Robot>(in, static_cast<int>(i), config.daemon);
-    if (!in.dir.empty()) {
-      auto seq = io::open_kitti_sequence(in.dir);
-      if (!seq) return Error{line_of("robot[" + std::to_string(i) + "].dir") + "robot[" + std::to_string(i) + "].dir: " + seq.error()};
+    if (!in.replayed().empty()) {
+      const std::string key = "robot[" + std::to_string(i) + "]." + (in.dir.empty() ? "recording" : "dir");
+      io::RecordingTopics topics;
+      topics.points = in.points_topic;
+      topics.odometry = in.odometry_topic;
+      topics.frame = in.frame;
+      auto seq = io::open_recording(in.replayed(), topics);
+      if (!seq) return Error{line_of(key) + key + ": " + seq.error()};
       r->seq = std::move(*seq);
-      if (in.odometry == OdometryParams::Source::kFile && r->seq.odometry.empty() && r->seq.poses.empty())
-        return Error{line_of("robot[" + std::to_string(i) + "].dir") + in.dir +
-                     ": neither odometry.txt nor poses.txt (set odometry = \"icp\" for this robot)"};
+      for (const auto& note : r->seq.notes) impl->log->warn("{}: {}: {}", in.name, in.replayed(), note);
+      if (in.odometry == OdometryParams::Source::kFile && !r->seq.has_recorded_poses())
+        return Error{line_of(key) + in.replayed() + ": neither odometry.txt nor poses.txt (set odometry = \"icp\" for this robot)"};
     }
     impl->robots.push_back(std::move(r));
   }
@@ -116,7 +121,7 @@ Status Daemon::start() {
     r.thread = std::thread([&d, &r] { d.robot_loop(r); });
     if (!cpus.empty()) pin(r.thread, cpus[i % cpus.size()], r.input.name, *d.log);
     d.log->info("{}: {} ({} odometry, robot id {})", r.input.name,
-                r.is_live() ? std::string("live on the socket") : r.input.dir + ", " + std::to_string(r.seq.scan_files.size()) + " scans",
+                r.is_live() ? std::string("live on the socket") : r.input.replayed() + ", " + std::to_string(r.seq.size()) + " scans",
                 r.input.odometry == OdometryParams::Source::kIcp ? "ICP" : "recorded", r.id);
   }
   if (d.socket) {

@@ -14,7 +14,7 @@
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "core/config/schema.hpp"
-#include "core/io/kitti.hpp"
+#include "core/io/recording.hpp"
 #include "core/io/ply.hpp"
 #include "core/pipeline/reconstruction.hpp"
 #include "core/pipeline/robot.hpp"
@@ -84,7 +84,7 @@ struct Robot {
         live(static_cast<size_t>(d.queue_capacity), d.drop_policy) {}
   RobotInput input;
   int id;                    // pose graph robot id
-  io::KittiSequence seq;     // replay
+  io::Recording seq;         // replay
   std::unique_ptr<RobotPipeline> pipeline;
   DropQueue<BatchMsg> out;
   DropQueue<Correction> corrections;
@@ -108,7 +108,7 @@ struct Robot {
   bool was_running = false;                   // this round's running()
   // Written by the socket thread.
   std::atomic<int> connections{0};
-  bool is_live() const { return input.dir.empty(); }
+  bool is_live() const { return input.replayed().empty(); }
   // Still able to send a batch: replaying, or a sender is connected.
   bool running() const {
     return is_live() ? connections.load(std::memory_order_relaxed) > 0 : !finished.load(std::memory_order_acquire);

@@ -48,10 +48,10 @@ void Daemon::Impl::robot_loop(Robot& r) {
       handle(live.frame.points, live.frame.time, live.frame.pose, live.received_ns);
       continue;
     }
-    if (next >= r.seq.scan_files.size()) break;
+    if (next >= r.seq.size()) break;
     const size_t i = next++;
-    const double t0 = r.seq.times.empty() ? 0.0 : r.seq.times.front();
-    const double time = r.seq.times.empty() ? 0.1 * static_cast<double>(i) : r.seq.times[i];
+    const double t0 = r.seq.times.front();
+    const double time = r.seq.times[i];
     int64_t arrived = now_ns();
     if (!fast) {
       arrived = start_ns + static_cast<int64_t>((time - t0) * 1e9);
@@ -59,7 +59,7 @@ void Daemon::Impl::robot_loop(Robot& r) {
       if (stop_inputs.load(std::memory_order_relaxed)) break;
     }
     const int64_t read_start = now_ns();
-    auto scan = io::read_kitti_bin(r.seq.scan_files[i]);
+    auto scan = io::read_scan(r.seq, i);
     if (!scan) {
       // A bad scan costs its frame, never the robot.
       r.bad_scans.fetch_add(1, std::memory_order_relaxed);
@@ -67,9 +67,7 @@ void Daemon::Impl::robot_loop(Robot& r) {
       continue;
     }
     r.robot_stages.record(Stage::kIngest, seconds_between(read_start, now_ns()));
-    const Eigen::Isometry3d recorded = r.pipeline->uses_icp()      ? Eigen::Isometry3d::Identity()
-                                       : !r.seq.odometry.empty()   ? r.seq.odometry[i]
-                                                                   : r.seq.poses[i];
+    const Eigen::Isometry3d recorded = r.pipeline->uses_icp() ? Eigen::Isometry3d::Identity() : r.seq.recorded_pose(i);
     handle(*scan, time, recorded, fast ? read_start : arrived);
   }
   // A batch the full queue made us hold goes in before we say we are done.

@@ -32,6 +32,7 @@
 #include "daemon/snapshots.hpp"
 #include "segmap/kernels/model.hpp"
 #include "sim_dataset.hpp"
+#include "recording_support.hpp"
 #include "snapshot_support.hpp"
 #include "test_support.hpp"
 #include "tools/sim/simulate.hpp"
@@ -68,7 +69,10 @@ TEST(DaemonConfig, BadKeysTypesCpusAndFilesAreRefusedWithFileAndLine) {
       {"[daemon]\ndrop_policy = \"drop_some\"\n", "segmapd.toml:2: daemon.drop_policy: \"drop_some\" is not one of"},
       {"[[robot]]\ndir = \"a\"\nodometry = \"gps\"\n", "segmapd.toml:3: robot[0].odometry: \"gps\" is not one of"},
       {"[[robot]]\ndir = \"a\"\nspeed = 3\n", "segmapd.toml:3: robot[0].speed: unknown key"},
-      {"[[robot]]\nname = \"x\"\n", "robot[0]: no dir and no daemon.socket"},
+      {"[[robot]]\nname = \"x\"\n", "robot[0]: no dir, no recording and no daemon.socket"},
+      {"[[robot]]\ndir = \"a\"\nrecording = \"b.mcap\"\n", "segmapd.toml:3: robot[0]: both dir and recording"},
+      {"[[robot]]\nrecording = \"b.bag\"\n", "segmapd.toml:2: robot[0].recording: \"b.bag\" is not an MCAP recording"},
+      {"[[robot]]\ndir = \"a\"\npoints_topic = \"/p\"\n", "robot[0]: points_topic, odometry_topic and frame need a recording"},
       {"[[robot]]\ndir = \"a\"\nname = \"x\"\n[[robot]]\ndir = \"b\"\nname = \"x\"\n", "robot[1].name: \"x\" is also robot[0]'s"},
       {"robot = 3\n", "segmapd.toml:1: robot: expected [[robot]] tables"},
   };
@@ -91,6 +95,11 @@ TEST(DaemonConfig, BadKeysTypesCpusAndFilesAreRefusedWithFileAndLine) {
   d = Daemon::create(*cfg, "segmapd.toml", log);
   ASSERT_FALSE(d.ok());
   EXPECT_THAT(d.error(), testing::HasSubstr("segmapd.toml:5: robot[0].dir: "));
+  cfg = parse_config("[daemon]\nstate_dir = \"/tmp/x\"\n\n[[robot]]\nrecording = \"/nonexistent/r.mcap#/a\"\n", "segmapd.toml");
+  ASSERT_TRUE(cfg.ok()) << cfg.error();
+  d = Daemon::create(*cfg, "segmapd.toml", log);
+  ASSERT_FALSE(d.ok());
+  EXPECT_THAT(d.error(), testing::HasSubstr("segmapd.toml:5: robot[0].recording: /nonexistent/r.mcap: No such file"));
 }
 
 // ---------------------------------------------------------------- whole daemon
@@ -378,6 +387,30 @@ TEST(Daemon, FastReplayEqualsSegmapReplayAndExportsTheMap) {
   ASSERT_TRUE(more.ok()) << more.error();
   EXPECT_THAT(log_text, testing::HasSubstr("points at decoder probability >= 0.50 -> " + state + "/low.ply"));
   EXPECT_GT(more->positions.size(), points->positions.size());
+}
+
+// [[robot]] recording: two robots' topics in one ROS 2 recording (written by
+// the MCAP authors' writer) replay through the daemon as their folders do.
+TEST(Daemon, RobotsOfAnMcapRecordingReplayAsTheirFolders) {
+  SEGMAP_REQUIRE_RECORDING_WRITER();
+  const World w = simulate("loop:30", 7, 2, "daemon_recording");
+  const std::string state = test::temp_dir("daemon_recording_state");
+  const std::string bag = state + "/fleet.mcap";
+  ASSERT_EQ(test::write_recording(bag, "--compression lz4 --robot " + w.dirs[0] + "=/robot0 --robot " + w.dirs[1] + "=/robot1"), "");
+  auto cfg = parse_config(std::string(kCnn), "cnn.toml");
+  ASSERT_TRUE(cfg.ok());
+  auto expected = replay(w.dirs, *cfg);
+  ASSERT_TRUE(expected.ok()) << expected.error();
+  const std::string toml = std::string(kCnn) + "[daemon]\nstate_dir = \"" + state +
+                           "\"\nrate = \"fast\"\noptimise_in_background = false\n"
+                           "[[robot]]\nrecording = \"" + bag + "#/robot0\"\n"
+                           "[[robot]]\nrecording = \"" + bag + "\"\npoints_topic = \"/robot1/velodyne_points\"\n"
+                           "odometry_topic = \"/robot1/odom\"\n";
+  const DaemonRun run = run_daemon(toml);
+  EXPECT_THAT(run.log, testing::HasSubstr(bag + "#/robot0, 15 scans"));
+  EXPECT_EQ(run.report.map_segments, expected->map_segments);
+  EXPECT_GT(run.report.map_segments, 10u);
+  EXPECT_EQ(run.localizations.size(), expected->localizations.size());
 }
 
 // Recorded rate: scans are handed over at their time stamps, a robot's start

@@ -9,6 +9,7 @@
 
 #include "segmap/format/envelope.hpp"
 #include "core/common/files.hpp"
+#include "core/io/kitti.hpp"
 #include "core/pipeline/replay.hpp"
 #include "segmap/kernels/model.hpp"
 #include "test_support.hpp"

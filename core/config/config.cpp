@@ -10,6 +10,7 @@
 #include "core/common/files.hpp"
 #include "core/config/schema.hpp"
 #include "core/config/toml_section.hpp"
+#include "core/io/recording.hpp"
 
 namespace segmap {
 namespace {
@@ -91,6 +92,10 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
         Section s(name, "robot[" + std::to_string(i) + "]", t, &errors);
         s.string("name", &in.name);
         s.string("dir", &in.dir);
+        s.string("recording", &in.recording);
+        s.string("points_topic", &in.points_topic);
+        s.string("odometry_topic", &in.odometry_topic);
+        s.string("frame", &in.frame);
         s.number("start_offset_s", &in.start_offset_s, 0, 1e6);
         const int src = s.choice("odometry", {"file", "icp"});
         if (src >= 0) { in.odometry_set = true; in.odometry = static_cast<OdometryParams::Source>(src); }
@@ -125,8 +130,18 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
       if (cfg.robots[j].name == cfg.robots[i].name)
         errors.push_back(name + ": robot[" + std::to_string(i) + "].name: \"" + cfg.robots[i].name +
                          "\" is also robot[" + std::to_string(j) + "]'s");
-    if (cfg.robots[i].dir.empty() && cfg.daemon.socket.empty())
-      errors.push_back(name + ": robot[" + std::to_string(i) + "]: no dir and no daemon.socket: it has no input");
+    const RobotInput& in = cfg.robots[i];
+    const std::string at = name + ":" + (cfg.key_lines.count("robot[" + std::to_string(i) + "].recording")
+                                             ? cfg.key_lines.at("robot[" + std::to_string(i) + "].recording") + ":" : "");
+    if (!in.dir.empty() && !in.recording.empty())
+      errors.push_back(at + " robot[" + std::to_string(i) + "]: both dir and recording: give one");
+    if (!in.recording.empty() && !io::is_recording_file(in.recording))
+      errors.push_back(at + " robot[" + std::to_string(i) + "].recording: \"" + in.recording +
+                       "\" is not an MCAP recording (FILE.mcap or FILE.mcap#/NS)");
+    if (in.recording.empty() && (!in.points_topic.empty() || !in.odometry_topic.empty() || !in.frame.empty()))
+      errors.push_back(at + " robot[" + std::to_string(i) + "]: points_topic, odometry_topic and frame need a recording");
+    if (in.replayed().empty() && cfg.daemon.socket.empty())
+      errors.push_back(name + ": robot[" + std::to_string(i) + "]: no dir, no recording and no daemon.socket: it has no input");
   }
   // The recognizer's partitions follow the local map's size.
   cfg.localization.recognition.local_map_radius_m = cfg.front_end.local_map.radius_m;

@@ -24,8 +24,11 @@ struct OdometryParams {
 
 // One robot of the daemon ([[robot]] tables, in order; the index is its id).
 struct RobotInput {
+  const std::string& replayed() const { return dir.empty() ? recording : dir; }  // empty: live
   std::string name;               // logs and metric labels; default "robot_<index>"
-  std::string dir;                // replay from this KITTI-layout folder; empty: live, over the socket
+  std::string dir;                // replay from this KITTI-layout folder...
+  std::string recording;          // ...or this ROS 2 MCAP recording (FILE.mcap[#/NS]); neither: live, over the socket
+  std::string points_topic, odometry_topic, frame;  // the recording's topics (io::RecordingTopics); empty: found
   double start_offset_s = 0.0;    // replay: start this long after the daemon
   // Where its poses come from; unset: [odometry] source.
   bool odometry_set = false;

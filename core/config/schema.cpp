@@ -313,7 +313,12 @@ std::string config_reference_markdown() {
       "\n## [[robot]]\n\nOne table per robot of `segmapd`, in order (the index is its id); none is live.\n\n"
       "| key | default | meaning |\n|---|---|---|\n"
       "| `name` | `\"robot_<index>\"` | logs and metric labels; unique |\n"
-      "| `dir` | `\"\"` | replay this KITTI-layout folder; empty: live, over `daemon.socket` |\n"
+      "| `dir` | `\"\"` | replay this KITTI-layout folder |\n"
+      "| `recording` | `\"\"` | or replay this ROS 2 MCAP recording: `FILE.mcap`, or `FILE.mcap#/NS` for the topics under /NS; "
+      "neither `dir` nor `recording`: live, over `daemon.socket` |\n"
+      "| `points_topic` | found | the recording's `sensor_msgs/msg/PointCloud2` topic; default: the only one (under /NS) |\n"
+      "| `odometry_topic` | found | its `nav_msgs/msg/Odometry` topic, or `/tf`; default: the only Odometry topic, else /tf |\n"
+      "| `frame` | the clouds' | with `/tf`: the robot's frame; default: the clouds' frame, or its parent in /tf_static |\n"
       "| `start_offset_s` | `0` | replay: start this long after the daemon, in [0, 1e+06] |\n"
       "| `odometry` | `[odometry] source` | `\"file\"` or `\"icp\"`: where this robot's poses come from |\n";
   return md;

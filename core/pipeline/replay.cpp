@@ -55,7 +55,7 @@ std::vector<Revisit> count_revisits(const std::vector<std::vector<double>>& time
 Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& config, const ReplayOptions& options,
                             const std::function<void(const ReplayLocalization&)>& on_localization) {
   struct Robot {
-    io::KittiSequence seq;
+    io::Recording seq;
     std::vector<Eigen::Isometry3d> odometry;  // recorded, or filled scan by scan by ICP
     std::unique_ptr<RobotPipeline> pipeline;
     size_t next = 0;
@@ -77,7 +77,7 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
   }
   std::vector<Robot> robots(dirs.size());
   for (size_t r = 0; r < dirs.size(); ++r) {
-    auto seq = io::open_kitti_sequence(dirs[r]);
+    auto seq = io::open_recording(dirs[r], options.topics);
     if (!seq) return Error{seq.error()};
     robots[r].seq = std::move(*seq);
     const auto source = options.odometry.empty() ? config.odometry.source : options.odometry[r];
@@ -89,19 +89,19 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     robots[r].pipeline = std::make_unique<RobotPipeline>(config, source, first + static_cast<int>(r), *model);
   }
   auto time_of = [&](const Robot& rb, size_t i) {
-    return rb.seq.times.empty() ? 0.1 * static_cast<double>(i) : rb.seq.times[i];
+    return rb.seq.times[i];
   };
   ReplayResult result;
   while (true) {
     const int pick = earliest_robot(robots.size(), [&](size_t r) -> std::optional<double> {
       const Robot& rb = robots[r];
-      if (rb.next >= rb.seq.scan_files.size()) return std::nullopt;
+      if (rb.next >= rb.seq.size()) return std::nullopt;
       return time_of(rb, rb.next);
     });
     if (pick < 0) break;
     Robot& rb = robots[static_cast<size_t>(pick)];
     const size_t i = rb.next++;
-    auto scan = io::read_kitti_bin(rb.seq.scan_files[i]);
+    auto scan = io::read_scan(rb.seq, i);
     if (!scan) return Error{scan.error()};
     const Eigen::Isometry3d recorded = rb.pipeline->uses_icp() ? Eigen::Isometry3d::Identity() : rb.odometry[i];
     const SegmentBatch& batch = rb.pipeline->step(*scan, time_of(rb, i), recorded);
@@ -136,6 +136,7 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     Robot& rb = robots[r];
     ReplayRobot out;
     out.dir = dirs[r];
+    out.notes = rb.seq.notes;
     out.scans = rb.nodes.size();
     out.odometry_skipped = rb.pipeline->odometry_skipped();
     for (const auto& [id, seg] : rb.pipeline->front_end().history().segments()) out.segments += seg.merged_into == kNoId;

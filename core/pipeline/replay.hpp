@@ -1,5 +1,6 @@
 #pragma once
-// Replay of recorded robots (KITTI-layout folders) through the whole pipeline
+// Replay of recorded robots (KITTI-layout folders or MCAP recordings,
+// io/recording.hpp) through the whole pipeline
 // in one thread, interleaved by time stamp: the single-threaded twin of the
 // daemon, on the same FrontEnd and Localizer.
 #include <functional>
@@ -8,7 +9,7 @@
 
 #include "core/common/result.hpp"
 #include "core/config/config.hpp"
-#include "core/io/kitti.hpp"
+#include "core/io/recording.hpp"
 
 namespace segmap {
 
@@ -19,7 +20,8 @@ struct ReplayLocalization {
 };
 
 struct ReplayRobot {
-  std::string dir;
+  std::string dir;                 // the folder or recording replayed
+  std::vector<std::string> notes;  // what the recording's reader assumed or skipped (io::Recording::notes)
   size_t scans = 0, segments = 0;
   size_t odometry_skipped = 0;  // ICP odometry: scans it could not register
   bool has_truth = false;
@@ -70,11 +72,12 @@ struct ReplayOptions {
   // Per robot, where its poses come from; empty: [odometry] source for all.
   std::vector<OdometryParams::Source> odometry;
   double revisit_radius_m = 5.0;  // ReplayResult::revisits
+  io::RecordingTopics topics;     // for MCAP inputs (each "file.mcap#/ns" gives its namespace)
 };
 
 // A localization is true when its relative pose is within 1 m and 2 degrees of
-// the ground truth (poses.txt; PoseError::is_true).
-Result<ReplayResult> replay(const std::vector<std::string>& robot_dirs, const Config& config,
+// the ground truth (poses.txt or a truth topic; PoseError::is_true).
+Result<ReplayResult> replay(const std::vector<std::string>& robot_inputs, const Config& config,
                             const ReplayOptions& options = {},
                             const std::function<void(const ReplayLocalization&)>& on_localization = nullptr);
 

@@ -18,6 +18,28 @@ bool emit_report(const std::string& command, const std::map<std::string, std::st
   return true;
 }
 
+std::vector<OptionSpec> with_recording_topics(std::vector<OptionSpec> options) {
+  options.insert(options.end(), {
+      {"--points-topic", true, "MCAP: the sensor_msgs/msg/PointCloud2 topic (default: the only one, under FILE.mcap#/NS)"},
+      {"--odometry-topic", true, "MCAP: the nav_msgs/msg/Odometry topic, or /tf (default: the only Odometry topic, else /tf)"},
+      {"--frame", true, "MCAP with /tf: the robot's frame (default: the clouds' frame, or its parent in /tf_static)"},
+      {"--truth-topic", true, "MCAP: a nav_msgs/msg/Odometry topic of the true pose, to judge localizations"},
+  });
+  return options;
+}
+
+io::RecordingTopics recording_topics(const std::map<std::string, std::string>& options) {
+  io::RecordingTopics t;
+  const auto get = [&](const char* key, std::string* out) {
+    if (auto it = options.find(key); it != options.end()) *out = it->second;
+  };
+  get("--points-topic", &t.points);
+  get("--odometry-topic", &t.odometry);
+  get("--frame", &t.frame);
+  get("--truth-topic", &t.truth);
+  return t;
+}
+
 int usage_error(const std::string& command, const std::string& reason) {
   std::fprintf(stderr, "segmap %s: %s (see 'segmap %s --help')\n", command.c_str(), reason.c_str(), command.c_str());
   return 2;

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/common/command_line.hpp"
+#include "core/io/recording.hpp"
 
 namespace segmap::cli {
 using command_line::Kind;
@@ -63,6 +64,11 @@ T value(const std::map<std::string, std::string>& options, const std::string& ke
   T v = fallback;
   return number(options, key, &v) ? v : fallback;
 }
+
+// `options` and those naming an MCAP recording's topics (replay, send), and
+// the topics they give (io::RecordingTopics).
+std::vector<OptionSpec> with_recording_topics(std::vector<OptionSpec> options);
+io::RecordingTopics recording_topics(const std::map<std::string, std::string>& options);
 
 // "a:b" (either side may be empty) -> [a, b) clipped to [0, n).
 std::optional<std::pair<size_t, size_t>> parse_range(const std::string& text, size_t n);

@@ -86,7 +86,7 @@ int draw_plots(const ReplayResult& r, const std::string& dir) {
 }
 
 int run_replay(const std::vector<std::string>& dirs, const std::map<std::string, std::string>& opt) {
-  if (dirs.empty()) return usage_error("replay", "give one or more robot folders (KITTI layout)");
+  if (dirs.empty()) return usage_error("replay", "give one or more robot folders (KITTI layout) or MCAP recordings");
   Config config;
   if (opt.count("--config")) {
     auto c = load_config(opt.at("--config"));
@@ -94,8 +94,9 @@ int run_replay(const std::vector<std::string>& dirs, const std::map<std::string,
     config = *c;
   }
   for (const auto& d : dirs)
-    if (!std::filesystem::is_directory(d)) return usage_error("replay", d + ": no such folder");
+    if (!io::is_recording_file(d) && !std::filesystem::is_directory(d)) return usage_error("replay", d + ": no such folder");
   ReplayOptions options;
+  options.topics = recording_topics(opt);
   if (opt.count("--map-in")) options.map_in = opt.at("--map-in");
   if (opt.count("--map-out")) options.map_out = opt.at("--map-out");
   auto result = replay(dirs, config, options, [](const ReplayLocalization& l) {
@@ -104,6 +105,8 @@ int run_replay(const std::vector<std::string>& dirs, const std::map<std::string,
                 l.truth_known ? (l.is_true ? " (true)" : " (FALSE)") : "");
   });
   if (!result) { std::fprintf(stderr, "segmap replay: %s\n", result.error().c_str()); return 1; }
+  for (const auto& rb : result->robots)
+    for (const auto& note : rb.notes) std::fprintf(stderr, "segmap replay: %s: %s\n", rb.dir.c_str(), note.c_str());
   const std::string out_dir = opt.count("--out") ? opt.at("--out") : "out/replay";
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
@@ -162,16 +165,18 @@ int run_replay(const std::vector<std::string>& dirs, const std::map<std::string,
 const Command& replay_command() {
   static const Command cmd{
       "replay",
-      "replay ROBOT_DIR... [--config F] [--map-out M] [--map-in M] [--json out.json] [--out DIR] [--plots DIR]",
-      "Run every robot (KITTI-layout folders, e.g. from segmap sim) through front end, matching, verification and\n"
-      "the pose graph in one process, interleaved by time. Uses odometry.txt when present, else poses.txt;\n"
-      "with poses.txt as ground truth, says which localizations are true (< 1 m, < 2 deg) and the ATE.",
-      {{"--config", true, "TOML configuration (default: built-in values)"},
+      "replay ROBOT... [--config F] [--map-out M] [--map-in M] [--json out.json] [--out DIR] [--plots DIR]",
+      "Run every robot through front end, matching, verification and the pose graph in one process,\n"
+      "interleaved by time. A robot is a KITTI-layout folder (e.g. from segmap sim: odometry.txt when present,\n"
+      "else poses.txt) or a ROS 2 MCAP recording, FILE.mcap or FILE.mcap#/NS for the robot whose topics lie\n"
+      "under /NS (PointCloud2 scans, posed from Odometry or /tf). With ground truth (poses.txt, --truth-topic),\n"
+      "says which localizations are true (< 1 m, < 2 deg) and the ATE.",
+      with_recording_topics({{"--config", true, "TOML configuration (default: built-in values)"},
        {"--json", true, "write localizations and per-robot results as JSON"},
        {"--map-out", true, "save the target map and pose graph at the end (checksummed, atomic)"},
        {"--map-in", true, "localization only: localize against this saved map without extending it"},
        {"--plots", true, "draw the trajectories from above with the localizations (gnuplot PNG) into this folder"},
-       {"--out", true, "folder for the optimised trajectories, TUM and KITTI (default out/replay)"}},
+       {"--out", true, "folder for the optimised trajectories, TUM and KITTI (default out/replay)"}}),
       run_replay};
   return cmd;
 }

@@ -6,12 +6,29 @@
 #include "core/common/json.hpp"
 #include "core/config/config.hpp"
 #include "core/io/ply.hpp"
+#include "core/io/recording.hpp"
 #include "core/io/scan_source.hpp"
 #include "core/pipeline/front_end.hpp"
 #include "tools/segmap/cli.hpp"
 
 namespace segmap::cli {
 namespace {
+
+// The scans of a sequence folder, of .pcd/.ply/.bin files, or of an MCAP
+// recording, with their stamps and poses (a folder's poses.txt, a recording's
+// odometry).
+Result<io::Recording> open_scans(const std::vector<std::string>& inputs, const io::RecordingTopics& topics) {
+  if (inputs.size() == 1 && io::is_recording_file(inputs[0])) return io::open_recording(inputs[0], topics);
+  auto src = io::open_scan_source(inputs);
+  if (!src) return Error{src.error()};
+  io::Recording r;
+  r.source = inputs.size() == 1 ? inputs[0] : std::to_string(inputs.size()) + " scan files";
+  r.scan_files = src->files;
+  for (size_t i = 0; i < src->files.size(); ++i)
+    r.times.push_back(src->times.empty() ? 0.1 * static_cast<double>(i) : src->times[i]);
+  r.poses = src->poses;
+  return r;
+}
 
 int run_segment(const std::vector<std::string>& inputs, const std::map<std::string, std::string>& opt) {
   if (inputs.empty()) return usage_error("segment", "no input: give a sequence folder or .pcd/.ply/.bin files");
@@ -21,11 +38,12 @@ int run_segment(const std::vector<std::string>& inputs, const std::map<std::stri
     if (!c) { std::fprintf(stderr, "segmap segment: %s\n", c.error().c_str()); return 2; }
     config = *c;
   }
-  auto src = io::open_scan_source(inputs);
+  auto src = open_scans(inputs, recording_topics(opt));
   if (!src) { std::fprintf(stderr, "segmap segment: %s\n", src.error().c_str()); return 2; }
-  size_t first = 0, last = src->files.size();
+  for (const auto& note : src->notes) std::fprintf(stderr, "segmap segment: %s: %s\n", src->source.c_str(), note.c_str());
+  size_t first = 0, last = src->size();
   if (opt.count("--frames")) {
-    auto r = parse_range(opt.at("--frames"), src->files.size());
+    auto r = parse_range(opt.at("--frames"), src->size());
     if (!r) return usage_error("segment", "--frames expects a:b (frame indices, b exclusive)");
     std::tie(first, last) = *r;
   }
@@ -35,11 +53,11 @@ int run_segment(const std::vector<std::string>& inputs, const std::map<std::stri
   JsonWriter json;
   json.begin_object().key("scans").begin_array();
   for (size_t i = first; i < last; ++i) {
-    auto scan = io::load_scan(src->files[i]);
+    auto scan = io::read_scan(*src, i);
     if (!scan) { std::fprintf(stderr, "segmap segment: %s\n", scan.error().c_str()); return 1; }
     StampedPose pose;
-    pose.time = src->times.empty() ? 0.1 * static_cast<double>(i) : src->times[i];
-    if (!src->poses.empty()) pose.pose = src->poses[i];
+    pose.time = src->times[i];
+    if (src->has_recorded_poses()) pose.pose = src->recorded_pose(i);
     const FrameResult& r = front_end.process(*scan, pose);
     const size_t live = front_end.segmenter().num_segments();
     if (!quiet)
@@ -50,7 +68,7 @@ int run_segment(const std::vector<std::string>& inputs, const std::map<std::stri
                   r.times.describe_ms, r.times.total_ms());
     json.begin_object()
         .key("index").value(static_cast<uint64_t>(i))
-        .key("file").value(src->files[i])
+        .key("file").value(src->scan_files.empty() ? src->source : src->scan_files[i])
         .key("input_points").value(static_cast<uint64_t>(r.input_points))
         .key("filtered_points").value(static_cast<uint64_t>(r.filtered_points))
         .key("new_voxels").value(static_cast<uint64_t>(r.new_voxels))
@@ -114,14 +132,15 @@ int run_segment(const std::vector<std::string>& inputs, const std::map<std::stri
 const Command& segment_command() {
   static const Command cmd{
       "segment",
-      "segment <sequence-dir | scans.pcd|.ply|.bin ...> [--config F] [--frames a:b] [--ply out.ply] [--json out.json]",
+      "segment <sequence-dir | scans.pcd|.ply|.bin ... | FILE.mcap[#/NS]> [--config F] [--frames a:b] [--ply out.ply] [--json out.json]",
       "Run the front end (filter, local map, incremental segmentation, description input) over scans.\n"
-      "A KITTI-layout folder supplies poses (poses.txt); otherwise every scan is at the identity pose.",
-      {{"--config", true, "TOML configuration (default: built-in KITTI values, as config/kitti.toml)"},
+      "A KITTI-layout folder supplies poses (poses.txt), a ROS 2 MCAP recording its odometry (see segmap\n"
+      "replay --help); otherwise every scan is at the identity pose.",
+      with_recording_topics({{"--config", true, "TOML configuration (default: built-in KITTI values, as config/kitti.toml)"},
        {"--frames", true, "frame range a:b, b exclusive (default: all)", Kind::kRange},
        {"--ply", true, "write the segments' points as binary PLY, coloured by segment id"},
        {"--json", true, "write per-scan counts/timings and per-segment summaries as JSON"},
-       {"--quiet", false, "no per-scan lines"}},
+       {"--quiet", false, "no per-scan lines"}}),
       run_segment};
   return cmd;
 }

@@ -13,7 +13,7 @@
 #include <thread>
 
 #include "core/common/allocator.hpp"
-#include "core/io/kitti.hpp"
+#include "core/io/recording.hpp"
 #include "daemon/frame.hpp"
 #include "tools/segmap/cli.hpp"
 
@@ -33,14 +33,14 @@ bool write_all(int fd, const std::string& bytes) {
 
 int run_send(const std::vector<std::string>& positional, const std::map<std::string, std::string>& opt) {
   keep_freed_memory_for_reuse();  // a frame a scan, megabytes each
-  if (positional.size() != 1) return usage_error("send", "expects exactly one ROBOT_DIR");
+  if (positional.size() != 1) return usage_error("send", "expects exactly one ROBOT (a folder or FILE.mcap[#/NS])");
   if (!opt.count("--socket")) return usage_error("send", "--socket is required");
   if (!opt.count("--robot")) return usage_error("send", "--robot is required (the daemon's [[robot]] index)");
   const unsigned robot = value(opt, "--robot", 0u);
   const double rate = value(opt, "--rate", 10.0);
-  auto seq = io::open_kitti_sequence(positional[0]);
+  auto seq = io::open_recording(positional[0], recording_topics(opt));
   if (!seq) { std::fprintf(stderr, "segmap send: %s\n", seq.error().c_str()); return 1; }
-  const auto& poses = !seq->odometry.empty() ? seq->odometry : seq->poses;
+  for (const auto& note : seq->notes) std::fprintf(stderr, "segmap send: %s: %s\n", positional[0].c_str(), note.c_str());
 
   const std::string& path = opt.at("--socket");
   sockaddr_un addr{};
@@ -61,8 +61,8 @@ int run_send(const std::vector<std::string>& positional, const std::map<std::str
   using clock = std::chrono::steady_clock;
   const auto start = clock::now();
   size_t sent = 0, skipped = 0;
-  for (size_t i = 0; i < seq->scan_files.size(); ++i) {
-    auto scan = io::read_kitti_bin(seq->scan_files[i]);
+  for (size_t i = 0; i < seq->size(); ++i) {
+    auto scan = io::read_scan(*seq, i);
     if (!scan) {
       std::fprintf(stderr, "segmap send: %s (skipped)\n", scan.error().c_str());
       ++skipped;
@@ -70,8 +70,8 @@ int run_send(const std::vector<std::string>& positional, const std::map<std::str
     }
     daemon::Frame f;
     f.robot = static_cast<uint16_t>(robot);
-    f.time = seq->times.empty() ? 0.1 * static_cast<double>(i) : seq->times[i];
-    if (i < poses.size()) f.pose = poses[i];
+    f.time = seq->times[i];
+    if (seq->has_recorded_poses()) f.pose = seq->recorded_pose(i);
     f.points = std::move(*scan);
     if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>(static_cast<double>(i) / rate));
     if (!write_all(fd, daemon::encode_frame(f))) {
@@ -95,12 +95,13 @@ int run_send(const std::vector<std::string>& positional, const std::map<std::str
 const Command& send_command() {
   static const Command cmd{
       "send",
-      "send ROBOT_DIR --socket PATH --robot N [--rate HZ]",
-      "Stream a KITTI-layout sequence (velodyne/*.bin, times.txt, odometry.txt or poses.txt) into a running\n"
-      "segmapd as live robot N ([[robot]] index without a dir), one framed scan per period.",
-      {{"--socket", true, "the daemon's socket (daemon.socket)"},
+      "send ROBOT --socket PATH --robot N [--rate HZ]",
+      "Stream a recorded robot into a running segmapd as live robot N ([[robot]] index without a dir),\n"
+      "one framed scan per period. ROBOT: a KITTI-layout folder (velodyne/*.bin, times.txt, odometry.txt or\n"
+      "poses.txt) or a ROS 2 MCAP recording, FILE.mcap or FILE.mcap#/NS (see segmap replay --help).",
+      with_recording_topics({{"--socket", true, "the daemon's socket (daemon.socket)"},
        {"--robot", true, "robot id: the index of a live [[robot]] in the daemon's config", Kind::kInteger, 0, 65535},
-       {"--rate", true, "frames per second (default 10; 0: as fast as the socket takes them)", Kind::kNumber, 0}},
+       {"--rate", true, "frames per second (default 10; 0: as fast as the socket takes them)", Kind::kNumber, 0}}),
       run_send};
   return cmd;
 }
