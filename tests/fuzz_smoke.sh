@@ -13,7 +13,7 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 "$segmap" sim --route loop:40 --frames 0:3 --threads 2 --out "$tmp/sim" > /dev/null
 "$segmap" replay "$tmp/sim/robot_0" --map-out "$tmp/map.segmap" --out "$tmp/replay" > /dev/null
-for t in pcd ply kitti config map model frame sensor; do mkdir -p "$tmp/seeds/$t" "$tmp/corpus/$t"; done
+for t in pcd ply kitti config map model frame sensor mcap ros2; do mkdir -p "$tmp/seeds/$t" "$tmp/corpus/$t"; done
 pcd=$(ls "$shared"/data/mulls_demo_16scans/demo_data/pcd/*.pcd 2>/dev/null | head -1)
 [[ -n $pcd ]] && head -c 8192 "$pcd" > "$tmp/seeds/pcd/real.pcd"
 head -c 4096 "$(ls "$tmp"/sim/robot_0/velodyne/*.bin | head -1)" > "$tmp/seeds/kitti/scan.bin"
@@ -26,8 +26,32 @@ head -c 4096 "$src/models/segmap64.segmapnn" > "$tmp/seeds/model/head.segmapnn"
 printf 'SGMF\001\000' > "$tmp/seeds/frame/magic"
 printf '[sensor]\nname = "VLP-16"\nbeams = 16\nelevation_max_deg = 15.0\nelevation_min_deg = -15.0\nazimuth_steps = 1800\nrate_hz = 10\nmax_range_m = 100.0\n' > "$tmp/seeds/sensor/vlp16.toml"
 printf '[sensor]\nelevations_deg = [2.0, -1.5, 0]\nmin_range_m = 0.5\nrange_noise_m = 0.03\ndropout = 0.1\nmount_height_m = 0.5\n' > "$tmp/seeds/sensor/listed.toml"
+# MCAP seeds by the format authors' writer (tests/recordings), when installed:
+# three scans of 40 points, each compression.
+mkdir -p "$tmp/tiny/velodyne"
+python3 - "$tmp/tiny" <<'PY'
+import random, struct, sys
+d = sys.argv[1]
+random.seed(3)
+with open(d + "/times.txt", "w") as t, open(d + "/poses.txt", "w") as p:
+    for i in range(3):
+        with open(f"{d}/velodyne/{i:06d}.bin", "wb") as f:
+            for _ in range(40):
+                f.write(struct.pack("<4f", random.uniform(-20, 20), random.uniform(-20, 20), random.uniform(-2, 5), 0.5))
+        t.write(f"{0.1 * i:.1f}\n")
+        p.write(f"1 0 0 {i} 0 1 0 0 0 0 1 0\n")
+PY
+if [[ -d "$src/tests/recordings/node_modules/@mcap/core" ]]; then
+  for c in none lz4 zstd; do
+    node "$src/tests/recordings/write_recording.mjs" --out "$tmp/seeds/mcap/$c.mcap" --compression $c --robot "$tmp/tiny" >/dev/null
+  done
+  node "$src/tests/recordings/write_recording.mjs" --out "$tmp/seeds/mcap/tf.mcap" --tf --organised --truth --robot "$tmp/tiny" >/dev/null
+else
+  echo "note: no MCAP seeds (tests/recordings has no node_modules: scripts/install-deps)"
+fi
+printf '\000\000\001\000\000' > "$tmp/seeds/ros2/cdr"
 fail=0
-for t in pcd ply kitti config map model frame sensor; do
+for t in pcd ply kitti config map model frame sensor mcap ros2; do
   out=$("$fuzzdir/tests/fuzz/fuzz_$t" "$tmp/corpus/$t" "$tmp/seeds/$t" -max_total_time="$seconds" -max_len=65536 \
         -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$tmp/" 2>&1)
   rc=$?

@@ -80,22 +80,34 @@ Status read_at(const OpenFile& f, const std::string& path, uint64_t offset, uint
 }
 
 Status decompress(const Chunk& c, std::string_view in, const std::string& path, std::string* out) {
-  out->resize(c.uncompressed_size);
   const std::string where = at(path, c.record_offset) + "chunk: ";
+  const auto claimed = [&](uint64_t n) {
+    return where + "uncompressed records of " + std::to_string(n) + " bytes, the chunk says " +
+           std::to_string(c.uncompressed_size);
+  };
+  // Sizes are checked before anything is allocated: a damaged size field
+  // must not cost a gigabyte.
   if (c.compression.empty()) {
-    if (in.size() != c.uncompressed_size) return Error{where + "uncompressed records of " + std::to_string(in.size()) +
-                                                       " bytes, the chunk says " + std::to_string(c.uncompressed_size)};
+    if (in.size() != c.uncompressed_size) return Error{claimed(in.size())};
     out->assign(in);
     return {};
   }
   if (c.compression == "zstd") {
+    const unsigned long long framed = ZSTD_getFrameContentSize(in.data(), in.size());
+    if (framed == ZSTD_CONTENTSIZE_ERROR) return Error{where + "zstd: not a zstd frame"};
+    if (framed != ZSTD_CONTENTSIZE_UNKNOWN && framed != c.uncompressed_size) return Error{claimed(framed)};
+    out->resize(c.uncompressed_size);
     const size_t n = ZSTD_decompress(out->data(), out->size(), in.data(), in.size());
     if (ZSTD_isError(n)) return Error{where + "zstd: " + ZSTD_getErrorName(n)};
-    if (n != c.uncompressed_size) return Error{where + "zstd gave " + std::to_string(n) + " bytes, the chunk says " +
-                                               std::to_string(c.uncompressed_size)};
+    if (n != c.uncompressed_size) return Error{claimed(n)};
     return {};
   }
+  // LZ4 compresses at most 255:1.
+  if (c.compression == "lz4" && c.uncompressed_size > 255 * static_cast<uint64_t>(in.size()) + 65536)
+    return Error{where + "lz4 records of " + std::to_string(in.size()) + " bytes cannot hold the " +
+                 std::to_string(c.uncompressed_size) + " bytes the chunk says"};
   if (c.compression == "lz4") {
+    out->resize(c.uncompressed_size);
     LZ4F_dctx* dctx = nullptr;
     if (LZ4F_isError(LZ4F_createDecompressionContext(&dctx, LZ4F_VERSION))) return Error{where + "lz4: out of memory"};
     size_t src_done = 0, dst_done = 0, hint = 1;

@@ -36,10 +36,11 @@ struct Topic {
 
 std::vector<Topic> topics_of(const mcap::File& f) {
   std::vector<Topic> out;
-  for (const auto& [id, c] : f.channels) {
-    auto it = std::find_if(out.begin(), out.end(), [&](const Topic& t) { return t.name == c.topic; });
+  for (const auto& [id, channel] : f.channels) {
+    const std::string& topic = channel.topic;
+    auto it = std::find_if(out.begin(), out.end(), [&](const Topic& t) { return t.name == topic; });
     if (it == out.end()) {
-      out.push_back({c.topic, f.schema_of(id), {}});
+      out.push_back({topic, f.schema_of(id), {}});
       it = out.end() - 1;
     }
     it->channels.insert(id);

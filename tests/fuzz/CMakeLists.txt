@@ -1,6 +1,6 @@
 # libFuzzer targets for every parser (clang only: scripts/run-fuzz makes them in
 # build-fuzz with -DSEGMAP_FUZZ=ON, everything instrumented and under ASan/UBSan).
-foreach(target pcd ply kitti config map model frame)
+foreach(target pcd ply kitti config map model frame mcap ros2)
   add_executable(fuzz_${target} fuzz_${target}.cpp)
   target_link_libraries(fuzz_${target} PRIVATE segmap_frame segmap_core)
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer)
