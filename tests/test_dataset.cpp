@@ -15,6 +15,7 @@
 #include "tools/dataset/augment.hpp"
 #include "tools/dataset/dataset.hpp"
 #include "sim_dataset.hpp"
+#include "tools/sim/route.hpp"
 
 namespace segmap::dataset {
 namespace {
@@ -337,6 +338,189 @@ std::vector<Eigen::Vector3f> random_cloud(std::mt19937_64& rng) {
   std::vector<Eigen::Vector3f> pts(std::uniform_int_distribution<int>(20, 3000)(rng));
   for (auto& p : pts) p = at + Eigen::Vector3f(g(rng), g(rng), g(rng)).cwiseProduct(size);
   return pts;
+}
+
+// ---------------------------------------------------------------- without labels
+
+// The unlabelled build and the labelled one run the same front end on the same
+// poses: the same views in the same order, so the classes found compare with
+// the ground truth view by view.
+struct Both {
+  Dataset labelled, found;
+  UnlabelledReport report;
+};
+
+Both build_both(const std::vector<std::string>& dirs, const FrontEndParams& fe, double min_purity = 0.8) {
+  Both b;
+  BuildParams labelled;
+  labelled.front_end = fe;
+  labelled.min_purity = min_purity;
+  EXPECT_TRUE(build_from_folders(dirs, labelled, &b.labelled).ok());
+  UnlabelledParams found;
+  found.build.front_end = fe;
+  Status s = build_unlabelled(dirs, {}, found, &b.found, &b.report);
+  EXPECT_TRUE(s.ok()) << s.error();
+  EXPECT_EQ(b.found.observations.size(), b.labelled.observations.size());
+  for (size_t i = 0; i < std::min(b.found.observations.size(), b.labelled.observations.size()); ++i) {
+    EXPECT_EQ(b.found.observations[i].sequence, b.labelled.observations[i].sequence) << i;
+    EXPECT_EQ(b.found.observations[i].points.size(), b.labelled.observations[i].points.size()) << i;
+    EXPECT_EQ(b.found.observations[i].semantic, kUnknownSemantic);
+  }
+  return b;
+}
+
+// Of the views in found classes that have a true object: the fraction whose
+// object is their class's most common one.
+double purity(const Both& b) {
+  std::map<uint32_t, std::map<uint32_t, size_t>> objects_of_class;
+  for (size_t i = 0; i < b.found.observations.size(); ++i) {
+    const uint32_t cls = b.found.observations[i].object, obj = b.labelled.observations[i].object;
+    if (cls != 0 && obj != 0) ++objects_of_class[cls][obj];
+  }
+  size_t agree = 0, all = 0;
+  for (const auto& [cls, count] : objects_of_class) {
+    size_t most = 0;
+    for (auto [obj, n] : count) { most = std::max(most, n); all += n; }
+    agree += most;
+  }
+  return all == 0 ? 0.0 : double(agree) / double(all);
+}
+
+// Two laps of a loop driven by two robots (one lap each): classes from merges
+// and from overlap between the passes, checked against the simulator's objects.
+TEST(Unlabelled, ClassesFoundWithoutLabelsAreTheSimulatedObjects) {
+  auto route = sim::load_route("loop:120:2");
+  ASSERT_TRUE(route.ok());
+  const auto dirs = test::simulate_robots(*route, 9, 2, "unlabelled_laps");
+  const Both b = build_both(dirs, FrontEndParams{});
+  const double pure = purity(b);
+  // True correspondences between the passes, and how many of them the found classes hold.
+  const auto seqs = sequence_ranges(b.labelled);
+  const auto truth = correspondences(b.labelled);
+  size_t held = 0;
+  for (auto [x, y] : truth)
+    held += b.found.observations[seqs[x].first].object != 0 &&
+            b.found.observations[seqs[x].first].object == b.found.observations[seqs[y].first].object;
+  std::cout << "[measured] " << seqs.size() << " sequences, " << b.report.classes << " classes ("
+            << b.report.classes_across_passes << " across passes; " << b.report.merges << " merges, " << b.report.overlaps
+            << " overlaps); purity " << pure << "; " << held << " of " << truth.size()
+            << " true correspondences between the passes in one class\n";
+  EXPECT_GT(b.report.classes, 20u);
+  EXPECT_GT(b.report.merges, 0u);
+  EXPECT_GT(b.report.classes_across_passes, 5u);
+  EXPECT_GE(pure, 0.95);
+  ASSERT_GT(truth.size(), 5u);
+  EXPECT_GE(double(held), 0.6 * double(truth.size()));
+  // Unknown semantics survive the file (version 2).
+  const std::string file = test::temp_dir("unlabelled_file") + "/found.segmapds";
+  ASSERT_TRUE(save_dataset(b.found, file).ok());
+  auto back = load_dataset(file);
+  ASSERT_TRUE(back.ok()) << back.error();
+  ASSERT_EQ(back->observations.size(), b.found.observations.size());
+  EXPECT_EQ(back->observations.front().semantic, kUnknownSemantic);
+  EXPECT_EQ(back->observations.back().object, b.found.observations.back().object);
+}
+
+// The real revisit (KITTI 08, opposite directions, the refined relative pose):
+// what the classes join across the two passes is one thing by SemanticKITTI's
+// labels, its instance where it has one.
+TEST(Unlabelled, RealRevisitJoinsTheSameInstancesAcrossOppositePasses) {
+  SEGMAP_REQUIRE_SHARED("data/real_semantickitti/kitti08_revisit_000720_001500");
+  const std::string pair = test::shared_path("data/real_semantickitti/kitti08_revisit_000720_001500");
+  FrontEndParams fe;
+  fe.filter.decimate = false;  // one scan per pass: full density
+  // A view's instance: the one most of its voxels carry.
+  const Both b = build_both({pair + "/a", pair + "/b"}, fe, 0.51);
+  std::map<uint32_t, std::vector<size_t>> members;
+  for (size_t i = 0; i < b.found.observations.size(); ++i)
+    if (b.found.observations[i].object != 0) members[b.found.observations[i].object].push_back(i);
+  size_t across = 0, same_semantic = 0, instance_pairs = 0, same_instance = 0;
+  for (const auto& [cls, list] : members) {
+    std::set<uint16_t> runs;
+    for (size_t i : list) runs.insert(b.found.observations[i].run);
+    if (runs.size() < 2) continue;
+    ++across;
+    std::set<uint8_t> semantics;
+    for (size_t i : list) semantics.insert(b.labelled.observations[i].semantic);
+    same_semantic += semantics.size() == 1;
+    for (size_t x = 0; x < list.size(); ++x)
+      for (size_t y = x + 1; y < list.size(); ++y) {
+        // Each folder is a world of its own to the labelled build: its ids carry the folder
+        // in the high bits, SemanticKITTI's instance (one per sequence) in the low 16.
+        uint32_t ox = b.labelled.observations[list[x]].object, oy = b.labelled.observations[list[y]].object;
+        if (ox == 0 || oy == 0) continue;
+        ox &= 0xFFFFu;
+        oy &= 0xFFFFu;
+        ++instance_pairs;
+        same_instance += ox == oy;
+      }
+  }
+  // Instances in both passes, and how many of them one class holds.
+  size_t both = 0, joined = 0;
+  for (size_t x = 0; x < b.labelled.observations.size(); ++x)
+    for (size_t y = x + 1; y < b.labelled.observations.size(); ++y) {
+      const Observation &lx = b.labelled.observations[x], &ly = b.labelled.observations[y];
+      if (lx.run == ly.run || lx.object == 0 || ly.object == 0 || (lx.object & 0xFFFFu) != (ly.object & 0xFFFFu)) continue;
+      ++both;
+      joined += b.found.observations[x].object != 0 && b.found.observations[x].object == b.found.observations[y].object;
+    }
+  std::cout << "[measured] " << joined << " of " << both << " segment pairs of one instance on the two passes in one class\n";
+  std::cout << "[measured] " << b.found.observations.size() << " segments in the two passes; " << across
+            << " classes across them, " << same_semantic << " of one semantic class; " << same_instance << " of "
+            << instance_pairs << " pairs of labelled instances the same instance\n";
+  EXPECT_GE(across, 10u);
+  EXPECT_GE(double(same_semantic), 0.9 * double(across));
+  EXPECT_EQ(same_instance, instance_pairs);
+  EXPECT_EQ(joined, both);
+}
+
+// Consecutive real scans (KITTI 00 frames 0-2 on their true poses): the
+// classes of one pass are the segments the front end tracks and merges; by
+// SemanticKITTI's labels each is one thing.
+TEST(Unlabelled, RealConsecutiveScansGiveClassesOfOneThing) {
+  SEGMAP_REQUIRE_SHARED("data/real_semantickitti/kitti00_000000-000005");
+  SEGMAP_REQUIRE_SHARED("data/kitti00_gt_poses/KITTI_00_gt.txt");
+  namespace fs = std::filesystem;
+  const std::string src = test::shared_path("data/real_semantickitti/kitti00_000000-000005");
+  const std::string dir = test::temp_dir("unlabelled_kitti00");
+  fs::create_directories(dir + "/velodyne");
+  fs::create_directories(dir + "/labels");
+  std::ifstream gt(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"));
+  std::string poses, line;
+  for (int i = 0; i < 3 && std::getline(gt, line); ++i) {
+    char name[16];
+    std::snprintf(name, sizeof name, "%06d", i);
+    fs::create_symlink(src + "/velodyne/" + name + ".bin", dir + "/velodyne/" + name + ".bin");
+    fs::create_symlink(src + "/labels/" + name + ".label", dir + "/labels/" + name + ".label");
+    poses += line + "\n";
+  }
+  ASSERT_TRUE(write_file_atomically(dir + "/poses.txt", poses).ok());
+  // camera 0 <- velodyne of sequences 00-02 (../shared/data/real_semantickitti/SOURCE.md)
+  ASSERT_TRUE(write_file_atomically(dir + "/calib.txt",
+                                    "Tr: 4.276802385584e-04 -9.999672484946e-01 -8.084491683471e-03 -1.198459927713e-02 "
+                                    "-7.210626507497e-03 8.081198471645e-03 -9.999413164504e-01 -5.403984729748e-02 "
+                                    "9.999738645903e-01 4.859485810390e-04 -7.206933692422e-03 -2.921968648686e-01\n").ok());
+  FrontEndParams fe;
+  fe.filter.decimate = false;
+  const Both b = build_both({dir}, fe, 0.51);
+  std::map<uint32_t, std::set<uint8_t>> semantics;
+  size_t views = 0;
+  for (size_t i = 0; i < b.found.observations.size(); ++i) {
+    if (b.found.observations[i].object == 0) continue;
+    ++views;
+    semantics[b.found.observations[i].object].insert(b.labelled.observations[i].semantic);
+  }
+  size_t one = 0;
+  for (const auto& [cls, set] : semantics) one += set.size() == 1;
+  const double pure = purity(b);
+  std::cout << "[measured] " << b.found.observations.size() << " views, " << b.report.classes << " classes ("
+            << b.report.merges << " merges), " << views << " views in them; " << one << " classes of one semantic class; "
+            << "instance purity " << pure << "\n";
+  // A segment that grows over a building and the bush before it changes its
+  // majority class between views: the segmenter's doing, not the joining.
+  EXPECT_GE(b.report.classes, 10u);
+  EXPECT_GE(double(one), 0.9 * double(semantics.size()));
+  EXPECT_GE(pure, 0.95);
 }
 
 TEST(Augment, PlaneSliceRemovesLessThanHalfOnOneSideOfAPlane) {

@@ -13,6 +13,7 @@ target_link_libraries(segmap_sim PUBLIC segmap_core Threads::Threads PRIVATE tom
 add_library(segmap_dataset STATIC
   dataset/augment.cpp
   dataset/dataset.cpp
+  dataset/unlabelled.cpp
 )
 target_link_libraries(segmap_dataset PUBLIC segmap_core)
 

@@ -15,6 +15,7 @@
 #include "core/common/flat_hash_map.hpp"
 #include "core/io/kitti.hpp"
 #include "tools/dataset/label_votes.hpp"
+#include "tools/dataset/last_views.hpp"
 #include "tools/dataset/point_index.hpp"
 #include "segmap/format/envelope.hpp"
 #include "segmap/kernels/model.hpp"
@@ -23,7 +24,8 @@ namespace segmap::dataset {
 namespace {
 
 // "SEGMAPDS" | u32 version | sources | observations | CRC-32 (segmap/format/envelope.hpp).
-constexpr format::Envelope kDatasetFile{"SEGMAPDS", 4, 1, 1, "dataset"};
+// Version 2: a view's semantic may be kUnknownSemantic (unlabelled data).
+constexpr format::Envelope kDatasetFile{"SEGMAPDS", 4, 1, 2, "dataset"};
 
 }  // namespace
 
@@ -199,7 +201,10 @@ Result<Dataset> load_dataset(const std::string& path) {
     o.centroid = {c[0], c[1], c[2]};
     o.points.resize(np);
     r.get_bytes(o.points.data(), np * sizeof(Eigen::Vector3f), "points");
-    if (o.semantic > kBuilding) { r.fail("semantic class " + std::to_string(o.semantic)); return Error{r.error()}; }
+    if (o.semantic > kBuilding && !(o.semantic == kUnknownSemantic && version >= 2)) {
+      r.fail("semantic class " + std::to_string(o.semantic));
+      return Error{r.error()};
+    }
   }
   if (r.offset() != b.size() - 4) { r.fail("trailing bytes"); return Error{r.error()}; }
   return d;
@@ -377,39 +382,16 @@ namespace {
 // Pairs of sequences (a < b) of one object whose last views correspond
 // geometrically; across passes only, or also within one.
 SequencePairs linked_sequences(const Dataset& d, const CorrespondenceParams& params, bool other_pass_only) {
-  const auto seqs = sequence_ranges(d);
+  LastViews views(d, params);
   std::map<uint32_t, std::vector<size_t>> by_object;
-  for (size_t s = 0; s < seqs.size(); ++s) {
-    const uint32_t obj = d.observations[seqs[s].second - 1].object;
-    if (obj != 0) by_object[obj].push_back(s);
-  }
-  const float r = static_cast<float>(params.overlap_radius_m);
-  // The last view's index of a sequence, made when it is first compared and
-  // kept: a sequence meets every other of its object.
-  std::vector<std::unique_ptr<PointIndex>> index(seqs.size());
-  const auto last_index = [&](size_t s) -> const PointIndex& {
-    if (!index[s]) index[s] = std::make_unique<PointIndex>(d.observations[seqs[s].second - 1].points, r);
-    return *index[s];
-  };
+  for (size_t s = 0; s < views.sequences().size(); ++s)
+    if (views.last(s).object != 0) by_object[views.last(s).object].push_back(s);
   SequencePairs out;
-  for (const auto& [obj, list] : by_object) {
+  for (const auto& [obj, list] : by_object)
     for (size_t i = 0; i < list.size(); ++i)
-      for (size_t j = i + 1; j < list.size(); ++j) {
-        const auto& a = seqs[list[i]];
-        const auto& b = seqs[list[j]];
-        const Observation &a0 = d.observations[a.first], &b0 = d.observations[b.first];
-        const Observation &al = d.observations[a.second - 1], &bl = d.observations[b.second - 1];
-        const bool apart = a0.run != b0.run || al.time + params.min_gap_s < b0.time || bl.time + params.min_gap_s < a0.time;
-        if (other_pass_only && !apart) continue;
-        if (!((al.centroid - bl.centroid).norm() <= params.max_centroid_distance_m)) continue;
-        if (params.min_overlap > 0) {
-          if (last_index(list[j]).fraction_within(al.points, r) < params.min_overlap ||
-              last_index(list[i]).fraction_within(bl.points, r) < params.min_overlap)
-            continue;
-        }
-        out.emplace_back(list[i], list[j]);
-      }
-  }
+      for (size_t j = i + 1; j < list.size(); ++j)
+        if ((!other_pass_only || views.other_passes(list[i], list[j])) && views.correspond(list[i], list[j]))
+          out.emplace_back(list[i], list[j]);
   return out;
 }
 

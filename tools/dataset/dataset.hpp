@@ -18,12 +18,14 @@
 #include <Eigen/Core>
 
 #include "core/common/result.hpp"
+#include "core/io/recording.hpp"
 #include "core/pipeline/front_end.hpp"
 
 namespace segmap::dataset {
 
-// The semantics head's classes (reference §7.4).
-enum Semantic : uint8_t { kOtherClass = 0, kVehicle = 1, kBuilding = 2 };
+// The semantics head's classes (reference §7.4); kUnknownSemantic: views of
+// unlabelled data, which the semantics head neither trains nor is scored on.
+enum Semantic : uint8_t { kOtherClass = 0, kVehicle = 1, kBuilding = 2, kUnknownSemantic = 255 };
 // SemanticKITTI class id -> semantics head class.
 uint8_t semantic_of_kitti_class(uint16_t kitti_class);
 
@@ -137,5 +139,33 @@ using SequencePairs = std::vector<std::pair<size_t, size_t>>;
 // Two sequences observed the same object on different passes (different runs,
 // or the same run more than `min_gap_s` apart) and correspond as `params` says.
 SequencePairs correspondences(const Dataset& d, const CorrespondenceParams& params = {});
+
+// Without labels (a user's own folders or ROS 2 recordings, io/recording.hpp,
+// with poses: a folder's poses.txt, else its odometry): the classes come from
+// the data, the reference implementation's way (§12.4). The views of one
+// persistent segment are a sequence; sequences join when the front end merged
+// their segments, and when their last views correspond under the given poses
+// (CorrespondenceParams: the same object on another pass, or split from it on
+// this one). A class of at least min_class_views views becomes an object id;
+// semantics are kUnknownSemantic.
+struct UnlabelledParams {
+  BuildParams build;
+  CorrespondenceParams correspondence;
+  size_t min_class_views = 2;
+  bool IsValid(std::string* error) const;
+};
+
+struct UnlabelledReport {
+  size_t scans = 0, sequences = 0;
+  size_t merges = 0;          // sequence pairs the front end merged
+  size_t overlaps = 0;        // sequence pairs whose last views correspond, within a pass or across
+  size_t across_passes = 0;   // ...of which on other passes
+  size_t classes = 0;         // of min_class_views or more views
+  size_t classes_across_passes = 0;
+};
+
+Status build_unlabelled(const std::vector<std::string>& inputs, const io::RecordingTopics& topics,
+                        const UnlabelledParams& params, Dataset* out, UnlabelledReport* report = nullptr,
+                        const std::function<void(size_t, size_t, size_t)>& progress = {});
 
 }  // namespace segmap::dataset

@@ -301,7 +301,7 @@ Reconstruction reconstruction(const Evaluation& ev, const Retrieval& r, const ev
 Semantics semantics(const Evaluation& ev, const eval::Descriptors& main_aligned) {
   Semantics out;
   for (size_t i = 0; i < ev.data.observations.size(); ++i) {
-    if (ev.data.observations[i].object == 0) continue;
+    if (ev.data.observations[i].object == 0 || ev.data.observations[i].semantic == dataset::kUnknownSemantic) continue;
     float logits[kernels::kSemanticClasses];
     ev.models[0].net->classify(main_aligned.row(i), 1, logits);
     const int got = static_cast<int>(std::max_element(logits, logits + 3) - logits);

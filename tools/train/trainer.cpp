@@ -240,7 +240,7 @@ void train_semantics(const Dataset& d, SegMapNet& net, SemanticsNet& sem, const 
   bool seq_val = false;
   for (size_t i = 0; i < d.observations.size(); ++i) {
     const auto& o = d.observations[i];
-    if (o.object == 0) continue;
+    if (o.object == 0 || o.semantic == dataset::kUnknownSemantic) continue;
     if (o.sequence != last_seq) { last_seq = o.sequence; seq_val = to_val(rng); }
     (seq_val ? val : train).push_back(i);
   }
