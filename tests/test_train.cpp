@@ -291,6 +291,75 @@ TEST(Train, DecoderImportIsTheInverseOfItsExport) {
   }
 }
 
+// A model file read back into the networks (segmap train --from) computes what
+// the file computes: the descriptor (the file's standardisation applied to the
+// network's raw one), its decoding and its semantics. The shipped model:
+// batch norm folded, standardised, with int8 layers.
+TEST(Train, ImportedModelComputesWhatTheModelFileComputes) {
+  kernels::Model model;
+  std::string why;
+  ASSERT_TRUE(kernels::load_model(std::string(SEGMAP_SOURCE_DIR) + "/models/segmap64.segmapnn", &model, &why)) << why;
+  ASSERT_FALSE(model.descriptor_mean.empty()) << "the shipped model is standardised";
+  SegMapNet net(64, 10);
+  SemanticsNet sem(64);
+  ASSERT_TRUE(import_model(model, net.get(), sem.get(), &why)) << why;
+  net->eval();
+  sem->eval();
+  const auto grids = random_grids(6, 21);
+  torch::NoGradGuard no_grad;
+  auto x = torch::zeros({6, 1, kernels::kGridX, kernels::kGridY, kernels::kGridZ});
+  auto s = torch::zeros({6, 3});
+  for (int k = 0; k < 6; ++k) {
+    for (int v = 0; v < kernels::kGridVoxels; ++v) x.data_ptr<float>()[k * kernels::kGridVoxels + v] = grids[k].occupancy[v];
+    for (int a = 0; a < 3; ++a) s.data_ptr<float>()[k * 3 + a] = grids[k].scale[a];
+  }
+  const auto raw = net->encode(x, s).contiguous();
+  const auto recon = torch::sigmoid(net->decode_logits(raw)).contiguous();
+  const auto logits = sem->forward(raw).contiguous();
+  for (int k = 0; k < 6; ++k) {
+    std::vector<float> want(64), got(raw.data_ptr<float>() + k * 64, raw.data_ptr<float>() + (k + 1) * 64);
+    kernels::reference_describe(model, grids[k], want.data());
+    kernels::standardize(model, got.data(), 1);
+    for (int i = 0; i < 64; ++i) EXPECT_NEAR(got[i], want[i], 1e-3f * std::max(1.f, std::abs(want[i]))) << k << " " << i;
+    std::vector<float> dec(kernels::kGridVoxels), lg(3);
+    kernels::reference_decode(model, want.data(), dec.data());
+    const float* r = recon.data_ptr<float>() + k * kernels::kGridVoxels;
+    for (int v = 0; v < kernels::kGridVoxels; v += 13) ASSERT_NEAR(dec[v], r[v], 1e-3f) << "voxel " << v;
+    kernels::reference_classify(model, want.data(), lg.data());
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(lg[c], logits.data_ptr<float>()[k * 3 + c], 1e-3f * std::max(1.f, std::abs(lg[c])));
+  }
+  SegMapNet other(32, 10);
+  EXPECT_FALSE(import_model(model, other.get(), sem.get(), &why));
+  EXPECT_THAT(why, ::testing::HasSubstr("descriptor has 64 values, the network's 32"));
+}
+
+// Fine-tuning: trained from the shipped model, the first epoch already
+// decodes (validation L_r) far better than the same epoch from random weights.
+TEST(Train, FineTuningStartsFromTheModelFile) {
+  const dataset::Dataset data = first_sequences(small_dataset(), 4);
+  const std::string dir = test::temp_dir("fine_tune");
+  TrainParams p;
+  p.epochs = 1;
+  p.semantics_epochs = 0;
+  p.decoder.epochs = 0;
+  auto scratch = train(data, p, dir + "/scratch", false, {});
+  ASSERT_TRUE(scratch.ok()) << scratch.error();
+  p.from_model = std::string(SEGMAP_SOURCE_DIR) + "/models/segmap64.segmapnn";
+  auto tuned = train(data, p, dir + "/tuned", false, {});
+  ASSERT_TRUE(tuned.ok()) << tuned.error();
+  const double from_scratch = scratch->epochs.at(0).val_lr, from_model = tuned->epochs.at(0).val_lr;
+  std::cout << "[measured] validation L_r after one epoch: " << from_scratch << " from random weights, " << from_model
+            << " from the shipped model\n";
+  EXPECT_LT(from_model, 0.7 * from_scratch);
+  auto log = read_file(dir + "/tuned/train.json");
+  ASSERT_TRUE(log.ok());
+  EXPECT_EQ(nlohmann::json::parse(*log).at("from_model"), p.from_model);
+  p.from_model = dir + "/none.segmapnn";
+  auto missing = train(data, p, dir + "/missing", false, {});
+  ASSERT_FALSE(missing.ok());
+  EXPECT_THAT(missing.error(), ::testing::HasSubstr("none.segmapnn"));
+}
+
 // The refinement tests' training and validation views: object classes, 30 % validation.
 dataset::Split refinement_split(const dataset::Dataset& data) {
   return dataset::split_by_sequence(data, dataset::assign_classes(data, 2, dataset::ClassBy::object), 0.3, 1);

@@ -65,11 +65,69 @@ void export_decoder(SegMapNetImpl& net, kernels::Model* m) {
   m->deconv3 = conv(net.deconv3->weight, {}, true);
 }
 
+namespace {
+
+torch::Tensor tensor(const std::vector<float>& v, std::vector<int64_t> shape) {
+  return torch::from_blob(const_cast<float*>(v.data()), shape, torch::kFloat32).clone();
+}
+
+// kernels [in][out] -> torch Linear [out][in].
+void import_dense(const kernels::DenseLayer& l, torch::nn::Linear& t) {
+  t->weight.copy_(tensor(l.w, {l.in, l.out}).t());
+  t->bias.copy_(tensor(l.b, {l.out}));
+}
+
+// A layer fed the standardised descriptor (x - mean) / scale, made to take x:
+// W' = W diag(1 / scale), b' = b - W (mean / scale).
+void unfold_standardisation(const kernels::Model& m, torch::nn::Linear& t) {
+  if (m.descriptor_mean.empty()) return;
+  const auto mean = tensor(m.descriptor_mean, {m.descriptor_size});
+  const auto scale = tensor(m.descriptor_scale, {m.descriptor_size});
+  const auto w = t->weight.clone();
+  t->weight.copy_(w / scale.unsqueeze(0));
+  t->bias.copy_(t->bias - torch::mv(w, mean / scale));
+}
+
+}  // namespace
+
+bool import_model(const kernels::Model& m, SegMapNetImpl* net, SemanticsNetImpl* semantics, std::string* error) {
+  torch::NoGradGuard no_grad;
+  const auto same = [&](const char* what, int64_t a, int64_t b) {
+    if (a == b) return true;
+    *error = std::string("the model's ") + what + " has " + std::to_string(a) + " values, the network's " + std::to_string(b);
+    return false;
+  };
+  if (!same("descriptor", m.descriptor_size, net->descriptor_size) || !same("dense1", m.dense1.out, net->dense1->weight.size(0)) ||
+      !same("dense1 input", m.dense1.in, net->dense1->weight.size(1)) || !same("conv1", m.conv1.cout, net->conv1->weight.size(0)) ||
+      !same("conv2", m.conv2.cout, net->conv2->weight.size(0)) || !same("conv3", m.conv3.cout, net->conv3->weight.size(0)) ||
+      !same("semantics layer", m.sem1.out, semantics->sem1->weight.size(0)))
+    return false;
+  // kernels [kx][ky][kz][cin][cout] -> Conv3d [cout][cin][kx][ky][kz]
+  auto conv = [&](const kernels::ConvLayer& l, torch::nn::Conv3d& t) {
+    t->weight.copy_(tensor(l.w, {3, 3, 3, l.cin, l.cout}).permute({4, 3, 0, 1, 2}));
+    t->bias.copy_(tensor(l.b, {l.cout}));
+  };
+  conv(m.conv1, net->conv1);
+  conv(m.conv2, net->conv2);
+  conv(m.conv3, net->conv3);
+  import_dense(m.dense1, net->dense1);
+  import_dense(m.dense2, net->descriptor);
+  // The identity: a = weight / sqrt(var + eps) = 1, c = bias - a * mean = 0.
+  auto& bn = net->bn_dense1;
+  bn->weight.fill_(1.0);
+  bn->bias.zero_();
+  bn->running_mean.zero_();
+  bn->running_var.fill_(1.0 - bn->options.eps());
+  import_decoder(m, net);
+  unfold_standardisation(m, net->dec_dense);
+  import_dense(m.sem1, semantics->sem1);
+  import_dense(m.sem2, semantics->sem2);
+  unfold_standardisation(m, semantics->sem1);
+  return true;
+}
+
 void import_decoder(const kernels::Model& m, SegMapNetImpl* net) {
   torch::NoGradGuard no_grad;
-  auto tensor = [](const std::vector<float>& v, std::vector<int64_t> shape) {
-    return torch::from_blob(const_cast<float*>(v.data()), shape, torch::kFloat32).clone();
-  };
   const auto& d = m.dec_dense;  // kernels [in][out] -> torch [out][in]
   net->dec_dense->weight.copy_(tensor(d.w, {d.in, d.out}).t());
   net->dec_dense->bias.copy_(tensor(d.b, {d.out}));

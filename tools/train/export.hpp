@@ -18,4 +18,13 @@ kernels::Model to_model(SegMapNetImpl& net, SemanticsNetImpl* semantics);
 void export_decoder(SegMapNetImpl& net, kernels::Model* m);
 void import_decoder(const kernels::Model& m, SegMapNetImpl* net);
 
+// A whole model file back into the networks, so that training starts from it
+// (segmap train --from): the encoder, the decoder and the semantics head take
+// its weights; bn_dense1 becomes the identity (its statistics are in the
+// file's descriptor layer); the file's standardisation is unfolded from the
+// decoder and the semantics head, which take the raw descriptor here. The
+// class head is the dataset's and stays as it is. False when the file's
+// shapes are not the network's.
+bool import_model(const kernels::Model& m, SegMapNetImpl* net, SemanticsNetImpl* semantics, std::string* error);
+
 }  // namespace segmap::train

@@ -32,6 +32,7 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
   p.semantics_epochs = cli::value(opt, "--semantics-epochs", p.semantics_epochs);
   p.learning_rate = cli::value(opt, "--learning-rate", p.learning_rate);
   p.decoder.epochs = cli::value(opt, "--decoder-epochs", p.decoder.epochs);
+  if (opt.count("--from")) p.from_model = opt.at("--from");
   p.decoder.learning_rate = cli::value(opt, "--decoder-learning-rate", p.decoder.learning_rate);
   p.decoder.gamma = cli::value(opt, "--decoder-gamma", p.decoder.gamma);
   p.autoencoder = opt.count("--autoencoder") > 0;

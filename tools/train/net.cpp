@@ -184,7 +184,7 @@ SegMapNetImpl::SegMapNetImpl(int d, int n_classes) : descriptor_size(d), classes
   xavier(deconv1); xavier(deconv2); xavier(deconv3);
 }
 
-torch::Tensor SegMapNetImpl::encode(const torch::Tensor& grids, const torch::Tensor& scales) {
+torch::Tensor SegMapNetImpl::features(const torch::Tensor& grids, const torch::Tensor& scales) {
   // relu(max) = max(relu), and the gradients are the same: pooling first
   // leaves the rectifier an eighth of the values.
   auto x = torch::relu(F::max_pool3d(conv1(grids), F::MaxPool3dFuncOptions(2)));
@@ -192,8 +192,11 @@ torch::Tensor SegMapNetImpl::encode(const torch::Tensor& grids, const torch::Ten
   x = torch::relu(conv3(x));
   x = x.permute({0, 2, 3, 4, 1}).reshape({x.size(0), 16384});
   x = torch::cat({x, scales}, 1);
-  x = dropout_dense1(bn_dense1(torch::relu(dense1(x))));
-  return torch::relu(descriptor(x));
+  return torch::relu(dense1(x));
+}
+
+torch::Tensor SegMapNetImpl::encode(const torch::Tensor& grids, const torch::Tensor& scales) {
+  return torch::relu(descriptor(dropout_dense1(bn_dense1(features(grids, scales)))));
 }
 
 torch::Tensor SegMapNetImpl::classify(const torch::Tensor& d) {

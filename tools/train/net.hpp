@@ -16,6 +16,8 @@ struct SegMapNetImpl : torch::nn::Module {
 
   // Pre-batch-norm descriptor (the one used at run time), N x D.
   torch::Tensor encode(const torch::Tensor& grids, const torch::Tensor& scales);
+  // What bn_dense1 normalises: relu(dense1(conv features, scales)), N x 512.
+  torch::Tensor features(const torch::Tensor& grids, const torch::Tensor& scales);
   // Class logits from a descriptor (bn_descriptor -> dropout -> classes).
   torch::Tensor classify(const torch::Tensor& descriptor);
   // Reconstruction logits (before the sigmoid), N x X*Y*Z.

@@ -25,6 +25,7 @@ inline std::vector<cli::OptionSpec> train_options() {
           {"--batch", true, "batch size (default 64)", cli::Kind::kInteger, 1},
           {"--autoencoder", false, "the AE baseline: reconstruction loss only"},
           {"--resume", false, "continue from DIR/checkpoint.pt"},
+          {"--from", true, "start from this model file's weights (e.g. models/segmap64.segmapnn): fine-tune it on DATASET"},
           {"--threads", true, "CPU threads (default 2)", cli::Kind::kInteger, 1, 256},
           {"--seed", true, "seed (default 1)", cli::Kind::kInteger, 0},
           {"--semantics-epochs", true, "epochs of the semantics head (default 60)", cli::Kind::kInteger, 0},

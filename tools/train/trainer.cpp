@@ -109,6 +109,7 @@ std::string log_json(const TrainReport& r, const TrainParams& p) {
   j.key("device").value(r.device);
   j.key("descriptor_size").value(p.descriptor_size);
   j.key("autoencoder").value(p.autoencoder);
+  if (!p.from_model.empty()) j.key("from_model").value(p.from_model);
   j.key("classes").value(r.classes);
   // The autoencoder too: its views and their split come from the classes.
   j.key("classes_by").value(dataset::class_by_name(p.class_by));
@@ -227,6 +228,32 @@ Status load_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Ad
     return Error{path + ": cannot read checkpoint: " + e.what_without_backtrace()};
   }
   return Status::Ok();
+}
+
+// A network that starts from a model file has bn_dense1 as the identity
+// (import_model); in training, batch norm divides by the batch's own spread,
+// which would undo the file's weights on the first step. Its scale and shift
+// become the spread and mean of what it normalises on plain training views,
+// and its moving statistics the same: the identity still, in both modes.
+void fit_batch_norm(const Dataset& d, const std::vector<size_t>& views, const TrainParams& p, SegMapNet& net) {
+  torch::NoGradGuard no_grad;
+  net->eval();
+  std::vector<size_t> sample;
+  for (size_t k = 0; k < views.size() && sample.size() < 1024; ++k) sample.push_back(views[(k * 7919) % views.size()]);
+  std::vector<torch::Tensor> parts;
+  for (size_t b = 0; b < sample.size(); b += 64) {
+    Batch batch = make_batch(d, sample, b, std::min(sample.size(), b + 64), {}, p.augment, nullptr, torch::kCPU);
+    parts.push_back(net->features(batch.grids, batch.scales));
+  }
+  if (parts.empty()) return;
+  const auto h = torch::cat(parts, 0);
+  const auto mean = h.mean(0);
+  const auto var = h.var(0, /*unbiased=*/false);
+  auto& bn = net->bn_dense1;
+  bn->running_mean.copy_(mean);
+  bn->running_var.copy_(var);
+  bn->weight.copy_(torch::sqrt(var + bn->options.eps()));
+  bn->bias.copy_(mean);
 }
 
 // Trains the semantics head on frozen descriptors of un-augmented views.
@@ -359,7 +386,15 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
   const torch::Device device = torch::cuda::is_available() ? torch::kCUDA : torch::kCPU;
   report.device = device == torch::kCPU ? "cpu, " + std::to_string(p.threads) + " threads" : "cuda";
   SegMapNet net(p.descriptor_size, report.classes);
+  SemanticsNet sem(p.descriptor_size);
+  if (!p.from_model.empty() && !resume) {
+    kernels::Model from;
+    if (!kernels::load_model(p.from_model, &from, &why)) return Error{"train: " + why};
+    if (!import_model(from, net.get(), sem.get(), &why)) return Error{"train: " + p.from_model + ": " + why};
+    fit_batch_norm(data, split.train, p, net);
+  }
   net->to(device);
+  sem->to(device);
   torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(p.learning_rate));
   const std::string checkpoint = out_dir + "/checkpoint.pt";
   if (resume) {
@@ -441,8 +476,6 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
     if (Status s = write_file_atomically(out_dir + "/train.json", log_json(report, p)); !s) return Error{s.error()};
   }
 
-  SemanticsNet sem(p.descriptor_size);
-  sem->to(device);
   train_semantics(data, net, sem, p, device, &report, progress);
 
   net->to(torch::kCPU);

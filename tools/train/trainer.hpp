@@ -44,6 +44,10 @@ struct TrainParams {
   // autoencoder's over all views.
   int standardization_views = static_cast<int>(dataset::kStandardizationViews);
   int threads = 2;                  // libtorch intra-op threads (CPU)
+  // Start from this model file's weights (encoder, decoder, semantics head;
+  // train::import_model) instead of random ones: fine-tuning the shipped
+  // model on a user's data. Empty: random. Ignored on resume (the checkpoint).
+  std::string from_model;
   uint64_t seed = 1;
   dataset::AugmentParams augment;
   // After the export, the decoder alone trained further on the frozen
