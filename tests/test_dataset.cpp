@@ -3,6 +3,7 @@
 // segmappy import, class split rules, correspondences and augmentation.
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <numeric>
@@ -10,6 +11,7 @@
 #include <set>
 
 #include "core/common/files.hpp"
+#include "segmap/format/envelope.hpp"
 #include "core/description/preprocess.hpp"
 #include "test_support.hpp"
 #include "tools/dataset/augment.hpp"
@@ -419,6 +421,23 @@ TEST(Unlabelled, ClassesFoundWithoutLabelsAreTheSimulatedObjects) {
   ASSERT_EQ(back->observations.size(), b.found.observations.size());
   EXPECT_EQ(back->observations.front().semantic, kUnknownSemantic);
   EXPECT_EQ(back->observations.back().object, b.found.observations.back().object);
+  // Version 1 (before unknown semantics) still loads; unknown semantics in a version 1 file do not.
+  const auto as_version_1 = [&](const Dataset& d) {
+    EXPECT_TRUE(save_dataset(d, file).ok());
+    std::string bytes = *read_file(file);
+    const uint32_t one = 1;
+    std::memcpy(bytes.data() + 8, &one, 4);
+    bytes.resize(bytes.size() - 4);
+    format::seal(&bytes);
+    EXPECT_TRUE(write_file_atomically(file, bytes).ok());
+    return load_dataset(file);
+  };
+  auto labelled_v1 = as_version_1(b.labelled);
+  ASSERT_TRUE(labelled_v1.ok()) << labelled_v1.error();
+  EXPECT_EQ(labelled_v1->observations.size(), b.labelled.observations.size());
+  auto found_v1 = as_version_1(b.found);
+  ASSERT_FALSE(found_v1.ok());
+  EXPECT_THAT(found_v1.error(), testing::HasSubstr("semantic class 255"));
 }
 
 // The real revisit (KITTI 08, opposite directions, the refined relative pose):

@@ -116,7 +116,7 @@ TEST(Envelope, EveryFormatCarriesIt) {
   const std::map<std::string, format::Envelope> envelopes = {
       {"map", {"SEGMAPMP", 4, 1, 4, "map"}},
       {"model", {"SEGMAPNN", 4, 1, 1, "model"}},
-      {"dataset", {"SEGMAPDS", 4, 1, 1, "dataset"}},
+      {"dataset", {"SEGMAPDS", 4, 1, 2, "dataset"}},
       {"frame", daemon::kFrameEnvelope}};
   for (const auto& [name, bytes] : files) {
     for (const auto& [as, e] : envelopes) {

@@ -192,7 +192,7 @@ Result<Recording> open_mcap(const std::string& path, const RecordingTopics& want
     if (!odometry) return Error{odometry.error()};
   }
 
-  // The clouds' stamps and frame, read from their headers.
+  // The clouds' stamps and frame, from their headers (the points are read when a scan is due).
   auto clouds = messages_of(f, *points);
   if (!clouds) return Error{clouds.error()};
   if (clouds->empty()) return Error{path + ": topic " + points->name + " holds no messages"};
@@ -201,10 +201,10 @@ Result<Recording> open_mcap(const std::string& path, const RecordingTopics& want
   for (const auto& m : *clouds) {
     auto bytes = mcap::read_message(f, m);
     if (!bytes) return Error{bytes.error()};
-    auto scan = ros2::decode_point_cloud2(*bytes);
-    if (!scan) return Error{message_at(f, m) + points->name + ": " + scan.error()};
-    if (cloud_frame.empty()) cloud_frame = scan->header.frame_id;
-    stamps.push_back(scan->header.stamp);
+    auto header = ros2::decode_header(*bytes);
+    if (!header) return Error{message_at(f, m) + points->name + ": " + header.error()};
+    if (cloud_frame.empty()) cloud_frame = header->frame_id;
+    stamps.push_back(header->stamp);
   }
 
   // The robot's frame, and where the LiDAR sits in it.

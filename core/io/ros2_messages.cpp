@@ -178,6 +178,14 @@ Result<Scan> decode_point_cloud2(std::string_view cdr) {
   return scan;
 }
 
+Result<Header> decode_header(std::string_view cdr) {
+  auto begun = begin(cdr, "std_msgs/msg/Header");
+  if (!begun) return Error{begun.error()};
+  Cdr& r = *begun;
+  Header h = r.header();
+  return finish(r, std::move(h), "std_msgs/msg/Header");
+}
+
 Result<StampedTransform> decode_odometry(std::string_view cdr) {
   auto begun = begin(cdr, kOdometry);
   if (!begun) return Error{begun.error()};

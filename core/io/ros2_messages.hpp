@@ -41,6 +41,9 @@ struct StampedTransform {
 };
 
 Result<Scan> decode_point_cloud2(std::string_view cdr);
+// The header alone of a message that starts with one (PointCloud2, Odometry):
+// a recording's scans are indexed by their stamps without decoding the points.
+Result<Header> decode_header(std::string_view cdr);
 Result<StampedTransform> decode_odometry(std::string_view cdr);  // the pose; twist and covariances are not read
 Result<std::vector<StampedTransform>> decode_tf_message(std::string_view cdr);
 
