@@ -264,6 +264,8 @@ DaemonReport Daemon::report() const {
     rr.batches = rb->batches.load(std::memory_order_relaxed);
     rr.dropped = rb->out.dropped();
     rr.input_dropped = rb->live.dropped();
+    rr.stale_frames = rb->stale_frames.load(std::memory_order_relaxed);
+    rr.stale_batches = rb->stale_batches.load(std::memory_order_relaxed);
     rr.odometry_skipped = rb->odometry_skipped.load(std::memory_order_relaxed);
     rr.finished = rb->finished.load(std::memory_order_relaxed);
     r.robots.push_back(rr);
@@ -324,7 +326,8 @@ std::string Daemon::report_text(const DaemonReport& r) {
   }
   for (const auto& rb : r.robots)
     s << rb.name << ": " << rb.scans << " scans, " << rb.batches << " batches localized, " << rb.dropped
-      << " batches dropped, " << rb.input_dropped << " frames dropped, " << rb.bad_scans << " bad scans\n";
+      << " batches dropped, " << rb.input_dropped << " frames dropped, " << rb.stale_frames << " frames and "
+      << rb.stale_batches << " batches stale, " << rb.bad_scans << " bad scans\n";
   return s.str();
 }
 
@@ -355,6 +358,7 @@ std::string Daemon::report_json(const DaemonReport& r) {
     const RobotReport& rb = r.robots[i];
     j.begin_object().key("name").value(rb.name).key("scans").value(rb.scans).key("bad_scans").value(rb.bad_scans);
     j.key("batches").value(rb.batches).key("dropped").value(rb.dropped).key("input_dropped").value(rb.input_dropped);
+    j.key("stale_frames").value(rb.stale_frames).key("stale_batches").value(rb.stale_batches);
     j.key("odometry_skipped").value(rb.odometry_skipped).key("finished").value(rb.finished);
     j.key("stages").begin_object();
     for (size_t s = 0; s < static_cast<size_t>(Stage::kCount); ++s) {
@@ -377,13 +381,16 @@ std::string Daemon::report_prometheus(const DaemonReport& r) {
     out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " " + type + "\n";
     for (const auto& [labels, value] : v) out += std::string(name) + labels + " " + std::to_string(value) + "\n";
   };
-  std::vector<std::pair<std::string, uint64_t>> drops, scans;
+  std::vector<std::pair<std::string, uint64_t>> drops, stale, scans;
   for (const auto& rb : r.robots) {
     drops.push_back({"{robot=\"" + rb.name + "\",queue=\"localization\"}", rb.dropped});
     drops.push_back({"{robot=\"" + rb.name + "\",queue=\"input\"}", rb.input_dropped});
+    stale.push_back({"{robot=\"" + rb.name + "\",queue=\"input\"}", rb.stale_frames});
+    stale.push_back({"{robot=\"" + rb.name + "\",queue=\"localization\"}", rb.stale_batches});
     scans.push_back({"{robot=\"" + rb.name + "\"}", rb.scans});
   }
   counter("segmap_dropped_total", "Items dropped by a full queue", drops);
+  counter("segmap_stale_total", "Live frames dropped for waiting longer than stale_after_s", stale);
   counter("segmap_scans_total", "Scans through the front end", scans);
   counter("segmap_frames_total", "Socket frames",
           {{"{result=\"accepted\"}", r.frames_accepted}, {"{result=\"rejected\"}", r.frames_rejected},

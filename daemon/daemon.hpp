@@ -33,6 +33,7 @@ const char* stage_name(Stage s);
 struct RobotReport {
   std::string name;
   uint64_t scans = 0, bad_scans = 0, batches = 0, dropped = 0, input_dropped = 0, odometry_skipped = 0;
+  uint64_t stale_frames = 0, stale_batches = 0;  // live: dropped for waiting longer than stale_after_s
   bool finished = false;
 };
 

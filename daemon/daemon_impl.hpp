@@ -97,6 +97,7 @@ struct Robot {
   std::atomic<bool> finished{false};
   std::atomic<int64_t> heartbeat_ns{0};
   std::atomic<uint64_t> scans{0}, bad_scans{0}, odometry_skipped{0};
+  std::atomic<uint64_t> stale_frames{0}, stale_batches{0};  // live: dropped for waiting longer than stale_after_s
   Histograms robot_stages;   // robot thread's stages
   // Written by the localization thread.
   Histograms loc_stages;

@@ -12,6 +12,7 @@ void Daemon::Impl::localization_loop(Control ctl) {
   if (!events) log->error("{}: cannot open for appending; localizations only go to the log", ctl.events_path);
   int64_t last_snapshot = now_ns();
   const int64_t merge_wait_ns = static_cast<int64_t>(config.daemon.merge_wait_s * 1e9);
+  const int64_t stale_ns = static_cast<int64_t>(config.daemon.stale_after_s * 1e9);
   const bool background_optimisation = config.daemon.optimise_in_background;
   const bool strict_order = config.daemon.rate == DaemonParams::Rate::kFast && !socket;
   BatchMsg msg;
@@ -102,6 +103,16 @@ void Daemon::Impl::localization_loop(Control ctl) {
     r.wake.ring();  // room in its queue for a batch it holds or waits to push
     SegmentBatch& b = msg.batch;
     r.last_time = b.time;
+    if (r.is_live() && stale_ns > 0 && now_ns() - msg.arrived_ns > stale_ns) {
+      // Too late to be worth localizing: its descriptions go, its merges and retirements stay.
+      r.carried_merges.insert(r.carried_merges.end(), b.merges.begin(), b.merges.end());
+      r.carried_retired.insert(r.carried_retired.end(), b.retired.begin(), b.retired.end());
+      const uint64_t n = r.stale_batches.fetch_add(1, std::memory_order_relaxed) + 1;
+      if ((n & (n - 1)) == 0)
+        log->warn("{}: a batch reached localization {:.0f} ms after its frame (stale_after_s {:.3f}): dropped ({} so far)",
+                  r.input.name, (now_ns() - msg.arrived_ns) * 1e-6, config.daemon.stale_after_s, n);
+      continue;
+    }
     if (!r.carried_merges.empty() || !r.carried_retired.empty()) {
       b.merges.insert(b.merges.begin(), r.carried_merges.begin(), r.carried_merges.end());
       b.retired.insert(b.retired.begin(), r.carried_retired.begin(), r.carried_retired.end());

@@ -7,6 +7,7 @@ namespace segmap::daemon {
 void Daemon::Impl::robot_loop(Robot& r) {
   const bool fast = config.daemon.rate == DaemonParams::Rate::kFast;
   const int64_t start_ns = now_ns() + static_cast<int64_t>(r.input.start_offset_s * 1e9);
+  const int64_t stale_ns = static_cast<int64_t>(config.daemon.stale_after_s * 1e9);
   size_t next = 0;
   LiveFrame live;
   auto handle = [&](const PointCloud& scan, double time, const Eigen::Isometry3d& recorded, int64_t arrived) {
@@ -44,7 +45,15 @@ void Daemon::Impl::robot_loop(Robot& r) {
         continue;
       }
       // Ingest of a live frame: from parsed (socket thread) to taken up here.
-      r.robot_stages.record(Stage::kIngest, seconds_between(live.received_ns, now_ns()));
+      const int64_t waited_ns = now_ns() - live.received_ns;
+      if (stale_ns > 0 && waited_ns > stale_ns) {
+        const uint64_t n = r.stale_frames.fetch_add(1, std::memory_order_relaxed) + 1;
+        if ((n & (n - 1)) == 0)  // 1, 2, 4, ...: the log says it without drowning in it
+          log->warn("{}: a frame waited {:.0f} ms for the front end (stale_after_s {:.3f}): dropped ({} so far)",
+                    r.input.name, waited_ns * 1e-6, config.daemon.stale_after_s, n);
+        continue;
+      }
+      r.robot_stages.record(Stage::kIngest, waited_ns * 1e-9);
       handle(live.frame.points, live.frame.time, live.frame.pose, live.received_ns);
       continue;
     }

@@ -8,7 +8,7 @@
 // (Daemon::healthy, as segmapd asks it); and how long the daemon took to
 // catch up once the senders stopped. JSON with --json.
 //   perf_overload [--world DIR | --route R] [--robots N] [--rate HZ] [--points K] [--seconds S] [--recover-seconds S]
-//                 [--turns T] [--queue-capacity N] [--max-stall S] [--json F]
+//                 [--turns T] [--queue-capacity N] [--stale-after S] [--max-stall S] [--json F]
 #include <dirent.h>
 #include <sys/socket.h>
 #include <sys/un.h>
@@ -123,6 +123,7 @@ struct Phase {
 
 struct Totals {  // summed over robots, from the report
   uint64_t accepted = 0, scans = 0, input_dropped = 0, batches = 0, dropped = 0;
+  uint64_t stale_frames = 0, stale_batches = 0;  // dropped for waiting longer than daemon.stale_after_s
   HistogramSnapshot end_to_end;
 };
 Totals totals(const daemon::DaemonReport& r) {
@@ -133,6 +134,8 @@ Totals totals(const daemon::DaemonReport& r) {
     t.input_dropped += rb.input_dropped;
     t.batches += rb.batches;
     t.dropped += rb.dropped;
+    t.stale_frames += rb.stale_frames;
+    t.stale_batches += rb.stale_batches;
   }
   for (const auto& h : r.histograms)
     if (h.stage == "end_to_end") t.end_to_end.merge(h.data);
@@ -152,7 +155,7 @@ int main(int argc, char** argv) {
   keep_freed_memory_for_reuse();  // as segmapd does
   std::string world_dir, json_out, route_spec = "loop:1200:3";
   int robots = 2, points = 3, turns = 8, queue_capacity = 32;
-  double rate = 20, seconds = 30, recover_seconds = 15, max_stall_s = 5;
+  double rate = 20, seconds = 30, recover_seconds = 15, max_stall_s = 5, stale_after_s = 1.0;
   CLI::App app("segmapd under overload: faster and denser live input, then the recorded rate, then none.", "perf_overload");
   using command_line::Kind;
   using command_line::value_check;
@@ -165,6 +168,8 @@ int main(int argc, char** argv) {
   app.add_option("--recover-seconds", recover_seconds, "10 Hz phase after it, s (default 15)")->check(value_check(Kind::kNumber, 0, 3600));
   app.add_option("--queue-capacity", queue_capacity, "daemon.queue_capacity (default 32, the service's)")
       ->check(value_check(Kind::kInteger, 1, 100000));
+  app.add_option("--stale-after", stale_after_s, "daemon.stale_after_s (default 1, the service's; 0: no bound)")
+      ->check(value_check(Kind::kNumber, 0, 3600));
   app.add_option("--turns", turns, "description.turns (default 8, the service's)")->check(value_check(Kind::kInteger, 1, 32));
   app.add_option("--max-stall", max_stall_s, "a thread this long without progress starves the watchdog, s (default 5)")
       ->check(value_check(Kind::kNumber, 0.1, 600));
@@ -201,7 +206,7 @@ int main(int argc, char** argv) {
                      "int8 = true\nturns = " + std::to_string(turns) + "\nmax_views_per_scan = 8\n"
                      "[daemon]\nstate_dir = \"" + tmp + "/state\"\nsocket = \"" + sock + "\"\nsnapshot_interval_s = 0\n"
                      "max_points_per_frame = " + std::to_string(400000 * points) + "\nqueue_capacity = " +
-                     std::to_string(queue_capacity) + "\n";
+                     std::to_string(queue_capacity) + "\nstale_after_s = " + std::to_string(stale_after_s) + "\n";
   for (int r = 0; r < robots; ++r) toml += "[[robot]]\nname = \"robot_" + std::to_string(r) + "\"\n";
   auto cfg = parse_config(toml, "perf_overload.toml");
   if (!cfg) { std::fprintf(stderr, "perf_overload: %s\n", cfg.error().c_str()); return 1; }
@@ -285,7 +290,8 @@ int main(int argc, char** argv) {
   double catch_up_s = -1;
   while (std::chrono::duration<double>(Clock::now() - quiet_from).count() < 120) {
     const Totals t = totals(d.report());
-    if (t.accepted == sent.load() && t.scans + t.input_dropped == t.accepted && t.batches + t.dropped == t.scans) {
+    if (t.accepted == sent.load() && t.scans + t.input_dropped + t.stale_frames == t.accepted &&
+        t.batches + t.dropped + t.stale_batches == t.scans) {
       catch_up_s = std::chrono::duration<double>(Clock::now() - quiet_from).count();
       break;
     }
@@ -305,6 +311,7 @@ int main(int argc, char** argv) {
   JsonWriter j;
   j.begin_object().key("cpu").value(cpu).key("cores").value(static_cast<uint64_t>(std::thread::hardware_concurrency()));
   j.key("robots").value(robots).key("turns").value(turns).key("queue_capacity").value(cfg->daemon.queue_capacity);
+  j.key("stale_after_s").value(cfg->daemon.stale_after_s);
   j.key("phases").begin_array();
   Totals prev;
   for (size_t p = 0; p < std::size(phases); ++p) {
@@ -312,17 +319,21 @@ int main(int argc, char** argv) {
     const HistogramSnapshot e2e = minus(t.end_to_end, prev.end_to_end);
     const double achieved_hz = static_cast<double>(sent_per_phase[p]) / robots / std::max(phase_s[p], 1e-9);
     std::printf("%-9s %5.0f Hz x%d points, %4.0f s: sent %llu in %.0f s (%.1f Hz a robot; senders' CPU %.0f s), accepted %llu, "
-                "frames dropped %llu, batches dropped %llu; kept end-to-end p50 %.0f ms p99 %.0f ms\n",
+                "frames dropped %llu (stale %llu), batches dropped %llu (stale %llu); kept end-to-end p50 %.0f ms p99 %.0f ms\n",
                 phases[p].name, phases[p].rate_hz, phases[p].dense ? points : 1, phases[p].seconds,
                 static_cast<unsigned long long>(sent_per_phase[p]), phase_s[p], achieved_hz, sender_cpu_s[p], static_cast<unsigned long long>(t.accepted - prev.accepted),
                 static_cast<unsigned long long>(t.input_dropped - prev.input_dropped),
-                static_cast<unsigned long long>(t.dropped - prev.dropped), e2e.quantile(0.5) * 1e3, e2e.quantile(0.99) * 1e3);
+                static_cast<unsigned long long>(t.stale_frames - prev.stale_frames),
+                static_cast<unsigned long long>(t.dropped - prev.dropped),
+                static_cast<unsigned long long>(t.stale_batches - prev.stale_batches), e2e.quantile(0.5) * 1e3,
+                e2e.quantile(0.99) * 1e3);
     j.begin_object().key("name").value(phases[p].name).key("rate_hz").value(phases[p].rate_hz);
     j.key("points_factor").value(phases[p].dense ? points : 1).key("seconds").value(phases[p].seconds);
     j.key("sent").value(sent_per_phase[p]).key("sending_s").value(phase_s[p]).key("achieved_hz").value(achieved_hz);
     j.key("sender_cpu_s").value(sender_cpu_s[p]);
     j.key("accepted").value(t.accepted - prev.accepted);
     j.key("frames_dropped").value(t.input_dropped - prev.input_dropped).key("batches_dropped").value(t.dropped - prev.dropped);
+    j.key("frames_stale").value(t.stale_frames - prev.stale_frames).key("batches_stale").value(t.stale_batches - prev.stale_batches);
     j.key("end_to_end_ms").begin_object().key("count").value(e2e.count).key("p50").value(e2e.quantile(0.5) * 1e3);
     j.key("p99").value(e2e.quantile(0.99) * 1e3).end_object().end_object();
     prev = t;
@@ -342,7 +353,8 @@ int main(int argc, char** argv) {
   j.key("watchdog").begin_object().key("samples").value(samples.load()).key("starved").value(starved.load()).end_object();
   j.key("catch_up_s").value(catch_up_s).key("final").begin_object().key("accepted").value(end.accepted);
   j.key("scans").value(end.scans).key("frames_dropped").value(end.input_dropped).key("batches").value(end.batches);
-  j.key("batches_dropped").value(end.dropped).end_object().end_object();
+  j.key("batches_dropped").value(end.dropped).key("frames_stale").value(end.stale_frames);
+  j.key("batches_stale").value(end.stale_batches).end_object().end_object();
   std::printf("memory: RSS %.0f MB at start, %.0f MB at most; open descriptors %d..%d; watchdog starved in %llu of %llu "
               "samples; caught up %.1f s after the senders stopped\n",
               rss_first, rss_max, fd_min, fd_max, static_cast<unsigned long long>(starved.load()),

@@ -2,12 +2,14 @@
 # Keeps perf_overload runnable and what it counts consistent (no latency is
 # asserted: that is the benchmark's figure): every frame sent is accepted,
 # then described or counted as dropped; every batch localized or counted as
-# dropped; the daemon catches up once the senders stop; the watchdog is fed.
+# dropped (for a full queue, or stale: waiting longer than --stale-after); the
+# daemon catches up once the senders stop; the watchdog is fed.
 set -eu
 bench=$1
 out=$(mktemp)
 trap 'rm -f "$out"' EXIT
-"$bench" --route loop:160 --robots 2 --rate 20 --points 3 --seconds 3 --recover-seconds 2 --turns 1 --json "$out"
+"$bench" --route loop:160 --robots 2 --rate 20 --points 3 --seconds 3 --recover-seconds 2 --turns 1 --stale-after 0.2 \
+  --json "$out"
 python3 - "$out" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
@@ -15,8 +17,9 @@ over, rec = d["phases"]
 assert over["sent"] == 2 * 20 * 3 and rec["sent"] == 2 * 10 * 2, d["phases"]
 f = d["final"]
 assert f["accepted"] == over["sent"] + rec["sent"], f
-assert f["scans"] + f["frames_dropped"] == f["accepted"], f
-assert f["batches"] + f["batches_dropped"] == f["scans"], f
+assert d["stale_after_s"] == 0.2, d["stale_after_s"]
+assert f["scans"] + f["frames_dropped"] + f["frames_stale"] == f["accepted"], f
+assert f["batches"] + f["batches_dropped"] + f["batches_stale"] == f["scans"], f
 assert d["catch_up_s"] >= 0, d["catch_up_s"]
 assert d["watchdog"]["samples"] > 0 and d["watchdog"]["starved"] == 0, d["watchdog"]
 fds = {s["open_fds"] for s in d["every_second"]}  # sampled once the senders are connected

@@ -456,9 +456,10 @@ TEST(Daemon, SocketFedBySegmapSendGivesTheLocalizationsOfFileReplay) {
   // computes what the file replay computes. So the queues hold all 300
   // frames of a robot (nothing can drop, however slow or loaded the machine
   // is: CI runs tests in parallel), and the merge wait outlasts any lag
-  // one robot can have behind the other, which keeps the replay's time order.
+  // one robot can have behind the other, which keeps the replay's time order;
+  // no frame is too old to be worth localizing (stale_after_s = 0).
   const std::string toml = std::string(kCnn) + "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + sock +
-                           "\"\nqueue_capacity = 300\nmerge_wait_s = 300.0\noptimise_in_background = false\n"
+                           "\"\nqueue_capacity = 300\nmerge_wait_s = 300.0\nstale_after_s = 0\noptimise_in_background = false\n"
                            "[[robot]]\nname = \"alpha\"\n[[robot]]\nname = \"bravo\"\n";
   std::atomic<bool> sent{false};
   const DaemonRun run = run_daemon(
@@ -514,8 +515,9 @@ TEST(Daemon, MalformedTruncatedAndOversizedFramesAreCountedAndServingGoesOn) {
   ASSERT_TRUE(seq.ok());
   const std::string state = test::temp_dir("daemon_frames_state");
   const std::string sock = state + "/segmapd.sock";
+  // Every good frame is described, however long it waits (stale_after_s = 0: a sanitizer's slowness).
   const std::string toml = "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + sock +
-                           "\"\nmax_points_per_frame = 200000\n[[robot]]\nname = \"live\"\n";
+                           "\"\nmax_points_per_frame = 200000\nstale_after_s = 0\n[[robot]]\nname = \"live\"\n";
   auto frame_of = [&](size_t i, uint16_t robot) {
     daemon::Frame f;
     f.robot = robot;
@@ -552,6 +554,65 @@ TEST(Daemon, MalformedTruncatedAndOversizedFramesAreCountedAndServingGoesOn) {
   EXPECT_EQ(run.report.frames_unknown_robot, 1u);
   EXPECT_GE(run.report.frames_rejected, 3u);   // garbage, checksum, oversized
   EXPECT_EQ(run.report.socket_connections, 2u);
+}
+
+// A burst of frames faster than the front end takes them: those whose turn
+// comes later than stale_after_s after they arrived are dropped and counted,
+// every frame is accounted for, and what is kept waited less than the bound.
+TEST(Daemon, StaleFramesAreDroppedCountedAndWhatIsKeptIsFresh) {
+  const World w = simulate("loop:60", 3, 1, "daemon_frames");
+  auto seq = io::open_kitti_sequence(w.dirs[0]);
+  ASSERT_TRUE(seq.ok());
+  const std::string state = test::temp_dir("daemon_stale_state");
+  const std::string sock = state + "/segmapd.sock";
+  const double bound_s = 0.15;
+  // The service's descriptor (8 turns of the int8 CNN) on every point: tens of ms a scan.
+  const std::string toml = std::string(kCnn) + "turns = 8\n[filter]\ndecimate = false\n[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + sock +
+                           "\"\nqueue_capacity = 64\nstale_after_s = " + std::to_string(bound_s) +
+                           "\n[[robot]]\nname = \"live\"\n";
+  constexpr size_t kFrames = 40;
+  std::vector<std::string> frames;
+  for (size_t i = 0; i < kFrames; ++i) {
+    daemon::Frame f;
+    f.time = 0.1 * static_cast<double>(i);
+    f.pose = seq->poses[i];
+    f.points = *io::read_kitti_bin(seq->scan_files[i]);
+    frames.push_back(daemon::encode_frame(f));
+  }
+  const auto accounted = [](const daemon::RobotReport& r) {
+    return r.scans + r.stale_frames + r.input_dropped == kFrames && r.batches + r.stale_batches + r.dropped == r.scans;
+  };
+  const DaemonRun run = run_daemon(
+      toml, [&](const Daemon& d) { return accounted(d.report().robots[0]); },
+      [&] {
+        const int fd = connect_to(sock);
+        for (const auto& f : frames) send_bytes(fd, f);
+        ::close(fd);
+      },
+      120);
+  const daemon::RobotReport& r = run.report.robots[0];
+  EXPECT_TRUE(accounted(r)) << r.scans << " scans, " << r.stale_frames << " stale frames";
+  std::cout << "[measured] " << r.scans << " scans, " << r.stale_frames << " stale frames, " << r.stale_batches
+            << " stale batches, " << r.batches << " localized\n";
+  EXPECT_EQ(run.report.frames_accepted, kFrames);
+  EXPECT_GE(r.scans, 1u);
+  EXPECT_GE(r.stale_frames, 5u) << "a burst of 40 frames outruns a front end of tens of ms a scan and a 50 ms bound";
+  const HistogramSnapshot* ingest = stage(run.report, "ingest", 0);
+  ASSERT_NE(ingest, nullptr);
+  EXPECT_EQ(ingest->count, r.scans);
+  EXPECT_LE(ingest->max, bound_s);
+  // A batch localized was taken up within the bound of its frame's arrival: its
+  // end-to-end latency is at most the bound and its own localization.
+  const HistogramSnapshot* e2e = stage(run.report, "end_to_end", 0);
+  ASSERT_NE(e2e, nullptr);
+  EXPECT_EQ(e2e->count, r.batches);
+  double localizing_s = 0.01;
+  for (const char* name : {"match", "verify", "optimise"})
+    if (const HistogramSnapshot* h = stage(run.report, name, 0)) localizing_s += h->max;
+  EXPECT_LE(e2e->max, bound_s + localizing_s);
+  EXPECT_THAT(run.log, testing::HasSubstr("(stale_after_s 0.150): dropped (1 so far)"));
+  const std::string prometheus = Daemon::report_prometheus(run.report);
+  EXPECT_THAT(prometheus, testing::HasSubstr("segmap_stale_total{robot=\"live\",queue=\"input\"} " + std::to_string(r.stale_frames)));
 }
 
 // ---------------------------------------------------------------- crashes

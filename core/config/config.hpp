@@ -46,6 +46,10 @@ struct DaemonParams {
   std::vector<int> cpus;                      // robot i runs on cpus[i % size]; empty: unpinned
   int localization_cpu = -1;                  // -1: unpinned
   int queue_capacity = 32;                    // segment batches per robot queue
+  // Live robots: a frame whose turn comes this long after it was received (in
+  // the robot's input queue, or as a batch before localization) is dropped as
+  // stale and counted, so that what is kept stays within it. 0: no bound.
+  double stale_after_s = 1.0;
   enum class DropPolicy { kDropOldest, kDropNewest };
   DropPolicy drop_policy = DropPolicy::kDropOldest;  // when a robot's queue is full
   // Localization takes the robots' batches in time order. A fast replay

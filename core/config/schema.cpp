@@ -202,6 +202,9 @@ std::vector<ConfigKey> make_schema() {
              [](const Config& c) { return static_cast<int>(c.daemon.drop_policy); },
              [](Config& c, int i) { c.daemon.drop_policy = static_cast<DaemonParams::DropPolicy>(i); },
              "what a full robot queue drops"),
+      number("daemon", "stale_after_s", [](Config& c) { return &c.daemon.stale_after_s; }, 0, 3600,
+             "live robots: a frame whose turn comes (front end, then localization) longer than this after it was "
+             "received is dropped as stale and counted; 0: no bound"),
       number("daemon", "merge_wait_s", [](Config& c) { return &c.daemon.merge_wait_s; }, 0, 3600,
              "live: how long localization waits for a robot that may still send an older batch (latency against order)"),
       boolean("daemon", "optimise_in_background", [](Config& c) { return &c.daemon.optimise_in_background; },
