@@ -39,6 +39,18 @@ float max_abs(const float* a, size_t n) {
   return m;
 }
 
+// The network's input for kernel grids: occupancy N x 1 x X x Y x Z, scales N x 3.
+std::pair<torch::Tensor, torch::Tensor> network_input(const std::vector<kernels::SegmentGrid>& grids) {
+  const auto n = static_cast<int64_t>(grids.size());
+  auto x = torch::zeros({n, 1, kernels::kGridX, kernels::kGridY, kernels::kGridZ});
+  auto s = torch::zeros({n, 3});
+  for (int64_t k = 0; k < n; ++k) {
+    for (int v = 0; v < kernels::kGridVoxels; ++v) x.data_ptr<float>()[k * kernels::kGridVoxels + v] = grids[k].occupancy[v];
+    for (int a = 0; a < 3; ++a) s.data_ptr<float>()[k * 3 + a] = grids[k].scale[a];
+  }
+  return {x, s};
+}
+
 TEST(Train, ExportedModelComputesWhatTheTorchNetworkComputes) {
   torch::manual_seed(3);
   SegMapNet net(64, 10);
@@ -59,12 +71,7 @@ TEST(Train, ExportedModelComputesWhatTheTorchNetworkComputes) {
   const auto grids = random_grids(6, 9);
 
   torch::NoGradGuard no_grad;
-  auto x = torch::zeros({6, 1, kernels::kGridX, kernels::kGridY, kernels::kGridZ});
-  auto s = torch::zeros({6, 3});
-  for (int k = 0; k < 6; ++k) {
-    for (int v = 0; v < kernels::kGridVoxels; ++v) x.data_ptr<float>()[k * kernels::kGridVoxels + v] = grids[k].occupancy[v];
-    for (int a = 0; a < 3; ++a) s.data_ptr<float>()[k * 3 + a] = grids[k].scale[a];
-  }
+  const auto [x, s] = network_input(grids);
   const auto desc = net->encode(x, s).contiguous();
   const auto recon = torch::sigmoid(net->decode_logits(desc)).contiguous();
   const auto logits = sem->forward(desc).contiguous();
@@ -307,12 +314,7 @@ TEST(Train, ImportedModelComputesWhatTheModelFileComputes) {
   sem->eval();
   const auto grids = random_grids(6, 21);
   torch::NoGradGuard no_grad;
-  auto x = torch::zeros({6, 1, kernels::kGridX, kernels::kGridY, kernels::kGridZ});
-  auto s = torch::zeros({6, 3});
-  for (int k = 0; k < 6; ++k) {
-    for (int v = 0; v < kernels::kGridVoxels; ++v) x.data_ptr<float>()[k * kernels::kGridVoxels + v] = grids[k].occupancy[v];
-    for (int a = 0; a < 3; ++a) s.data_ptr<float>()[k * 3 + a] = grids[k].scale[a];
-  }
+  const auto [x, s] = network_input(grids);
   const auto raw = net->encode(x, s).contiguous();
   const auto recon = torch::sigmoid(net->decode_logits(raw)).contiguous();
   const auto logits = sem->forward(raw).contiguous();
