@@ -134,6 +134,23 @@ TEST(Recording, OrganisedCloudsAndTfAtHalfRateGiveTheLidarsScansAndPoses) {
   EXPECT_THAT(lidar.error(), HasSubstr("/tf holds no pose of velodyne"));
 }
 
+// Big-endian CDR messages with big-endian points (is_bigendian), in both cloud
+// layouts: the same scans, stamps and poses as the little-endian files.
+TEST(Recording, BigEndianMessagesAndPointsReadAsTheLittleEndianOnes) {
+  SEGMAP_REQUIRE_RECORDING_WRITER();
+  const std::string plain = bag("big_endian", "--big-endian --truth --compression zstd --robot " + robots()[1]);
+  io::RecordingTopics truth;
+  truth.truth = "/ground_truth";
+  auto rec = io::open_recording(plain, truth);
+  ASSERT_TRUE(rec.ok()) << rec.error();
+  expect_recording_is_folder(*rec, robots()[1], true, "big-endian");
+  const std::string organised = bag("big_endian_organised", "--big-endian --organised --tf --compression none --robot " + robots()[1]);
+  auto tf = io::open_recording(organised);
+  ASSERT_TRUE(tf.ok()) << tf.error();
+  EXPECT_TRUE(tf->notes.empty()) << tf->notes.front();
+  expect_recording_is_folder(*tf, robots()[1], false, "big-endian organised, /tf");
+}
+
 TEST(Recording, AmbiguousMissingAndForeignTopicsAreRefusedNamingWhatTheFileHolds) {
   SEGMAP_REQUIRE_RECORDING_WRITER();
   const std::string file = bag("two_lz4", two_robots("--truth --distractor --compression lz4"));

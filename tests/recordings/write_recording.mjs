@@ -5,7 +5,7 @@
 // did not write itself. Test tool only; never part of the product.
 //
 //   node write_recording.mjs --out FILE [--compression lz4|zstd|none] [--chunk-size BYTES]
-//        [--tf] [--organised] [--truth] [--odometry-every K] [--distractor]
+//        [--tf] [--organised] [--truth] [--odometry-every K] [--distractor] [--big-endian]
 //        --robot DIR[=NAMESPACE] ...
 //
 // Per robot (topics under NAMESPACE, "" for the root):
@@ -16,16 +16,17 @@
 //                    poses.txt), every K-th scan; --tf: on /tf instead, and the LiDAR's
 //                    mounting base_link -> velodyne on /tf_static
 //   ground_truth     nav_msgs/msg/Odometry of poses.txt (--truth)
-// --distractor adds /rosout (rcl_interfaces/msg/Log) messages.
+// --distractor adds /rosout (rcl_interfaces/msg/Log) messages; --big-endian writes every
+// message as big-endian CDR and the clouds' points big-endian (is_bigendian).
 import fs from "node:fs";
 import path from "node:path";
 import { McapWriter } from "@mcap/core";
-import { CdrWriter } from "@foxglove/cdr";
+import { CdrWriter, EncapsulationKind } from "@foxglove/cdr";
 import { execFileSync } from "node:child_process";
 import { init as zstdInit, compress as zstdCompress } from "@bokuweb/zstd-wasm";
 
 const args = process.argv.slice(2);
-const opt = { compression: "lz4", chunkSize: 1 << 20, robots: [], tf: false, organised: false, truth: false, every: 1, distractor: false };
+const opt = { compression: "lz4", chunkSize: 1 << 20, robots: [], tf: false, organised: false, truth: false, every: 1, distractor: false, bigEndian: false };
 for (let i = 0; i < args.length; ++i) {
   const a = args[i];
   if (a === "--out") opt.out = args[++i];
@@ -37,6 +38,7 @@ for (let i = 0; i < args.length; ++i) {
   else if (a === "--truth") opt.truth = true;
   else if (a === "--odometry-every") opt.every = Number(args[++i]);
   else if (a === "--distractor") opt.distractor = true;
+  else if (a === "--big-endian") opt.bigEndian = true;
   else { console.error(`write_recording: unknown argument ${a}`); process.exit(2); }
 }
 if (!opt.out || opt.robots.length === 0) { console.error("write_recording: --out FILE and --robot DIR are required"); process.exit(2); }
@@ -95,6 +97,10 @@ function quaternion(m) {  // [x, y, z, w] of a rotation matrix
   return [x, y, z, w];
 }
 
+function cdrWriter() {
+  return new CdrWriter({ kind: opt.bigEndian ? EncapsulationKind.CDR_BE : EncapsulationKind.CDR_LE });
+}
+
 function stamp(seconds) {
   let sec = Math.floor(seconds);
   let nsec = Math.round((seconds - sec) * 1e9);
@@ -114,7 +120,7 @@ function pose(w, T) {
 }
 
 function odometryMessage(st, T, child) {
-  const w = new CdrWriter();
+  const w = cdrWriter();
   header(w, st, "odom");
   w.string(child);
   pose(w, T);
@@ -125,7 +131,7 @@ function odometryMessage(st, T, child) {
 }
 
 function tfMessage(transforms) {  // [{st, parent, child, T}]
-  const w = new CdrWriter();
+  const w = cdrWriter();
   w.sequenceLength(transforms.length);
   for (const t of transforms) {
     header(w, t.st, t.parent);
@@ -147,9 +153,10 @@ function cloudMessage(st, bin, cloudFrame) {
     data = new Uint8Array(n * pointStep);
     const dst = new DataView(data.buffer);
     for (let i = 0; i < n; ++i) {
-      for (let k = 0; k < 4; ++k) dst.setFloat32(i * pointStep + 4 * k, src.getFloat32(16 * i + 4 * k, true), true);
-      dst.setUint16(i * pointStep + 16, i % 64, true);
-      dst.setFloat32(i * pointStep + 18, (i / n) * 0.1, true);
+      const le = !opt.bigEndian;
+      for (let k = 0; k < 4; ++k) dst.setFloat32(i * pointStep + 4 * k, src.getFloat32(16 * i + 4 * k, true), le);
+      dst.setUint16(i * pointStep + 16, i % 64, le);
+      dst.setFloat32(i * pointStep + 18, (i / n) * 0.1, le);
     }
   } else {
     // Rows of 512 slots; every 7th slot a hole (NaN), as a driver's organised cloud.
@@ -162,11 +169,12 @@ function cloudMessage(st, bin, cloudFrame) {
     const dst = new DataView(data.buffer);
     for (let s = 0; s < height * width; ++s) {
       const i = s < slots.length ? slots[s] : -1;
-      for (let k = 0; k < 3; ++k) dst.setFloat64(s * pointStep + 8 * k, i < 0 ? NaN : src.getFloat32(16 * i + 4 * k, true), true);
-      dst.setFloat32(s * pointStep + 24, i < 0 ? 0 : src.getFloat32(16 * i + 12, true), true);
+      const le = !opt.bigEndian;
+      for (let k = 0; k < 3; ++k) dst.setFloat64(s * pointStep + 8 * k, i < 0 ? NaN : src.getFloat32(16 * i + 4 * k, true), le);
+      dst.setFloat32(s * pointStep + 24, i < 0 ? 0 : src.getFloat32(16 * i + 12, true), le);
     }
   }
-  const w = new CdrWriter();
+  const w = cdrWriter();
   header(w, st, cloudFrame);
   w.uint32(height);
   w.uint32(width);
@@ -177,7 +185,7 @@ function cloudMessage(st, bin, cloudFrame) {
     w.uint8(datatype);
     w.uint32(1);
   }
-  w.uint8(0);  // is_bigendian
+  w.uint8(opt.bigEndian ? 1 : 0);  // is_bigendian
   w.uint32(pointStep);
   w.uint32(pointStep * width);
   w.uint8Array(data, true);
@@ -252,7 +260,7 @@ for (const spec of opt.robots) {
     if (gt !== null) events.push({ ns: st.ns, channelId: gt, data: () => odometryMessage(st, truth[i], cloudFrame) });
     if (logChannel !== undefined && i % 5 === 0) {
       events.push({ ns: st.ns, channelId: logChannel, data: () => {
-        const w = new CdrWriter();
+        const w = cdrWriter();
         w.int32(st.sec); w.uint32(st.nsec); w.uint8(20); w.string("sim"); w.string(`scan ${i}`); w.string("sim.cpp"); w.string("step"); w.uint32(1);
         return w.data;
       } });
