@@ -82,7 +82,7 @@ Result<Topic> pick(const mcap::File& f, const std::vector<Topic>& all, const std
                " (it holds " + list(all) + ")"};
 }
 
-Result<std::vector<mcap::MessageRef>> messages_of(const mcap::File& f, const Topic& t) {
+std::vector<mcap::MessageRef> messages_of(const mcap::File& f, const Topic& t) {
   std::vector<mcap::MessageRef> out;
   for (const auto& m : f.messages)
     if (t.channels.count(m.channel)) out.push_back(m);
@@ -94,18 +94,17 @@ std::string message_at(const mcap::File& f, const mcap::MessageRef& m) {
 }
 
 // Pose samples of an Odometry topic, or of the transforms to `frame` in a TF
-// topic; `*child` gets the Odometry's child frame.
-Result<std::vector<PoseSample>> pose_samples(const mcap::File& f, const Topic& t, const std::string& frame, std::string* child) {
-  auto refs = messages_of(f, t);
-  if (!refs) return Error{refs.error()};
+// topic; `*child` (when given) gets the first Odometry's child frame.
+Result<std::vector<PoseSample>> pose_samples(const mcap::File& f, const Topic& t, const std::string& frame,
+                                             std::string* child = nullptr) {
   std::vector<PoseSample> out;
-  for (const auto& m : *refs) {
+  for (const auto& m : messages_of(f, t)) {
     auto bytes = mcap::read_message(f, m);
     if (!bytes) return Error{bytes.error()};
     if (t.schema == ros2::kOdometry) {
       auto o = ros2::decode_odometry(*bytes);
       if (!o) return Error{message_at(f, m) + t.name + ": " + o.error()};
-      if (child && child->empty()) *child = o->child_frame_id;
+      if (child && out.empty()) *child = o->child_frame_id;
       out.push_back({o->header.stamp, o->parent_T_child});
     } else {
       auto tf = ros2::decode_tf_message(*bytes);
@@ -142,9 +141,7 @@ std::optional<ros2::StampedTransform> static_transform_to(const mcap::File& f, c
   std::optional<ros2::StampedTransform> found;
   for (const auto& t : all) {
     if (t.schema != ros2::kTFMessage || (t.name != "/tf_static" && t.name != under(ns, "tf_static"))) continue;
-    auto refs = messages_of(f, t);
-    if (!refs) continue;
-    for (const auto& m : *refs) {
+    for (const auto& m : messages_of(f, t)) {
       auto bytes = mcap::read_message(f, m);
       if (!bytes) continue;
       auto tf = ros2::decode_tf_message(*bytes);
@@ -193,12 +190,11 @@ Result<Recording> open_mcap(const std::string& path, const RecordingTopics& want
   }
 
   // The clouds' stamps and frame, from their headers (the points are read when a scan is due).
-  auto clouds = messages_of(f, *points);
-  if (!clouds) return Error{clouds.error()};
-  if (clouds->empty()) return Error{path + ": topic " + points->name + " holds no messages"};
+  const std::vector<mcap::MessageRef> clouds = messages_of(f, *points);
+  if (clouds.empty()) return Error{path + ": topic " + points->name + " holds no messages"};
   std::vector<double> stamps;
   std::string cloud_frame;
-  for (const auto& m : *clouds) {
+  for (const auto& m : clouds) {
     auto bytes = mcap::read_message(f, m);
     if (!bytes) return Error{bytes.error()};
     auto header = ros2::decode_header(*bytes);
@@ -207,52 +203,43 @@ Result<Recording> open_mcap(const std::string& path, const RecordingTopics& want
     stamps.push_back(header->stamp);
   }
 
-  // The robot's frame, and where the LiDAR sits in it.
+  // The robot's frame, its poses, and where the LiDAR sits in it.
+  const auto cloud_mount = static_transform_to(f, all, want.ns, cloud_frame);
   std::string robot_frame;
-  const bool tf = odometry->schema == ros2::kTFMessage;
-  if (tf) {
+  Result<std::vector<PoseSample>> odo = Error{""};
+  if (odometry->schema == ros2::kTFMessage) {
     robot_frame = want.frame.empty() ? cloud_frame : want.frame;
-    auto samples = pose_samples(f, *odometry, robot_frame, nullptr);
-    if (!samples) return Error{samples.error()};
-    if (samples->empty() && want.frame.empty()) {
-      if (auto mount = static_transform_to(f, all, want.ns, cloud_frame)) robot_frame = mount->header.frame_id;
+    odo = pose_samples(f, *odometry, robot_frame);
+    if (odo && odo->empty() && want.frame.empty() && cloud_mount) {
+      robot_frame = cloud_mount->header.frame_id;
+      odo = pose_samples(f, *odometry, robot_frame);
     }
   } else {
-    auto first = messages_of(f, *odometry);
-    if (!first) return Error{first.error()};
-    if (!first->empty()) {
-      auto bytes = mcap::read_message(f, first->front());
-      if (!bytes) return Error{bytes.error()};
-      auto o = ros2::decode_odometry(*bytes);
-      if (!o) return Error{message_at(f, first->front()) + odometry->name + ": " + o.error()};
-      robot_frame = o->child_frame_id;
-    }
+    odo = pose_samples(f, *odometry, "", &robot_frame);
   }
+  if (!odo) return Error{odo.error()};
+  if (odo->empty())
+    return Error{path + ": " + odometry->name + " holds no pose of " + (robot_frame.empty() ? "the robot" : robot_frame)};
   Eigen::Isometry3d mount = Eigen::Isometry3d::Identity();
   if (robot_frame != cloud_frame) {
-    auto m = static_transform_to(f, all, want.ns, cloud_frame);
-    if (m && m->header.frame_id == robot_frame) {
-      mount = m->parent_T_child;
+    if (cloud_mount && cloud_mount->header.frame_id == robot_frame) {
+      mount = cloud_mount->parent_T_child;
     } else {
       r.notes.push_back("no /tf_static transform " + robot_frame + " -> " + cloud_frame +
                         ": the LiDAR is taken to sit at the odometry's frame");
     }
   }
-  auto odo = pose_samples(f, *odometry, robot_frame, nullptr);
-  if (!odo) return Error{odo.error()};
-  if (odo->empty())
-    return Error{path + ": " + odometry->name + " holds no pose of " + (robot_frame.empty() ? "the robot" : robot_frame)};
   std::vector<PoseSample> truth;
   if (!want.truth.empty()) {
     auto t = pick(f, all, want.truth, want.ns, {ros2::kOdometry}, "--truth-topic");
     if (!t) return Error{t.error()};
-    auto s = pose_samples(f, *t, "", nullptr);
+    auto s = pose_samples(f, *t, "");
     if (!s) return Error{s.error()};
     truth = std::move(*s);
   }
 
   size_t out_of_order = 0, without_pose = 0, without_truth = 0;
-  for (size_t i = 0; i < clouds->size(); ++i) {
+  for (size_t i = 0; i < clouds.size(); ++i) {
     if (!r.times.empty() && stamps[i] <= r.times.back()) { ++out_of_order; continue; }
     Eigen::Isometry3d pose;
     if (!pose_at(*odo, stamps[i], want.max_pose_gap_s, &pose)) { ++without_pose; continue; }
@@ -261,7 +248,7 @@ Result<Recording> open_mcap(const std::string& path, const RecordingTopics& want
     r.times.push_back(stamps[i]);
     r.odometry.push_back(pose * mount);
     r.poses.push_back(true_pose * mount);
-    r.clouds.push_back((*clouds)[i]);
+    r.clouds.push_back(clouds[i]);
   }
   if (truth.empty() || without_truth > 0) r.poses.clear();
   if (without_truth > 0) r.notes.push_back(std::to_string(without_truth) + " scans without a true pose: no ground truth used");
@@ -292,7 +279,7 @@ Result<PointCloud> read_scan(const Recording& r, size_t i) {
   auto bytes = mcap::read_message(r.mcap, m);
   if (!bytes) return Error{bytes.error()};
   auto scan = ros2::decode_point_cloud2(*bytes);
-  if (!scan) return Error{r.mcap.path + ": offset " + std::to_string(m.record_offset) + ": " + scan.error()};
+  if (!scan) return Error{message_at(r.mcap, m) + scan.error()};
   return std::move(scan->cloud);
 }
 

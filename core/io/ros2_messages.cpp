@@ -77,6 +77,14 @@ struct Cdr {
     T.linear() = quat.normalized().toRotationMatrix();
     T.translation() = t;
     return T;
+  }  // Header, child frame, pose: geometry_msgs/TransformStamped, and how
+  // nav_msgs/Odometry begins.
+  StampedTransform stamped() {
+    StampedTransform t;
+    t.header = header();
+    t.child_frame_id = string();
+    t.parent_T_child = pose();
+    return t;
   }
 };
 
@@ -190,10 +198,7 @@ Result<StampedTransform> decode_odometry(std::string_view cdr) {
   auto begun = begin(cdr, kOdometry);
   if (!begun) return Error{begun.error()};
   Cdr& r = *begun;
-  StampedTransform t;
-  t.header = r.header();
-  t.child_frame_id = r.string();
-  t.parent_T_child = r.pose();
+  StampedTransform t = r.stamped();
   return finish(r, std::move(t), kOdometry);
 }
 
@@ -204,13 +209,7 @@ Result<std::vector<StampedTransform>> decode_tf_message(std::string_view cdr) {
   std::vector<StampedTransform> out;
   const auto n = r.number<uint32_t>();
   if (n > cdr.size()) return Error{std::string(kTFMessage) + ": " + std::to_string(n) + " transforms in " + std::to_string(cdr.size()) + " bytes"};
-  for (uint32_t i = 0; i < n && r.ok(); ++i) {
-    StampedTransform t;
-    t.header = r.header();
-    t.child_frame_id = r.string();
-    t.parent_T_child = r.pose();
-    out.push_back(std::move(t));
-  }
+  for (uint32_t i = 0; i < n && r.ok(); ++i) out.push_back(r.stamped());
   return finish(r, std::move(out), kTFMessage);
 }
 

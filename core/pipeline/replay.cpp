@@ -88,15 +88,12 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     }
     robots[r].pipeline = std::make_unique<RobotPipeline>(config, source, first + static_cast<int>(r), *model);
   }
-  auto time_of = [&](const Robot& rb, size_t i) {
-    return rb.seq.times[i];
-  };
   ReplayResult result;
   while (true) {
     const int pick = earliest_robot(robots.size(), [&](size_t r) -> std::optional<double> {
       const Robot& rb = robots[r];
       if (rb.next >= rb.seq.size()) return std::nullopt;
-      return time_of(rb, rb.next);
+      return rb.seq.times[rb.next];
     });
     if (pick < 0) break;
     Robot& rb = robots[static_cast<size_t>(pick)];
@@ -104,7 +101,7 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     auto scan = io::read_scan(rb.seq, i);
     if (!scan) return Error{scan.error()};
     const Eigen::Isometry3d recorded = rb.pipeline->uses_icp() ? Eigen::Isometry3d::Identity() : rb.odometry[i];
-    const SegmentBatch& batch = rb.pipeline->step(*scan, time_of(rb, i), recorded);
+    const SegmentBatch& batch = rb.pipeline->step(*scan, rb.seq.times[i], recorded);
     if (rb.pipeline->uses_icp()) rb.odometry.push_back(batch.odometry);
     const auto& found = localizer.process(batch);
     const RobotStepTimes& st = rb.pipeline->times();
@@ -143,7 +140,7 @@ Result<ReplayResult> replay(const std::vector<std::string>& dirs, const Config& 
     std::vector<Eigen::Vector3d> odo, est, gt;
     for (size_t i = 0; i < rb.nodes.size(); ++i) {
       const Eigen::Isometry3d p = localizer.graph().pose(rb.nodes[i]);
-      out.optimised.push_back({time_of(rb, i), p});
+      out.optimised.push_back({rb.seq.times[i], p});
       odo.push_back(rb.odometry[i].translation());
       est.push_back(p.translation());
       if (!rb.seq.poses.empty()) gt.push_back(rb.seq.poses[i].translation());

@@ -17,6 +17,7 @@
 #include "tools/dataset/label_votes.hpp"
 #include "tools/dataset/last_views.hpp"
 #include "tools/dataset/point_index.hpp"
+#include "tools/dataset/sequences.hpp"
 #include "segmap/format/envelope.hpp"
 #include "segmap/kernels/model.hpp"
 
@@ -59,10 +60,7 @@ Status build_from_sequence(const std::string& dir, uint16_t run, uint32_t object
   const double prune_radius = params.front_end.local_map.radius_m + 10.0;
   const double voxel = params.front_end.local_map.voxel_size_m;
   const size_t n = seq->scan_files.size();
-  std::map<SegmentId, uint32_t> sequence_of;  // this run's segment id -> dataset sequence
-  uint32_t next_sequence = 0;
-  for (const auto& o : out->observations) next_sequence = std::max(next_sequence, o.sequence + 1);
-  std::map<uint32_t, size_t> object_points;
+  RunSequences sequences(*out, run, params.min_points);
 
   for (size_t i = 0; i < n; ++i) {
     auto scan = io::read_kitti_bin(seq->scan_files[i]);
@@ -77,29 +75,18 @@ Status build_from_sequence(const std::string& dir, uint16_t run, uint32_t object
       votes.add(DynamicVoxelGrid::key_of(fe.local_map().cell_of(pts.point(k))), pts.label[k]);
 
     for (const DescribedView& d : r.described) {
-      const Segment* seg = fe.history().find(d.id);
-      if (seg == nullptr || d.view_index >= seg->views.size()) continue;
-      const SegmentView& v = seg->views[d.view_index];
-      if (v.points.size() < params.min_points) continue;
+      std::optional<Observation> o = sequences.view(fe, d);
+      if (!o) continue;
       std::map<uint32_t, size_t> count;
-      for (const auto& p : v.points) ++count[votes.label(DynamicVoxelGrid::key_of(fe.local_map().cell_of(p)))];
+      for (const auto& p : o->points) ++count[votes.label(DynamicVoxelGrid::key_of(fe.local_map().cell_of(p)))];
       auto best = std::max_element(count.begin(), count.end(),
                                    [](const auto& a, const auto& b) { return a.second < b.second; });
       const uint32_t label = best->first;
-      const bool pure = static_cast<double>(best->second) >= params.min_purity * static_cast<double>(v.points.size());
-      Observation o;
-      auto [it, fresh] = sequence_of.try_emplace(d.id, next_sequence);
-      if (fresh) ++next_sequence;
-      o.sequence = it->second;
-      o.view = static_cast<uint32_t>(d.view_index);
+      const bool pure = static_cast<double>(best->second) >= params.min_purity * static_cast<double>(o->points.size());
       const uint32_t instance = io::instance_id(label);
-      o.object = pure && instance != 0 ? instance + object_offset : 0;
-      o.semantic = semantic_of_kitti_class(io::semantic_class(label));
-      o.run = run;
-      o.time = v.time;
-      o.centroid = v.centroid;
-      o.points = v.points;
-      out->observations.push_back(std::move(o));
+      o->object = pure && instance != 0 ? instance + object_offset : 0;
+      o->semantic = semantic_of_kitti_class(io::semantic_class(label));
+      out->observations.push_back(std::move(*o));
     }
     if (i % 100 == 99) {
       const Eigen::Vector3d robot = seq->poses[i].translation();
@@ -393,11 +380,6 @@ SequencePairs linked_sequences(const Dataset& d, const CorrespondenceParams& par
         if ((!other_pass_only || views.other_passes(list[i], list[j])) && views.correspond(list[i], list[j]))
           out.emplace_back(list[i], list[j]);
   return out;
-}
-
-size_t root(std::vector<size_t>& parent, size_t x) {
-  while (parent[x] != x) x = parent[x] = parent[parent[x]];
-  return x;
 }
 
 }  // namespace

@@ -6,14 +6,10 @@
 
 #include "tools/dataset/dataset.hpp"
 #include "tools/dataset/last_views.hpp"
+#include "tools/dataset/sequences.hpp"
 
 namespace segmap::dataset {
 namespace {
-
-size_t root(std::vector<size_t>& parent, size_t x) {
-  while (parent[x] != x) x = parent[x] = parent[parent[x]];
-  return x;
-}
 
 // One run through the front end on its poses; appends its views (object 0)
 // and the pairs of sequence numbers whose segments merged.
@@ -26,37 +22,24 @@ Status describe_run(const std::string& input, const io::RecordingTopics& topics,
   if (poses.size() != rec->size())
     return Error{input + ": training data without labels needs poses (poses.txt, odometry.txt or a recording's odometry)"};
   FrontEnd fe(params.build.front_end, run);
-  std::map<SegmentId, uint32_t> sequence_of;
-  uint32_t next_sequence = 0;
-  for (const auto& o : out->observations) next_sequence = std::max(next_sequence, o.sequence + 1);
+  RunSequences sequences(*out, run, params.build.min_points);
   for (size_t i = 0; i < rec->size(); ++i) {
     auto scan = io::read_scan(*rec, i);
     if (!scan) return Error{scan.error()};
     const FrameResult& r = fe.process(*scan, StampedPose{rec->times[i], poses[i]});
     for (const DescribedView& d : r.described) {
-      const Segment* seg = fe.history().find(d.id);
-      if (seg == nullptr || d.view_index >= seg->views.size()) continue;
-      const SegmentView& v = seg->views[d.view_index];
-      if (v.points.size() < params.build.min_points) continue;
-      auto [it, fresh] = sequence_of.try_emplace(d.id, next_sequence);
-      if (fresh) ++next_sequence;
-      Observation o;
-      o.sequence = it->second;
-      o.view = static_cast<uint32_t>(d.view_index);
-      o.semantic = kUnknownSemantic;
-      o.run = run;
-      o.time = v.time;
-      o.centroid = v.centroid;
-      o.points = v.points;
-      out->observations.push_back(std::move(o));
+      std::optional<Observation> o = sequences.view(fe, d);
+      if (!o) continue;
+      o->semantic = kUnknownSemantic;
+      out->observations.push_back(std::move(*o));
     }
     if (progress) progress(i + 1, rec->size());
   }
   report->scans += rec->size();
   for (const auto& [id, seg] : fe.history().segments()) {
     if (seg.merged_into == kNoId) continue;
-    auto a = sequence_of.find(id), b = sequence_of.find(seg.merged_into);
-    if (a != sequence_of.end() && b != sequence_of.end()) merged->emplace_back(a->second, b->second);
+    const auto a = sequences.sequence_of(id), b = sequences.sequence_of(seg.merged_into);
+    if (a && b) merged->emplace_back(*a, *b);
   }
   out->sources.resize(std::max<size_t>(out->sources.size(), run + 1u));
   out->sources[run] = input;
@@ -129,24 +112,22 @@ Status build_unlabelled(const std::vector<std::string>& inputs, const io::Record
   // Classes: groups of enough views, numbered above the objects already there.
   uint32_t next = 1;
   for (const auto& o : out->observations) next = std::max(next, o.object + 1);
-  std::map<size_t, size_t> views_of;
-  for (size_t s = 0; s < seqs.size(); ++s) views_of[root(parent, s)] += seqs[s].second - seqs[s].first;
-  std::map<size_t, uint32_t> object_of;
-  std::map<size_t, std::vector<size_t>> members;
+  std::map<size_t, std::vector<size_t>> members;  // root -> its sequences
   for (size_t s = 0; s < seqs.size(); ++s) members[root(parent, s)].push_back(s);
+  std::map<size_t, uint32_t> object_of;
   for (const auto& [g, list] : members) {
-    if (views_of[g] < params.min_class_views) continue;
+    size_t views_in_class = 0;
+    for (size_t m : list) views_in_class += seqs[m].second - seqs[m].first;
+    if (views_in_class < params.min_class_views) continue;
     object_of[g] = next++;
     ++report->classes;
     bool across = false;
     for (size_t i = 1; i < list.size() && !across; ++i) across = views.other_passes(list[0], list[i]);
     report->classes_across_passes += across;
   }
-  for (size_t s = 0; s < seqs.size(); ++s) {
-    auto it = object_of.find(root(parent, s));
-    if (it == object_of.end()) continue;
-    for (size_t i = seqs[s].first; i < seqs[s].second; ++i) out->observations[i].object = it->second;
-  }
+  for (const auto& [g, object] : object_of)
+    for (size_t m : members[g])
+      for (size_t i = seqs[m].first; i < seqs[m].second; ++i) out->observations[i].object = object;
   return Status::Ok();
 }
 
