@@ -68,7 +68,7 @@ if(SEGMAP_FUZZ)
   add_subdirectory(core)
   add_library(segmap_frame STATIC daemon/frame.cpp)
   target_link_libraries(segmap_frame PUBLIC segmap_core)
-  add_library(segmap_sensor STATIC tools/sim/sensor.cpp tools/sim/lidar.cpp tools/sim/raycast.cpp tools/sim/world.cpp
+  add_library(segmap_sensor STATIC tools/sim/sensor.cpp tools/sim/lidar.cpp tools/sim/raycast.cpp tools/sim/world.cpp tools/sim/street.cpp
               tools/sim/route.cpp)
   target_link_libraries(segmap_sensor PUBLIC segmap_core PRIVATE tomlplusplus::tomlplusplus)
   add_subdirectory(tests/fuzz)

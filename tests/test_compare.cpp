@@ -2,11 +2,15 @@
 // (tools/eval/compare.hpp): the Kolmogorov-Smirnov distance against a
 // brute-force one, and the statistics of real and simulated scans.
 #include <algorithm>
+#include <cstdio>
+#include <iostream>
 #include <random>
 
 #include "core/io/kitti.hpp"
 #include "test_support.hpp"
 #include "tools/eval/compare.hpp"
+#include "tools/sim/lidar.hpp"
+#include "tools/sim/route.hpp"
 
 namespace segmap::eval {
 namespace {
@@ -111,6 +115,70 @@ TEST(Compare, StatisticsOfRealScans) {
   EXPECT_LT(*std::max_element(el.begin(), el.end()), 5.0);
   // Comparing a set with itself reads no difference anywhere.
   for (const auto& c : compare_statistics(real, real)) EXPECT_EQ(c.ks, 0.0) << c.name;
+}
+
+double mean_ks(const std::vector<StatisticComparison>& stats) {
+  double sum = 0;
+  for (const auto& c : stats) sum += c.ks;
+  return stats.empty() ? 1.0 : sum / double(stats.size());
+}
+
+const StatisticComparison& statistic(const std::vector<StatisticComparison>& stats, const std::string& name) {
+  for (const auto& c : stats)
+    if (c.name == name) return c;
+  ADD_FAILURE() << "no statistic " << name;
+  return stats.front();
+}
+
+// The street-detail world set beside the real KITTI 00 scans of the same
+// places (frames 0-5, as scripts/compare-sim-real) is nearer to them than the
+// basic world, overall and in what it was made to change: more segments a
+// scan, segments that scatter about their planes, less of a scan on open ground.
+TEST(Compare, StreetDetailIsNearerToRealScansThanTheBasicWorld) {
+  SEGMAP_REQUIRE_SHARED("data/real_semantickitti/kitti00_000000-000005");
+  SEGMAP_REQUIRE_SHARED("data/kitti00_gt_poses/KITTI_00_gt.txt");
+  const auto params = full_density();
+  ScanStatistics real;
+  for (int f = 0; f < 6; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%06d.bin", f);
+    auto scan = io::read_kitti_bin(test::shared_path("data/real_semantickitti/kitti00_000000-000005/velodyne/") + name);
+    ASSERT_TRUE(scan.ok()) << scan.error();
+    add_scan_statistics(*scan, params, &real);
+  }
+  auto route = sim::load_route(test::shared_path("data/kitti00_gt_poses/KITTI_00_gt.txt"));
+  ASSERT_TRUE(route.ok()) << route.error();
+  const sim::LidarParams lidar;
+  *route = sim::resample_route(*route, lidar.rate_hz);
+  std::vector<StatisticComparison> by_detail[2];
+  for (const auto detail : {sim::WorldDetail::kBasic, sim::WorldDetail::kStreet}) {
+    sim::WorldParams wp;
+    wp.seed = 101;
+    wp.detail = detail;
+    auto world = sim::generate_world(*route, wp);
+    ASSERT_TRUE(world.ok()) << world.error();
+    const sim::Scene scene(*world);
+    ScanStatistics simulated;
+    for (size_t f = 0; f < 6; ++f) {
+      PointCloud scan;
+      sim::render_scan(scene, lidar, sim::sensor_pose(*world, route->samples[f], lidar.mount_height_m),
+                       route->samples[f].time, f, &scan);
+      add_scan_statistics(scan, params, &simulated);
+    }
+    by_detail[static_cast<int>(detail)] = compare_statistics(real, simulated);
+  }
+  const auto &basic = by_detail[0], &street = by_detail[1];
+  std::cout << "[measured] sim vs real KITTI 00 frames 0-5, mean KS: basic " << mean_ks(basic) << ", street "
+            << mean_ks(street) << "\n";
+  EXPECT_LT(mean_ks(street), mean_ks(basic) - 0.03);
+  auto nearer = [&](const std::string& name) {
+    const auto &b = statistic(basic, name), &s = statistic(street, name);
+    EXPECT_LT(std::abs(s.median_b - s.median_a), std::abs(b.median_b - b.median_a))
+        << name << ": real " << s.median_a << ", basic " << b.median_b << ", street " << s.median_b;
+  };
+  for (const char* name : {"scan.segments", "scan.ground_share", "segment.eigen.scattering",
+                           "segment.eigen.planarity", "segment.extent_major_m", "segment.extent_minor_m"})
+    nearer(name);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // The simulator: determinism, returns on the labelled surfaces, the same world
 // on every visit, drifting odometry, and a round trip through the KITTI reader
 // and the front end.
+#include <algorithm>
 #include <filesystem>
 #include <map>
 #include <set>
@@ -16,9 +17,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-World make_world(const Route& route, uint64_t seed) {
+World make_world(const Route& route, uint64_t seed, WorldDetail detail = WorldDetail::kBasic) {
   WorldParams p;
   p.seed = seed;
+  p.detail = detail;
   auto w = generate_world(route, p);
   EXPECT_TRUE(w.ok()) << w.error();
   return std::move(*w);
@@ -41,20 +43,23 @@ std::map<std::string, std::string> read_tree(const std::string& dir) {
 
 TEST(Sim, SameSeedGivesByteIdenticalOutputAndOtherSeedsOtherWorlds) {
   const Route route = loop_route(200);
-  const World w7 = make_world(route, 7);
-  const auto a = test::temp_dir("sim_a"), b = test::temp_dir("sim_b"), c = test::temp_dir("sim_c");
-  SimParams p = frames(10, 13);
-  p.threads = 2;
-  ASSERT_TRUE(simulate(w7, p, a, nullptr).ok());
-  p.threads = 1;
-  ASSERT_TRUE(simulate(make_world(route, 7), p, b, nullptr).ok());
-  const auto ta = read_tree(a), tb = read_tree(b);
-  ASSERT_EQ(ta.size(), 3u * 2 + 5);  // 3 scans + 3 label files + poses, odometry, times, calib, world.json
-  EXPECT_TRUE(ta == tb) << "same seed, different output";
-  ASSERT_TRUE(simulate(make_world(route, 8), p, c, nullptr).ok());
-  const auto tc = read_tree(c);
-  EXPECT_NE(ta.at("robot_0/world.json"), tc.at("robot_0/world.json"));
-  EXPECT_NE(ta.at("robot_0/velodyne/000000.bin"), tc.at("robot_0/velodyne/000000.bin"));
+  for (const auto detail : {WorldDetail::kBasic, WorldDetail::kStreet}) {
+    SCOPED_TRACE(detail == WorldDetail::kStreet ? "street" : "basic");
+    const World w7 = make_world(route, 7, detail);
+    const auto a = test::temp_dir("sim_a"), b = test::temp_dir("sim_b"), c = test::temp_dir("sim_c");
+    SimParams p = frames(10, 13);
+    p.threads = 2;
+    ASSERT_TRUE(simulate(w7, p, a, nullptr).ok());
+    p.threads = 1;
+    ASSERT_TRUE(simulate(make_world(route, 7, detail), p, b, nullptr).ok());
+    const auto ta = read_tree(a), tb = read_tree(b);
+    ASSERT_EQ(ta.size(), 3u * 2 + 5);  // 3 scans + 3 label files + poses, odometry, times, calib, world.json
+    EXPECT_TRUE(ta == tb) << "same seed, different output";
+    ASSERT_TRUE(simulate(make_world(route, 8, detail), p, c, nullptr).ok());
+    const auto tc = read_tree(c);
+    EXPECT_NE(ta.at("robot_0/world.json"), tc.at("robot_0/world.json"));
+    EXPECT_NE(ta.at("robot_0/velodyne/000000.bin"), tc.at("robot_0/velodyne/000000.bin"));
+  }
 }
 
 TEST(Sim, FrameRangeDoesNotChangeTheWorld) {
@@ -86,13 +91,11 @@ float surface_distance(const World& w, uint32_t label, const Eigen::Vector3f& p,
   return best;
 }
 
-TEST(Sim, EveryReturnLiesOnTheSurfaceItsLabelNames) {
+void expect_returns_on_labelled_surfaces(WorldDetail detail, std::map<uint16_t, size_t>* by_class) {
   const Route route = loop_route(300);
-  const World w = make_world(route, 11);
+  const World w = make_world(route, 11, detail);
   const Scene scene(w);
   LidarParams lidar;
-  size_t points = 0;
-  std::map<uint16_t, size_t> by_class;
   for (size_t f : {0, 90, 170}) {
     const Eigen::Isometry3d pose = sensor_pose(w, route.samples[f], lidar.mount_height_m);
     PointCloud scan;
@@ -106,11 +109,54 @@ TEST(Sim, EveryReturnLiesOnTheSurfaceItsLabelNames) {
       const float tol = (scan.label[i] >> 16) == 0 ? 0.12f : 0.1f;
       ASSERT_LE(surface_distance(w, scan.label[i], p, route.samples[f].time), tol)
           << "frame " << f << " point " << i << " label " << (scan.label[i] & 0xFFFF) << "/" << (scan.label[i] >> 16);
-      ++by_class[scan.label[i] & 0xFFFF];
+      ++(*by_class)[scan.label[i] & 0xFFFF];
     }
-    points += scan.size();
   }
+}
+
+TEST(Sim, EveryReturnLiesOnTheSurfaceItsLabelNames) {
+  std::map<uint16_t, size_t> by_class;
+  expect_returns_on_labelled_surfaces(WorldDetail::kBasic, &by_class);
   for (uint16_t c : {kCar, kRoad, kSidewalk, kBuilding, kVegetation, kTerrain}) EXPECT_GT(by_class[c], 100u) << c;
+}
+
+// The street world: what it adds is there, seen, and on its surfaces.
+TEST(Sim, StreetDetailHoldsWhatRealStreetsShow) {
+  std::map<uint16_t, size_t> by_class;
+  expect_returns_on_labelled_surfaces(WorldDetail::kStreet, &by_class);
+  for (uint16_t c : {kCar, kRoad, kSidewalk, kBuilding, kVegetation, kTrunk, kTerrain, kPerson, kBicycle, kPole})
+    EXPECT_GT(by_class[c], 50u) << class_name(c);
+
+  const Route route = loop_route(600);
+  const World basic = make_world(route, 5), street = make_world(route, 5, WorldDetail::kStreet);
+  std::map<std::string, size_t> kinds;
+  size_t glass = 0, lobed_trees = 0, trees = 0, touching = 0;
+  for (const Object& o : street.objects) {
+    ++kinds[o.kind];
+    for (const Primitive& p : o.parts) glass += p.reflectivity <= 0.f;
+    if (o.kind == "tree") {
+      ++trees;
+      lobed_trees += std::count_if(o.parts.begin(), o.parts.end(),
+                                   [](const Primitive& p) { return p.semantic == kVegetation; }) >= 3;
+    }
+  }
+  for (const char* k : {"person", "bicycle", "hedge", "lamp", "parked_car", "building", "tree", "bush", "wall"})
+    EXPECT_GT(kinds[k], 0u) << k;
+  EXPECT_GT(glass, 100u) << "glazed facades and car windows";
+  EXPECT_EQ(lobed_trees, trees) << "every crown of several lobes or tiers";
+  // Hedges and planting stand against what is behind them: their footprints touch another object's box.
+  for (const Object& h : street.objects) {
+    if (h.kind != "hedge") continue;
+    const float rh = h.box_half.head<2>().norm();
+    for (const Object& o : street.objects)
+      if (&o != &h && !o.moving &&
+          (o.placement.position - h.placement.position).head<2>().norm() < rh + o.box_half.head<2>().norm()) {
+        ++touching;
+        break;
+      }
+  }
+  EXPECT_GT(touching, kinds["hedge"] / 2);
+  for (const Object& o : basic.objects) EXPECT_NE(o.kind, "person");
 }
 
 TEST(Sim, StaticObjectsAreTheSameOnEveryVisit) {

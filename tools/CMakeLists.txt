@@ -5,6 +5,7 @@ add_library(segmap_sim STATIC
   sim/route.cpp
   sim/sensor.cpp
   sim/simulate.cpp
+  sim/street.cpp
   sim/world.cpp
 )
 target_link_libraries(segmap_sim PUBLIC segmap_core Threads::Threads PRIVATE tomlplusplus::tomlplusplus)

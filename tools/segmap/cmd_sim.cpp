@@ -21,6 +21,11 @@ int run_sim(const std::vector<std::string>& positional, const std::map<std::stri
   p.robots = value(opt, "--robots", p.robots);
   p.threads = value(opt, "--threads", p.threads);
   p.world.change_fraction = value(opt, "--change-fraction", p.world.change_fraction);
+  if (opt.count("--detail")) {
+    const std::string& detail = opt.at("--detail");
+    if (detail == "street") p.world.detail = sim::WorldDetail::kStreet;
+    else if (detail != "basic") return usage_error("sim", "--detail expects basic or street, not '" + detail + "'");
+  }
   p.drift.translation = value(opt, "--drift-translation", p.drift.translation);
   p.drift.yaw_deg_per_m = value(opt, "--drift-yaw-deg-per-m", p.drift.yaw_deg_per_m);
   std::string why;
@@ -93,6 +98,7 @@ const Command& sim_command() {
        {"--robots", true, "split the frames into N robots driving at the same time (default 1)", Kind::kInteger, 1},
        {"--seed", true, "world and noise seed (default 7)", Kind::kInteger, 0},
        {"--threads", true, "render with T threads (default 1)", Kind::kInteger, 1, 256},
+       {"--detail", true, "world content: basic (default; free-standing objects) or street (docs/sim.md)"},
        {"--change-fraction", true, "fraction of parked cars moved or removed between passes (default 0.3)", Kind::kNumber},
        {"--drift-translation", true, "odometry scale error, fraction of distance (default 0.01)", Kind::kNumber},
        {"--drift-yaw-deg-per-m", true, "odometry heading drift (default 0.01)", Kind::kNumber}},

@@ -118,6 +118,11 @@ void render_scan(const Scene& scene, const LidarParams& lidar, const Eigen::Isom
       if (scene.static_grid().cast(o, d, best, key, &stamp_static, ray_id, &h2)) { hit = h2; best = h2.t; any = true; }
       if (dynamic.cast(o, d, best, key, &stamp_dynamic, ray_id, &h2)) { hit = h2; best = h2.t; any = true; }
       if (!any) continue;
+      // Glass: most rays pass or glance off without a return; a quarter come back weak from the pane.
+      if (hit.reflectivity <= 0.f) {
+        if (!rng.chance(0.25)) continue;
+        hit.reflectivity = 0.05f;
+      }
       const float range = hit.t + static_cast<float>(lidar.range_noise_m * rng.normal());
       if (range < lidar.min_range_m || range > lidar.max_range_m) continue;
       const Eigen::Vector3f p = range * ds;

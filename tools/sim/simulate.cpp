@@ -58,7 +58,7 @@ std::vector<RobotPlan> plan_robots(const World& world, const SimParams& params) 
 
 std::string world_json(const World& w) {
   JsonWriter j;
-  j.begin_object().key("route").value(w.route.name).key("seed").value(w.params.seed).key("objects").begin_array();
+  j.begin_object().key("route").value(w.route.name).key("seed").value(w.params.seed).key("detail").value(w.params.detail == WorldDetail::kStreet ? "street" : "basic").key("objects").begin_array();
   for (const auto& o : w.objects) {
     const Eigen::Vector3f& p = o.placement.position;
     j.begin_object()

@@ -6,13 +6,19 @@
 
 #include <Eigen/Geometry>
 
+#include "tools/sim/placer.hpp"
 #include "tools/sim/random.hpp"
+#include "tools/sim/shapes.hpp"
+#include "tools/sim/street.hpp"
 
 namespace segmap::sim {
 
 const char* class_name(uint16_t s) {
   switch (s) {
     case kCar: return "car";
+    case kBicycle: return "bicycle";
+    case kTruck: return "truck";
+    case kPerson: return "person";
     case kRoad: return "road";
     case kSidewalk: return "sidewalk";
     case kBuilding: return "building";
@@ -186,25 +192,6 @@ World::World(const Route& r, const WorldParams& p) : params(p), route(r), road(r
 // ---- Objects ----
 namespace {
 
-Primitive box(const Eigen::Vector3f& c, const Eigen::Vector3f& half, uint16_t sem, float refl, float yaw = 0) {
-  Primitive p;
-  p.shape = Primitive::Shape::kBox;
-  p.centre = c; p.half = half; p.semantic = sem; p.reflectivity = refl; p.yaw = yaw;
-  return p;
-}
-Primitive cylinder(const Eigen::Vector3f& c, float r, float half_h, uint16_t sem, float refl) {
-  Primitive p;
-  p.shape = Primitive::Shape::kCylinder;
-  p.centre = c; p.half = Eigen::Vector3f(r, r, half_h); p.semantic = sem; p.reflectivity = refl;
-  return p;
-}
-Primitive ellipsoid(const Eigen::Vector3f& c, const Eigen::Vector3f& radii, uint16_t sem, float refl, float density) {
-  Primitive p;
-  p.shape = Primitive::Shape::kEllipsoid;
-  p.centre = c; p.half = radii; p.semantic = sem; p.reflectivity = refl; p.density = density;
-  return p;
-}
-
 // Car bodies: at least three shapes (sedan, hatchback, SUV, van), 3.5-5 m long.
 void make_car(Rng& rng, Object* o) {
   const int shape = static_cast<int>(rng.uniform() * 4);
@@ -262,17 +249,8 @@ void make_building(Rng& rng, const Eigen::Vector2f& size, Object* o) {
     o->parts.push_back(box({L / 2 - wl / 2, D / 2 + wd / 2, H / 2}, {wl / 2, wd / 2, H / 2}, kBuilding, refl));
   }
   o->semantic = kBuilding;
-  Eigen::AlignedBox3f b;
-  b.setEmpty();
-  for (const auto& p : o->parts) { b.extend(p.centre - p.half); b.extend(p.centre + p.half); }
-  o->box_centre = b.center();
-  o->box_half = b.sizes() / 2;
+  fit_box(o);
 }
-
-struct Placed {
-  Eigen::Vector2f centre;
-  float radius;
-};
 
 }  // namespace
 
@@ -308,6 +286,65 @@ bool placement_at(const World& w, const Object& o, double t, Placement* at) {
   return true;
 }
 
+void park(Placer& placer, Rng& rng, Object& o, const Road::Nearest& near, double t_end) {
+  const WorldParams& params = placer.world().params;
+  const Eigen::Vector2d normal = near.side * Eigen::Vector2d(-near.direction.y(), near.direction.x());
+  const float road_yaw = static_cast<float>(std::atan2(near.direction.y(), near.direction.x()));
+  o.kind = "parked_car";
+  const Eigen::Vector2d at = near.foot + normal * (params.road_half_width_m - 1.15);
+  const float yaw = road_yaw + (rng.chance(0.5) ? static_cast<float>(M_PI) : 0.f);
+  float radius = o.box_half.head<2>().norm() + 0.4f;
+  Eigen::Vector2d centre = at;
+  if (rng.chance(params.change_fraction)) {
+    o.changes = true;
+    o.change_time = rng.uniform(0, std::max(1.0, t_end));
+    o.removed = rng.chance(0.5);
+    const double shift = (rng.chance(0.5) ? 1 : -1) * rng.uniform(1.5, 3.0);
+    const Eigen::Vector2d b = at + shift * near.direction;
+    o.moved_to = placer.stand(b, yaw);
+    if (!o.removed) {  // reserve room for both stands
+      radius += static_cast<float>(std::abs(shift)) / 2;
+      centre = 0.5 * (at + b);
+    }
+  }
+  placer.add(o, placer.stand(at, yaw), centre.cast<float>(), radius);
+}
+
+bool place_building(Placer& placer, Rng& rng, const Road::Nearest& near,
+                    void (*make)(Rng&, const Eigen::Vector2f&, Object*), Frontage* frontage) {
+  const World& w = placer.world();
+  const double walk_end = w.params.road_half_width_m + w.params.sidewalk_width_m;
+  const Eigen::Vector2d normal = near.side * Eigen::Vector2d(-near.direction.y(), near.direction.x());
+  const Eigen::Vector2f size(static_cast<float>(rng.uniform(8, 20)), static_cast<float>(rng.uniform(8, 16)));
+  // Facades line the street a few metres behind the sidewalk; the object's -y faces the road.
+  const double front = walk_end + rng.uniform(1.0, 7.0);
+  const Eigen::Vector2d centre = near.foot + normal * (front + size.y() / 2 + 0.6);
+  const Eigen::Vector2d along = near.direction;
+  for (double a : {-0.5, 0.5})
+    for (double b : {-0.5, 0.5}) {
+      const Eigen::Vector2d corner = centre + a * size.x() * along + b * size.y() * normal;
+      if (w.road.nearest(corner, walk_end + 2).distance < walk_end + 0.5) return false;
+    }
+  Object o;
+  make(rng, size, &o);
+  o.kind = "building";
+  // Object frame: x along the road, +y away from it.
+  const float yaw = static_cast<float>(std::atan2(normal.y(), normal.x()) - M_PI / 2);
+  const float radius = o.box_half.head<2>().norm() + 0.5f;
+  // Sink the base to the lowest corner so the building never floats.
+  float base = INFINITY;
+  for (double a : {-0.5, 0.5})
+    for (double b : {-0.5, 0.5}) {
+      const Eigen::Vector2d q = centre + a * size.x() * along + b * size.y() * normal;
+      base = std::min(base, w.terrain.height(static_cast<float>(q.x()), static_cast<float>(q.y())));
+    }
+  Placement at = placer.stand(centre, yaw);
+  at.position.z() = base - 0.2f;
+  if (!placer.add(o, at, centre.cast<float>(), radius)) return false;
+  if (frontage) *frontage = {centre - normal * (size.y() / 2), along, normal, size.x()};
+  return true;
+}
+
 Result<World> generate_world(const Route& route, const WorldParams& params) {
   std::string why;
   if (!params.IsValid(&why)) return Error{"world: " + why};
@@ -324,73 +361,29 @@ Result<World> generate_world(const Route& route, const WorldParams& params) {
   }
   const double t_end = route.samples.back().time;
   const double road = params.road_half_width_m, walk_end = road + params.sidewalk_width_m;
-  std::map<std::pair<int, int>, std::vector<Placed>> placed;  // by 20 m cell, for overlap checks
-  auto free_at = [&](const Eigen::Vector2f& c, float r) {
-    const int cx = static_cast<int>(std::floor(c.x() / cell)), cy = static_cast<int>(std::floor(c.y() / cell));
-    for (int dx = -2; dx <= 2; ++dx)
-      for (int dy = -2; dy <= 2; ++dy) {
-        auto it = placed.find({cx + dx, cy + dy});
-        if (it == placed.end()) continue;
-        for (const auto& q : it->second)
-          if ((q.centre - c).norm() < q.radius + r) return false;
-      }
-    return true;
-  };
-  auto reserve = [&](const Eigen::Vector2f& c, float r) {
-    placed[{static_cast<int>(std::floor(c.x() / cell)), static_cast<int>(std::floor(c.y() / cell))}].push_back({c, r});
-  };
-  auto stand = [&](const Eigen::Vector2d& xy, float yaw) {
-    Placement at;
-    at.position = Eigen::Vector3f(static_cast<float>(xy.x()), static_cast<float>(xy.y()),
-                                  w.terrain.height(static_cast<float>(xy.x()), static_cast<float>(xy.y())));
-    at.yaw = yaw;
-    return at;
-  };
-  // Places o at `at` if the circle (centre, radius) is free of earlier objects.
-  auto add = [&](Object& o, const Placement& at, const Eigen::Vector2f& centre, float radius) -> bool {
-    if (!free_at(centre, radius)) return false;
-    o.placement = at;
-    o.id = static_cast<uint32_t>(w.objects.size() + 1);
-    reserve(centre, radius);
-    w.objects.push_back(std::move(o));
-    return true;
-  };
+  Placer placer(&w);
   auto add_here = [&](Object& o, const Eigen::Vector2d& xy, float yaw, float radius) {
-    return add(o, stand(xy, yaw), xy.cast<float>(), radius);
+    return placer.add_here(o, xy, yaw, radius);
   };
-
   for (const auto& [key, unused] : cells) {
     Rng rng(hash_combine(params.seed, hash_combine(static_cast<uint64_t>(key.first) * 73856093u,
                                                    static_cast<uint64_t>(key.second) * 19349663u)));
-    for (int cand = 0; cand < 14; ++cand) {
+    // The street's clutter leaves less open ground (real KITTI 00: 67 % of a scan's returns on the
+    // ground, the basic world 80 %: scripts/compare-sim-real).
+    const int candidates = params.detail == WorldDetail::kStreet ? 20 : 14;
+    for (int cand = 0; cand < candidates; ++cand) {
       const Eigen::Vector2d p((key.first + rng.uniform()) * cell, (key.second + rng.uniform()) * cell);
       const auto near = w.road.nearest(p, params.content_radius_m + 5);
       const double d = near.distance;
-      const Eigen::Vector2d normal = near.side * Eigen::Vector2d(-near.direction.y(), near.direction.x());
       const float road_yaw = static_cast<float>(std::atan2(near.direction.y(), near.direction.x()));
       const double kind = rng.uniform();
       Object o;
-      if (d >= 3.4 && d < road) {
+      if (params.detail == WorldDetail::kStreet) {
+        place_street_candidate(placer, rng, p, near, t_end);
+      } else if (d >= 3.4 && d < road) {
         if (kind >= params.parked_car_probability) continue;
         make_car(rng, &o);
-        o.kind = "parked_car";
-        const Eigen::Vector2d at = near.foot + normal * (road - 1.15);
-        const float yaw = road_yaw + (rng.chance(0.5) ? static_cast<float>(M_PI) : 0.f);
-        float radius = o.box_half.head<2>().norm() + 0.4f;
-        Eigen::Vector2d centre = at;
-        if (rng.chance(params.change_fraction)) {
-          o.changes = true;
-          o.change_time = rng.uniform(0, std::max(1.0, t_end));
-          o.removed = rng.chance(0.5);
-          const double shift = (rng.chance(0.5) ? 1 : -1) * rng.uniform(1.5, 3.0);
-          const Eigen::Vector2d b = at + shift * near.direction;
-          o.moved_to = stand(b, yaw);
-          if (!o.removed) {  // reserve room for both stands
-            radius += static_cast<float>(std::abs(shift)) / 2;
-            centre = 0.5 * (at + b);
-          }
-        }
-        add(o, stand(at, yaw), centre.cast<float>(), radius);
+        park(placer, rng, o, near, t_end);
       } else if (d >= road + 0.3 && d < walk_end - 0.2) {
         if (kind < 0.35) {
           make_tree(rng, &o);
@@ -424,33 +417,7 @@ Result<World> generate_world(const Route& route, const WorldParams& params) {
         }
       } else if (d >= walk_end + 1.0 && d < params.content_radius_m) {
         if (kind < 0.55) {
-          const Eigen::Vector2f size(static_cast<float>(rng.uniform(8, 20)), static_cast<float>(rng.uniform(8, 16)));
-          // Facades line the street a few metres behind the sidewalk; the object's -y faces the road.
-          const double front = walk_end + rng.uniform(1.0, 7.0);
-          const Eigen::Vector2d centre = near.foot + normal * (front + size.y() / 2 + 0.6);
-          bool clear = true;
-          const Eigen::Vector2d along = near.direction;
-          for (double a : {-0.5, 0.5})
-            for (double b : {-0.5, 0.5}) {
-              const Eigen::Vector2d corner = centre + a * size.x() * along + b * size.y() * normal;
-              clear &= w.road.nearest(corner, walk_end + 2).distance >= walk_end + 0.5;
-            }
-          if (!clear) continue;
-          make_building(rng, size, &o);
-          o.kind = "building";
-          // Object frame: x along the road, +y away from it.
-          const float yaw = static_cast<float>(std::atan2(normal.y(), normal.x()) - M_PI / 2);
-          const float radius = o.box_half.head<2>().norm() + 0.5f;
-          // Sink the base to the lowest corner so the building never floats.
-          float base = INFINITY;
-          for (double a : {-0.5, 0.5})
-            for (double b : {-0.5, 0.5}) {
-              const Eigen::Vector2d q = centre + a * size.x() * along + b * size.y() * normal;
-              base = std::min(base, w.terrain.height(static_cast<float>(q.x()), static_cast<float>(q.y())));
-            }
-          Placement at = stand(centre, yaw);
-          at.position.z() = base - 0.2f;
-          add(o, at, centre.cast<float>(), radius);
+          place_building(placer, rng, near, make_building, nullptr);
         } else if (kind < 0.65) {
           make_tree(rng, &o);
           o.kind = "tree";

@@ -17,8 +17,8 @@ namespace segmap::sim {
 
 // SemanticKITTI class ids.
 enum SemanticClass : uint16_t {
-  kCar = 10, kRoad = 40, kSidewalk = 48, kBuilding = 50, kFence = 51, kVegetation = 70,
-  kTrunk = 71, kTerrain = 72, kPole = 80, kTrafficSign = 81, kOther = 99,
+  kCar = 10, kBicycle = 11, kTruck = 18, kPerson = 30, kRoad = 40, kSidewalk = 48, kBuilding = 50, kFence = 51,
+  kVegetation = 70, kTrunk = 71, kTerrain = 72, kPole = 80, kTrafficSign = 81, kOther = 99,
 };
 const char* class_name(uint16_t semantic);
 
@@ -30,7 +30,7 @@ struct Primitive {
   float yaw = 0.f;                                 // about z
   Eigen::Vector3f half = Eigen::Vector3f::Ones();  // box half sizes; cylinder (r, r, half height); ellipsoid radii
   float density = 0.f;
-  float reflectivity = 0.5f;
+  float reflectivity = 0.5f;  // 0: glass, which returns nothing (the ray ends there)
   uint16_t semantic = kOther;
   uint32_t instance = 0;
   float bound_radius() const { return half.norm(); }
@@ -62,8 +62,16 @@ struct Object {
   double s0 = 0.0, speed = 0.0, lane = 0.0;
 };
 
+// How much a world holds. kBasic: free-standing objects, each clear of the
+// others by 0.8 m (a segment never spans two). kStreet: what real streets show
+// and the basic world lacks (docs/sim.md, "Street detail"): irregular tree
+// crowns, hedges and bushes against walls and fences, glazed and corniced
+// facades, cars with wheels and windows, lorries, pedestrians, bicycles, lamps.
+enum class WorldDetail : uint8_t { kBasic, kStreet };
+
 struct WorldParams {
   uint64_t seed = 7;
+  WorldDetail detail = WorldDetail::kBasic;
   double road_half_width_m = 5.5;  // driving lanes +-3.2 m, parking lane to 5.5 m
   double sidewalk_width_m = 2.5;
   double curb_height_m = 0.15;
