@@ -110,6 +110,8 @@ add_test(NAME cli_real_data COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_real_data.sh
 set_tests_properties(cli_real_data PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME daemon_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_cli.sh $<TARGET_FILE:segmapd> $<TARGET_FILE:segmap>
          ${PROJECT_SOURCE_DIR})
+add_test(NAME daemon_disk COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_disk.sh $<TARGET_FILE:segmapd> $<TARGET_FILE:segmap>)
+set_tests_properties(daemon_disk PROPERTIES SKIP_RETURN_CODE 77)
 # The fuzz targets live in their own clang build, run by scripts/run-fuzz
 # (tests/fuzz_smoke.sh), not here: that second, instrumented build of the core
 # is more than a 2-core machine's test run can spare.
