@@ -286,6 +286,8 @@ DaemonReport Daemon::report() const {
     r.frames_accepted = s.frames.frames;
     r.frames_rejected = s.frames.rejected();
     r.frames_unknown_robot = s.unknown_robot;
+    r.frames_refused = {s.frames.bad_magic, s.frames.bad_version, s.frames.too_large,
+                        s.frames.bad_checksum, s.frames.bad_values, s.cut_off};
   }
   return r;
 }
@@ -346,7 +348,11 @@ std::string Daemon::report_json(const DaemonReport& r) {
   j.key("snapshots").value(r.snapshots).key("snapshot_failures").value(r.snapshot_failures);
   j.key("frames").begin_object().key("connections").value(r.socket_connections);
   j.key("accepted").value(r.frames_accepted).key("rejected").value(r.frames_rejected);
-  j.key("unknown_robot").value(r.frames_unknown_robot).end_object();
+  j.key("unknown_robot").value(r.frames_unknown_robot);
+  const FrameRefusals& f = r.frames_refused;
+  j.key("refused").begin_object().key("bad_magic").value(f.bad_magic).key("bad_version").value(f.bad_version);
+  j.key("too_large").value(f.too_large).key("bad_checksum").value(f.bad_checksum).key("bad_values").value(f.bad_values);
+  j.key("cut_off").value(f.cut_off).end_object().end_object();
   j.key("stages").begin_object();
   for (const auto& [name, h] : by_stage(r)) {
     j.key(name);
@@ -395,6 +401,11 @@ std::string Daemon::report_prometheus(const DaemonReport& r) {
   counter("segmap_frames_total", "Socket frames",
           {{"{result=\"accepted\"}", r.frames_accepted}, {"{result=\"rejected\"}", r.frames_rejected},
            {"{result=\"unknown_robot\"}", r.frames_unknown_robot}});
+  const FrameRefusals& f = r.frames_refused;
+  counter("segmap_frames_refused_total", "Socket frames refused by reason; cut_off: connections closed mid-frame",
+          {{"{reason=\"bad_magic\"}", f.bad_magic}, {"{reason=\"bad_version\"}", f.bad_version},
+           {"{reason=\"too_large\"}", f.too_large}, {"{reason=\"bad_checksum\"}", f.bad_checksum},
+           {"{reason=\"bad_values\"}", f.bad_values}, {"{reason=\"cut_off\"}", f.cut_off}});
   counter("segmap_localizations_total", "Localizations found", {{"", r.localizations}});
   counter("segmap_map_segments", "Segments in the target map", {{"", r.map_segments}}, "gauge");
   return out;

@@ -37,11 +37,18 @@ struct RobotReport {
   bool finished = false;
 };
 
+// Socket frames refused, by reason (daemon/frame.hpp), and connections that
+// closed with a frame half sent.
+struct FrameRefusals {
+  uint64_t bad_magic = 0, bad_version = 0, too_large = 0, bad_checksum = 0, bad_values = 0, cut_off = 0;
+};
+
 struct DaemonReport {
   std::vector<RobotReport> robots;
   std::vector<LabelledHistogram> histograms;  // per stage and robot
   uint64_t localizations = 0, map_segments = 0, snapshots = 0, snapshot_failures = 0;
   uint64_t socket_connections = 0, frames_accepted = 0, frames_rejected = 0, frames_unknown_robot = 0;
+  FrameRefusals frames_refused;
   std::string descriptor;  // eigen, fp32, int8
 };
 

@@ -188,10 +188,11 @@ std::string Daemon::Impl::localization_json(const Localization& loc) const {
   };
   j.begin_object();
   j.key("time").value(loc.time);
+  // The keyframes' own scan times: what a check against ground truth looks the poses up by.
   j.key("source_robot").value(name_of(loc.b.robot)).key("source_id").value(loc.b.robot);
-  j.key("source_keyframe").value(static_cast<uint64_t>(loc.b.index));
+  j.key("source_keyframe").value(static_cast<uint64_t>(loc.b.index)).key("source_time").value(localizer->graph().time(loc.b));
   j.key("target_robot").value(name_of(loc.a.robot)).key("target_id").value(loc.a.robot);
-  j.key("target_keyframe").value(static_cast<uint64_t>(loc.a.index));
+  j.key("target_keyframe").value(static_cast<uint64_t>(loc.a.index)).key("target_time").value(localizer->graph().time(loc.a));
   j.key("pairs").value(static_cast<uint64_t>(loc.pairs));
   j.key("target_T_source").begin_array();
   for (int row = 0; row < 3; ++row)

@@ -111,6 +111,7 @@ void SocketInput::run(const std::atomic<bool>& stop, const OnOpen& on_open, cons
       }
       if (closed) {
         account(c);
+        if (c.parser.buffered() > 0) cut_off_.fetch_add(1, std::memory_order_relaxed);
         ::close(c.fd);
         if (on_close) on_close(c.robots);
         c.fd = -1;
@@ -129,6 +130,7 @@ SocketStats SocketInput::stats() const {
   auto ld = [](const std::atomic<uint64_t>& a) { return a.load(std::memory_order_relaxed); };
   s.connections = ld(connections_);
   s.unknown_robot = ld(unknown_robot_);
+  s.cut_off = ld(cut_off_);
   s.frames.frames = ld(frames_);
   s.frames.bad_magic = ld(bad_magic_);
   s.frames.skipped_bytes = ld(skipped_bytes_);

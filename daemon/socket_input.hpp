@@ -18,6 +18,7 @@ struct SocketStats {
   uint64_t connections = 0;
   FrameStats frames;              // summed over connections, closed ones included
   uint64_t unknown_robot = 0;     // valid frames for a robot id that is not a live robot
+  uint64_t cut_off = 0;           // connections closed in the middle of a frame (its bytes dropped)
 };
 
 class SocketInput {
@@ -47,7 +48,7 @@ class SocketInput {
   uint32_t max_points_;
   int listen_fd_ = -1;
   // Written by run()'s thread only.
-  std::atomic<uint64_t> connections_{0}, unknown_robot_{0};
+  std::atomic<uint64_t> connections_{0}, unknown_robot_{0}, cut_off_{0};
   std::atomic<uint64_t> frames_{0}, bad_magic_{0}, skipped_bytes_{0}, bad_version_{0}, too_large_{0},
       bad_checksum_{0}, bad_values_{0};
 };

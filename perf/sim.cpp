@@ -1,6 +1,7 @@
 // Simulator speed: seconds per rendered scan on one core (goal <= 0.5 s for
 // ~120k returns), and the world generation time, as JSON.
-//   perf_sim [--route loop:N|FILE] [--sensor NAME|FILE] [--scans N] [--max-range M] [--json out.json]
+//   perf_sim [--route loop:N|FILE] [--detail basic|street] [--sensor NAME|FILE] [--scans N] [--max-range M]
+//            [--json out.json]
 // --max-range: the sensor's range (default the sensor's: the HDL-64E's 120 m); the tests
 // render replays at the front end's 50 m crop plus a margin (tests/sim_dataset.hpp).
 #include <algorithm>
@@ -21,10 +22,11 @@ using namespace segmap;
 int main(int argc, char** argv) {
   std::string route_spec = "loop:2000", json_out;
   int scans = 20;
-  std::string sensor = "hdl64e";
+  std::string sensor = "hdl64e", detail = "basic";
   double max_range_m = 0;
   CLI::App app("The simulator's LiDAR ray casting per scan.", "perf_sim");
   app.add_option("--route", route_spec, "loop:N or a KITTI/TUM poses file (default loop:2000)");
+  app.add_option("--detail", detail, "world content: basic (default) or street")->check(CLI::IsMember({"basic", "street"}));
   app.add_option("--sensor", sensor, "a built-in LiDAR (hdl64e, hdl32e, vlp16, os1-64, os1-128) or a description file");
   app.add_option("--scans", scans, "scans rendered (default 20)")
       ->check(segmap::command_line::value_check(segmap::command_line::Kind::kInteger, 1));
@@ -40,7 +42,9 @@ int main(int argc, char** argv) {
   if (!route) { std::fprintf(stderr, "perf_sim: %s\n", route.error().c_str()); return 1; }
   using clock = std::chrono::steady_clock;
   auto t0 = clock::now();
-  auto world = sim::generate_world(*route, sim::WorldParams{});
+  sim::WorldParams world_params;
+  if (detail == "street") world_params.detail = sim::WorldDetail::kStreet;
+  auto world = sim::generate_world(*route, world_params);
   if (!world) { std::fprintf(stderr, "perf_sim: %s\n", world.error().c_str()); return 1; }
   const sim::Scene scene(*world);
   const double world_s = std::chrono::duration<double>(clock::now() - t0).count();
@@ -61,12 +65,12 @@ int main(int argc, char** argv) {
   std::sort(ms.begin(), ms.end());
   const double median = ms[ms.size() / 2], p99 = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
   const auto cpu = kernels::detect_cpu_features();
-  std::printf("sim on %s, %s, %.0f m range, one thread, %s: world %.2f s (%zu objects); scan median %.1f ms, p99 %.1f ms, "
+  std::printf("sim on %s (%s), %s, %.0f m range, one thread, %s: world %.2f s (%zu objects); scan median %.1f ms, p99 %.1f ms, "
               "%.0f returns\n",
-              route_spec.c_str(), lidar.name.c_str(), lidar.max_range_m, cpu.brand.c_str(), world_s, world->objects.size(),
+              route_spec.c_str(), detail.c_str(), lidar.name.c_str(), lidar.max_range_m, cpu.brand.c_str(), world_s, world->objects.size(),
               median, p99, static_cast<double>(points) / scans);
   JsonWriter j;
-  j.begin_object().key("route").value(route_spec).key("sensor").value(lidar.name).key("max_range_m").value(lidar.max_range_m).key("cpu").value(cpu.brand).key("world_s").value(world_s)
+  j.begin_object().key("route").value(route_spec).key("detail").value(detail).key("sensor").value(lidar.name).key("max_range_m").value(lidar.max_range_m).key("cpu").value(cpu.brand).key("world_s").value(world_s)
       .key("objects").value(static_cast<uint64_t>(world->objects.size()))
       .key("scan").begin_object().key("median_ms").value(median).key("p99_ms").value(p99)
       .key("returns").value(static_cast<double>(points) / scans).end_object()

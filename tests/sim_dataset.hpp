@@ -27,7 +27,7 @@ enum class Render { kOwn, kShared };
 // What names a render's bytes: the simulator is deterministic (Sim.SameSeed...),
 // so the route's samples, the world's parameters and the frames and robots do.
 inline std::string render_key(const sim::Route& route, const sim::SimParams& p) {
-  static_assert(sizeof(sim::WorldParams) == 64, "a new world parameter: add it to the render key");
+  static_assert(sizeof(sim::WorldParams) == 72, "a new world parameter: add it to the render key");
   static_assert(sizeof(sim::LidarParams) == 112 && sizeof(sim::OdometryDrift) == 16,
                 "a new sensor or drift parameter: add it to the render key");
   uint64_t h = 1469598103934665603ull;  // FNV-1a
@@ -42,6 +42,7 @@ inline std::string render_key(const sim::Route& route, const sim::SimParams& p) 
   const double wd[7] = {w.road_half_width_m, w.sidewalk_width_m, w.curb_height_m, w.content_radius_m,
                         w.parked_car_probability, w.change_fraction, w.moving_car_spacing_m};
   mix(&w.seed, sizeof w.seed);
+  mix(&w.detail, sizeof w.detail);
   mix(wd, sizeof wd);
   const double ld[6] = {p.lidar.max_range_m, p.lidar.min_range_m, p.lidar.range_noise_m, p.lidar.dropout,
                         p.lidar.mount_height_m, p.lidar.rate_hz};

@@ -487,6 +487,34 @@ TEST(Daemon, SocketFedBySegmapSendGivesTheLocalizationsOfFileReplay) {
   for (const auto& rb : run.report.robots) EXPECT_EQ(rb.input_dropped + rb.dropped, 0u) << rb.name;
 }
 
+// segmap send --loop: the recording sent again and again, each pass's stamps
+// after the last's, as one robot driving on (what perf_soak runs for minutes).
+TEST(Daemon, SegmapSendLoopsARecordingOnInTime) {
+  const World w = simulate("loop:60", 3, 1, "daemon_send_loop");
+  const std::string state = test::temp_dir("daemon_send_loop_state");
+  const std::string sock = state + "/segmapd.sock";
+  const size_t n = w.times[0].size();
+  const std::string toml = "[daemon]\nstate_dir = \"" + state + "\"\nsocket = \"" + sock +
+                           "\"\nqueue_capacity = 300\nstale_after_s = 0\n[[robot]]\nname = \"live\"\n";
+  std::atomic<bool> sent{false};
+  const DaemonRun run = run_daemon(
+      toml, [&](const Daemon& d) { return sent.load() && d.report().robots[0].batches == 3 * n; },
+      [&] {
+        const int a = spawn({SEGMAP_CLI, "send", w.dirs[0], "--socket", sock, "--robot", "0", "--rate", "0", "--loop", "3"});
+        EXPECT_EQ(wait_exit(a), 0);
+        sent = true;
+      },
+      120);
+  const daemon::RobotReport& r = run.report.robots[0];
+  EXPECT_EQ(run.report.frames_accepted, 3 * n);
+  EXPECT_EQ(r.scans, 3 * n);
+  EXPECT_EQ(r.bad_scans + r.odometry_skipped + r.stale_frames + r.input_dropped + r.dropped, 0u);
+  // The front end took every pass as time going on: its scans' histogram counts them all.
+  const HistogramSnapshot* ingest = stage(run.report, "ingest", 0);
+  ASSERT_NE(ingest, nullptr);
+  EXPECT_EQ(ingest->count, 3 * n);
+}
+
 int connect_to(const std::string& path) {
   const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
   sockaddr_un addr{};
@@ -554,6 +582,16 @@ TEST(Daemon, MalformedTruncatedAndOversizedFramesAreCountedAndServingGoesOn) {
   EXPECT_EQ(run.report.frames_unknown_robot, 1u);
   EXPECT_GE(run.report.frames_rejected, 3u);   // garbage, checksum, oversized
   EXPECT_EQ(run.report.socket_connections, 2u);
+  // By reason, in the report and its JSON.
+  const daemon::FrameRefusals& refused = run.report.frames_refused;
+  EXPECT_GE(refused.bad_magic, 1u);
+  EXPECT_EQ(refused.bad_checksum, 1u);
+  EXPECT_EQ(refused.too_large, 1u);
+  EXPECT_EQ(refused.cut_off, 1u) << "the second connection closed mid-frame";
+  const auto json = nlohmann::json::parse(Daemon::report_json(run.report));
+  EXPECT_EQ(json["frames"]["refused"]["too_large"], 1);
+  EXPECT_EQ(json["frames"]["refused"]["cut_off"], 1);
+  EXPECT_THAT(Daemon::report_prometheus(run.report), testing::HasSubstr("segmap_frames_refused_total{reason=\"cut_off\"} 1"));
 }
 
 // A burst of frames faster than the front end takes them: those whose turn
