@@ -43,3 +43,12 @@ endif()
 add_executable(perf_overload overload.cpp)
 target_link_libraries(perf_overload PRIVATE segmap_daemon segmap_sim CLI11::CLI11)
 target_compile_definitions(perf_overload PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(perf_crash crash.cpp)
+target_link_libraries(perf_crash PRIVATE segmap_core CLI11::CLI11)
+target_compile_definitions(perf_crash PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(perf_soak soak.cpp)
+find_package(nlohmann_json 3 REQUIRED)
+target_link_libraries(perf_soak PRIVATE segmap_core segmap_frame nlohmann_json::nlohmann_json CLI11::CLI11)
+target_compile_definitions(perf_soak PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

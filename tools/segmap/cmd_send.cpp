@@ -39,6 +39,8 @@ int run_send(const std::vector<std::string>& positional, const std::map<std::str
   const unsigned robot = value(opt, "--robot", 0u);
   const double rate = value(opt, "--rate", 10.0);
   const unsigned passes = value(opt, "--loop", 1u);
+  const unsigned first_pass = value(opt, "--first-pass", 0u);
+  if (first_pass >= passes) return usage_error("send", "--first-pass must be below --loop");
   auto seq = io::open_recording(positional[0], recording_topics(opt));
   if (!seq) { std::fprintf(stderr, "segmap send: %s\n", seq.error().c_str()); return 1; }
   for (const auto& note : seq->notes) std::fprintf(stderr, "segmap send: %s: %s\n", positional[0].c_str(), note.c_str());
@@ -67,7 +69,8 @@ int run_send(const std::vector<std::string>& positional, const std::map<std::str
   // stretch again from where it first started.
   const double period = seq->size() > 1 ? (seq->times.back() - seq->times.front()) / double(seq->size() - 1) : 0.1;
   const double pass_s = seq->size() ? seq->times.back() - seq->times.front() + period : 0.0;
-  for (size_t k = 0; k < passes * seq->size(); ++k) {
+  const size_t k0 = first_pass * seq->size();
+  for (size_t k = k0; k < passes * seq->size(); ++k) {
     const size_t i = k % seq->size(), pass = k / seq->size();
     auto scan = io::read_scan(*seq, i);
     if (!scan) {
@@ -80,7 +83,7 @@ int run_send(const std::vector<std::string>& positional, const std::map<std::str
     f.time = seq->times[i] + static_cast<double>(pass) * pass_s;
     if (seq->has_recorded_poses()) f.pose = seq->recorded_pose(i);
     f.points = std::move(*scan);
-    if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>(static_cast<double>(k) / rate));
+    if (rate > 0) std::this_thread::sleep_until(start + std::chrono::duration<double>(static_cast<double>(k - k0) / rate));
     if (!write_all(fd, daemon::encode_frame(f))) {
       std::fprintf(stderr, "segmap send: %s: the daemon closed the connection after %zu frames\n", path.c_str(), sent);
       ::close(fd);
@@ -102,7 +105,7 @@ int run_send(const std::vector<std::string>& positional, const std::map<std::str
 const Command& send_command() {
   static const Command cmd{
       "send",
-      "send ROBOT --socket PATH --robot N [--rate HZ] [--loop PASSES]",
+      "send ROBOT --socket PATH --robot N [--rate HZ] [--loop PASSES [--first-pass K]]",
       "Stream a recorded robot into a running segmapd as live robot N ([[robot]] index without a dir),\n"
       "one framed scan per period. ROBOT: a KITTI-layout folder (velodyne/*.bin, times.txt, odometry.txt or\n"
       "poses.txt) or a ROS 2 MCAP recording, FILE.mcap or FILE.mcap#/NS (see segmap replay --help).",
@@ -110,7 +113,8 @@ const Command& send_command() {
        {"--robot", true, "robot id: the index of a live [[robot]] in the daemon's config", Kind::kInteger, 0, 65535},
        {"--rate", true, "frames per second (default 10; 0: as fast as the socket takes them)", Kind::kNumber, 0},
        {"--loop", true, "send the recording this many times, each pass's stamps after the last's (default 1)",
-        Kind::kInteger, 1}}),
+        Kind::kInteger, 1},
+       {"--first-pass", true, "start at this pass of --loop (a sender restarted mid-run; default 0)", Kind::kInteger, 0}}),
       run_send};
   return cmd;
 }
