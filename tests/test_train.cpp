@@ -511,6 +511,69 @@ TEST(Train, RefinesTheDecoderOfAModelFile) {
   EXPECT_THAT(nothing.error(), ::testing::HasSubstr("decoder epochs >= 1"));
 }
 
+// The semantics head of a model file trained alone: it learns the classes
+// from the model's own descriptors, what the file then computes through the
+// kernels agrees with the report, and nothing but the head moved.
+TEST(Train, SemanticsHeadOfAModelFileLearnsTheClassesAndNothingElseMoves) {
+  const auto& data = small_dataset();
+  const std::string dir = test::temp_dir("refine_semantics");
+  const std::string shipped = SEGMAP_SOURCE_DIR "/models/segmap64.segmapnn";
+  kernels::Model before;
+  std::string why;
+  ASSERT_TRUE(kernels::load_model(shipped, &before, &why)) << why;
+  TrainParams p;
+  p.semantics_epochs = 20;
+  p.learning_rate = 1e-3;
+  auto r = refine_model_semantics(data, p, shipped, dir + "/out", {});
+  ASSERT_TRUE(r.ok()) << r.error();
+  ASSERT_GT(r->validation, 50u);
+  // Better than always calling the most common class of the validation views.
+  size_t most = 0, all = 0;
+  for (const auto& row : r->validation_confusion) {
+    size_t n = 0;
+    for (uint64_t c : row) n += c;
+    most = std::max(most, n);
+    all += n;
+  }
+  ASSERT_EQ(all, r->validation);
+  std::cout << "[measured] semantics head alone: validation accuracy " << r->validation_accuracy << " (majority "
+            << double(most) / double(all) << ")\n";
+  EXPECT_GT(r->validation_accuracy, double(most) / double(all) + 0.1);
+  kernels::Model after;
+  ASSERT_TRUE(kernels::load_model(dir + "/out/model.segmapnn", &after, &why)) << why;
+  EXPECT_NE(after.sem1.w, before.sem1.w);
+  EXPECT_EQ(after.conv1.w, before.conv1.w);
+  EXPECT_EQ(after.dense2.w, before.dense2.w);
+  EXPECT_EQ(after.dec_dense.w, before.dec_dense.w);
+  EXPECT_EQ(after.descriptor_mean, before.descriptor_mean);
+  EXPECT_EQ(after.descriptor_scale, before.descriptor_scale);
+  // The file's head through the kernels calls the training views as the report counts them.
+  kernels::Isa isa;
+  ASSERT_TRUE(kernels::select_isa(&isa, &why)) << why;
+  const kernels::Network net(after);
+  kernels::Workspace ws(net, 1);
+  size_t right = 0, labelled = 0;
+  std::vector<Eigen::Vector3f> scratch;
+  for (const auto& o : data.observations) {
+    if (o.object == 0 || o.semantic == dataset::kUnknownSemantic) continue;
+    kernels::SegmentGrid g;
+    dataset::make_grid(o.points, p.augment, nullptr, &scratch, &g);
+    std::vector<float> d(static_cast<size_t>(after.descriptor_size));
+    float logits[3];
+    net.describe(isa, kernels::Precision::kFp32, &g, 1, d.data(), &ws);
+    net.classify(d.data(), 1, logits);
+    right += static_cast<int>(std::max_element(logits, logits + 3) - logits) == o.semantic;
+    ++labelled;
+  }
+  ASSERT_EQ(labelled, r->train + r->validation);
+  const double expected = (r->train_accuracy * double(r->train) + r->validation_accuracy * double(r->validation)) /
+                          double(labelled);
+  EXPECT_NEAR(double(right) / double(labelled), expected, 0.005);
+  auto text = read_file(dir + "/out/semantics.json");
+  ASSERT_TRUE(text.ok()) << text.error();
+  EXPECT_EQ(nlohmann::json::parse(*text).at("validation_views"), r->validation);
+}
+
 TEST(Train, CosineScheduleFallsFromTheRateToItsFloor) {
   std::mt19937_64 rng(5);
   for (int trial = 0; trial < 50; ++trial) {

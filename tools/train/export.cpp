@@ -47,14 +47,19 @@ kernels::Model to_model(SegMapNetImpl& net, SemanticsNetImpl* semantics) {
   const auto w = net.descriptor->weight;  // [D][512]
   m.dense2 = dense(w * a.unsqueeze(0), net.descriptor->bias + torch::mv(w, c));
   if (semantics != nullptr) {
-    m.sem1 = dense(semantics->sem1->weight, semantics->sem1->bias);
-    m.sem2 = dense(semantics->sem2->weight, semantics->sem2->bias);
+    export_semantics(*semantics, &m);
   } else {
     m.sem1 = dense(torch::zeros({64, net.descriptor_size}), torch::zeros({64}));
     m.sem2 = dense(torch::zeros({3, 64}), torch::zeros({3}));
   }
   export_decoder(net, &m);
   return m;
+}
+
+void export_semantics(SemanticsNetImpl& semantics, kernels::Model* m) {
+  torch::NoGradGuard no_grad;
+  m->sem1 = dense(semantics.sem1->weight, semantics.sem1->bias);
+  m->sem2 = dense(semantics.sem2->weight, semantics.sem2->bias);
 }
 
 void export_decoder(SegMapNetImpl& net, kernels::Model* m) {

@@ -17,6 +17,9 @@ kernels::Model to_model(SegMapNetImpl& net, SemanticsNetImpl* semantics);
 // transposes), so that a shipped model's decoder can be trained further.
 void export_decoder(SegMapNetImpl& net, kernels::Model* m);
 void import_decoder(const kernels::Model& m, SegMapNetImpl* net);
+// The semantics head into a model (the head reads the descriptor as the
+// model's kernels compute it).
+void export_semantics(SemanticsNetImpl& semantics, kernels::Model* m);
 
 // A whole model file back into the networks, so that training starts from it
 // (segmap train --from): the encoder, the decoder and the semantics head take

@@ -37,6 +37,8 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
   p.decoder.gamma = cli::value(opt, "--decoder-gamma", p.decoder.gamma);
   p.autoencoder = opt.count("--autoencoder") > 0;
   p.decoder.augment = opt.count("--decoder-augment") > 0;
+  if (opt.count("--semantics-of") && (opt.count("--decoder-of") || opt.count("--from")))
+    return cli::usage_error("train", "--semantics-of trains a model file's semantics head alone: not with --decoder-of or --from");
   if (opt.count("--decoder-of") && p.decoder.epochs < 1)
     return cli::usage_error("train", "--decoder-of needs --decoder-epochs N (N >= 1)");
   if (opt.count("--schedule") && !train::parse_schedule(opt.at("--schedule"), &p.schedule))
@@ -66,6 +68,17 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
       std::fprintf(stderr, "\rsemantics head: epoch %d/%d%s", g.epoch, g.epochs, g.epoch == g.epochs ? "\n" : "");
     }
   };
+  if (opt.count("--semantics-of")) {
+    auto r = train::refine_model_semantics(*data, p, opt.at("--semantics-of"), opt.at("--out"), progress);
+    if (!r) { std::fprintf(stderr, "segmap train: %s\n", r.error().c_str()); return 1; }
+    std::printf("semantics head: %.3f train / %.3f validation accuracy (%zu / %zu views); validation confusion "
+                "(truth other, vehicle, building; called the same):",
+                r->train_accuracy, r->validation_accuracy, r->train, r->validation);
+    for (const auto& row : r->validation_confusion) std::printf(" [%llu %llu %llu]", static_cast<unsigned long long>(row[0]),
+                                                                 static_cast<unsigned long long>(row[1]), static_cast<unsigned long long>(row[2]));
+    std::printf("\nwrote %s/model.segmapnn\n", opt.at("--out").c_str());
+    return 0;
+  }
   if (opt.count("--decoder-of")) {
     auto refined = train::refine_model_decoder(*data, p, opt.at("--decoder-of"), opt.at("--out"), progress);
     if (!refined) { std::fprintf(stderr, "segmap train: %s\n", refined.error().c_str()); return 1; }

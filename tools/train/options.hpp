@@ -10,12 +10,14 @@ namespace segmap::train {
 inline const char* kTrainSynopsis =
     "train DATASET --out DIR [--epochs N] [--descriptor D] [--autoencoder] [--resume] [--threads T] [--seed S]\n"
     "      [--learning-rate R] [--schedule constant|cosine] [--classes object|segment]\n"
-    "      [--decoder-epochs N [--decoder-learning-rate R] [--decoder-gamma G] [--decoder-augment] [--decoder-of MODEL]]";
+    "      [--decoder-epochs N [--decoder-learning-rate R] [--decoder-gamma G] [--decoder-augment] [--decoder-of MODEL]]\n"
+    "      [--semantics-of MODEL [--semantics-epochs N]]";
 inline const char* kTrainSummary =
     "Train the SegMap descriptor (L = Lc + 200 Lr, Adam 1e-4, augmentation) on a 'segmap dataset' file, then\n"
     "its semantics head; writes DIR/checkpoint.pt every epoch (--resume continues), DIR/train.json and\n"
     "DIR/model.segmapnn (batch norm folded, int8 layers calibrated). --decoder-epochs then trains the decoder\n"
     "alone on the frozen descriptor (descriptor and semantics unchanged); with --decoder-of only that, on MODEL.\n"
+    "--semantics-of trains MODEL's semantics head alone, afresh, on its frozen descriptor (all else unchanged).\n"
     "Needs the optional libtorch build.";
 
 inline std::vector<cli::OptionSpec> train_options() {
@@ -37,7 +39,8 @@ inline std::vector<cli::OptionSpec> train_options() {
           {"--decoder-learning-rate", true, "its Adam rate, falling by a cosine to 1 % (default 3e-3)", cli::Kind::kNumber, 0},
           {"--decoder-gamma", true, "its L_r weight of occupied voxels (default 0.9, the reference's)", cli::Kind::kNumber, 0, 1},
           {"--decoder-augment", false, "its views augmented as the joint training's (default: plain, as decoded at run time)"},
-          {"--decoder-of", true, "refine the decoder of this model file only (same DATASET, --classes and --seed as its training)"}};
+          {"--decoder-of", true, "refine the decoder of this model file only (same DATASET, --classes and --seed as its training)"},
+          {"--semantics-of", true, "train the semantics head of this model file only, on DATASET's views of known objects"}};
 }
 
 }  // namespace segmap::train

@@ -256,12 +256,9 @@ void fit_batch_norm(const Dataset& d, const std::vector<size_t>& views, const Tr
   bn->bias.copy_(mean);
 }
 
-// Trains the semantics head on frozen descriptors of un-augmented views.
-void train_semantics(const Dataset& d, SegMapNet& net, SemanticsNet& sem, const TrainParams& p, torch::Device device,
-                     TrainReport* report, const std::function<void(const Progress&)>& progress) {
-  // Views whose object is known (pure), split 70/30 by sequence.
-  std::vector<size_t> train, val;
-  std::mt19937_64 rng(p.seed + 7777);
+// The views whose object is known (pure), split 70/30 by sequence.
+void semantics_views(const Dataset& d, uint64_t seed, std::vector<size_t>* train, std::vector<size_t>* val) {
+  std::mt19937_64 rng(seed + 7777);
   std::bernoulli_distribution to_val(0.3);
   uint32_t last_seq = UINT32_MAX;
   bool seq_val = false;
@@ -269,27 +266,20 @@ void train_semantics(const Dataset& d, SegMapNet& net, SemanticsNet& sem, const 
     const auto& o = d.observations[i];
     if (o.object == 0 || o.semantic == dataset::kUnknownSemantic) continue;
     if (o.sequence != last_seq) { last_seq = o.sequence; seq_val = to_val(rng); }
-    (seq_val ? val : train).push_back(i);
+    (seq_val ? val : train)->push_back(i);
   }
-  report->semantics_train = train.size();
-  report->semantics_validation = val.size();
-  if (train.empty()) return;
-  auto descriptors = [&](const std::vector<size_t>& idx, torch::Tensor* x, torch::Tensor* y) {
-    torch::NoGradGuard no_grad;
-    net->eval();
-    std::vector<torch::Tensor> parts;
-    for (size_t b = 0; b < idx.size(); b += 64) {
-      Batch batch = make_batch(d, idx, b, std::min(idx.size(), b + 64), {}, p.augment, nullptr, device);
-      parts.push_back(net->encode(batch.grids, batch.scales));
-    }
-    *x = torch::cat(parts, 0);
-    std::vector<int64_t> labels;
-    for (size_t i : idx) labels.push_back(d.observations[i].semantic);
-    *y = torch::tensor(labels, torch::kInt64).to(device);
-  };
-  torch::Tensor xt, yt, xv, yv;
-  descriptors(train, &xt, &yt);
-  if (!val.empty()) descriptors(val, &xv, &yv);
+}
+
+torch::Tensor semantic_labels(const Dataset& d, const std::vector<size_t>& idx, torch::Device device) {
+  std::vector<int64_t> labels;
+  for (size_t i : idx) labels.push_back(d.observations[i].semantic);
+  return torch::tensor(labels, torch::kInt64).to(device);
+}
+
+// Fits the semantics head to descriptors xt with labels yt (Adam, ten times
+// the training rate, p.semantics_epochs over minibatches of p.semantics_batch).
+void fit_semantics(SemanticsNet& sem, const torch::Tensor& xt, const torch::Tensor& yt, const TrainParams& p,
+                   torch::Device device, const std::function<void(const Progress&)>& progress) {
   torch::optim::Adam opt(sem->parameters(), torch::optim::AdamOptions(p.learning_rate * 10));
   const int64_t n = xt.size(0);
   for (int e = 0; e < p.semantics_epochs; ++e) {
@@ -304,13 +294,39 @@ void train_semantics(const Dataset& d, SegMapNet& net, SemanticsNet& sem, const 
     }
     if (progress) progress({.phase = "semantics", .epoch = e + 1, .epochs = p.semantics_epochs});
   }
-  torch::NoGradGuard no_grad;
   sem->eval();
-  auto accuracy = [&](const torch::Tensor& x, const torch::Tensor& y) {
-    return sem->forward(x).argmax(1).eq(y).to(torch::kFloat64).mean().item<double>();
+}
+
+double semantics_accuracy(SemanticsNet& sem, const torch::Tensor& x, const torch::Tensor& y) {
+  torch::NoGradGuard no_grad;
+  return sem->forward(x).argmax(1).eq(y).to(torch::kFloat64).mean().item<double>();
+}
+
+// Trains the semantics head on frozen descriptors of un-augmented views.
+void train_semantics(const Dataset& d, SegMapNet& net, SemanticsNet& sem, const TrainParams& p, torch::Device device,
+                     TrainReport* report, const std::function<void(const Progress&)>& progress) {
+  std::vector<size_t> train, val;
+  semantics_views(d, p.seed, &train, &val);
+  report->semantics_train = train.size();
+  report->semantics_validation = val.size();
+  if (train.empty()) return;
+  auto descriptors = [&](const std::vector<size_t>& idx, torch::Tensor* x, torch::Tensor* y) {
+    torch::NoGradGuard no_grad;
+    net->eval();
+    std::vector<torch::Tensor> parts;
+    for (size_t b = 0; b < idx.size(); b += 64) {
+      Batch batch = make_batch(d, idx, b, std::min(idx.size(), b + 64), {}, p.augment, nullptr, device);
+      parts.push_back(net->encode(batch.grids, batch.scales));
+    }
+    *x = torch::cat(parts, 0);
+    *y = semantic_labels(d, idx, device);
   };
-  report->semantics_train_accuracy = accuracy(xt, yt);
-  if (!val.empty()) report->semantics_validation_accuracy = accuracy(xv, yv);
+  torch::Tensor xt, yt, xv, yv;
+  descriptors(train, &xt, &yt);
+  if (!val.empty()) descriptors(val, &xv, &yv);
+  fit_semantics(sem, xt, yt, p, device, progress);
+  report->semantics_train_accuracy = semantics_accuracy(sem, xt, yt);
+  if (!val.empty()) report->semantics_validation_accuracy = semantics_accuracy(sem, xv, yv);
 }
 
 }  // namespace
@@ -533,6 +549,72 @@ Result<DecoderReport> refine_model_decoder(const Dataset& data, const TrainParam
   j.end_object();
   if (Status s = write_file_atomically(out_dir + "/decoder.json", j.str() + "\n"); !s) return Error{s.error()};
   return refined;
+}
+
+Result<SemanticsReport> refine_model_semantics(const Dataset& data, const TrainParams& p, const std::string& model_path,
+                                               const std::string& out_dir,
+                                               const std::function<void(const Progress&)>& progress) {
+  std::string why;
+  if (!p.IsValid(&why)) return Error{"train: " + why};
+  kernels::Model model;
+  if (!kernels::load_model(model_path, &model, &why)) return Error{why};
+  kernels::Isa isa;
+  if (!kernels::select_isa(&isa, &why)) return Error{"train: " + why};
+  torch::manual_seed(p.seed);
+  torch::set_num_threads(p.threads);
+  const torch::Device device = torch::cuda::is_available() ? torch::kCUDA : torch::kCPU;
+  SemanticsReport report;
+  std::vector<size_t> train, val;
+  semantics_views(data, p.seed, &train, &val);
+  report.train = train.size();
+  report.validation = val.size();
+  if (train.empty()) return Error{"train: no view of a known object in the dataset to train the semantics head on"};
+  // Each view's descriptor as the product computes it.
+  kernels::Network encoder(model);
+  kernels::Workspace ws(encoder, 64);
+  const int64_t dim = model.descriptor_size;
+  auto describe = [&](const std::vector<size_t>& idx) {
+    torch::Tensor x = torch::empty({static_cast<int64_t>(idx.size()), dim});
+    std::vector<kernels::SegmentGrid> grids;
+    std::vector<Eigen::Vector3f> scratch;
+    for (size_t b0 = 0; b0 < idx.size(); b0 += 64) {
+      const size_t b1 = std::min(idx.size(), b0 + 64);
+      grids.resize(b1 - b0);
+      for (size_t k = b0; k < b1; ++k) dataset::make_grid(data.observations[idx[k]].points, p.augment, nullptr, &scratch, &grids[k - b0]);
+      encoder.describe(isa, kernels::Precision::kFp32, grids.data(), static_cast<int>(b1 - b0),
+                       x.data_ptr<float>() + static_cast<int64_t>(b0) * dim, &ws);
+    }
+    return x.to(device);
+  };
+  const torch::Tensor xt = describe(train), yt = semantic_labels(data, train, device);
+  SemanticsNet sem(static_cast<int>(dim));
+  sem->to(device);
+  fit_semantics(sem, xt, yt, p, device, progress);
+  report.train_accuracy = semantics_accuracy(sem, xt, yt);
+  if (!val.empty()) {
+    const torch::Tensor xv = describe(val), yv = semantic_labels(data, val, device);
+    report.validation_accuracy = semantics_accuracy(sem, xv, yv);
+    torch::NoGradGuard no_grad;
+    const torch::Tensor called = sem->forward(xv).argmax(1).to(torch::kCPU), truth = yv.to(torch::kCPU);
+    for (int64_t i = 0; i < called.size(0); ++i)
+      ++report.validation_confusion[static_cast<size_t>(truth[i].item<int64_t>())][static_cast<size_t>(called[i].item<int64_t>())];
+  }
+  sem->to(torch::kCPU);
+  export_semantics(*sem, &model);
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec) return Error{out_dir + ": " + ec.message()};
+  if (!kernels::save_model(model, out_dir + "/model.segmapnn", &why)) return Error{why};
+  JsonWriter j;
+  j.begin_object();
+  j.key("model").value(model_path).key("seed").value(static_cast<uint64_t>(p.seed)).key("epochs").value(p.semantics_epochs);
+  j.key("train_views").value(static_cast<uint64_t>(report.train)).key("validation_views").value(static_cast<uint64_t>(report.validation));
+  j.key("train_accuracy").value(report.train_accuracy).key("validation_accuracy").value(report.validation_accuracy);
+  j.key("validation_confusion").begin_array();
+  for (const auto& row : report.validation_confusion) j.array(row.begin(), row.end());
+  j.end_array().end_object();
+  if (Status s = write_file_atomically(out_dir + "/semantics.json", j.str() + "\n"); !s) return Error{s.error()};
+  return report;
 }
 
 }  // namespace segmap::train

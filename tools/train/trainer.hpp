@@ -4,6 +4,7 @@
 // after each epoch (resumable), then the semantics head on the frozen
 // descriptor, then export to the kernels' model file (batch norm folded,
 // int8 layers calibrated on training samples, the descriptor standardised).
+#include <array>
 #include <functional>
 #include <string>
 #include <vector>
@@ -108,5 +109,20 @@ Result<TrainReport> train(const dataset::Dataset& data, const TrainParams& param
 Result<DecoderReport> refine_model_decoder(const dataset::Dataset& data, const TrainParams& p,
                                            const std::string& model_path, const std::string& out_dir,
                                            const std::function<void(const Progress&)>& progress);
+
+// Only the semantics head of an exported model file, trained afresh on its
+// frozen descriptor as the kernels compute it (fp32, standardised): the views
+// of `data` whose object is known, split 70/30 by sequence as train() splits
+// them, p.semantics_epochs from p.seed. The encoder, decoder and int8 layers
+// stay as they are, so descriptors, retrieval and reconstruction stay bit for
+// bit the same. Writes out_dir/model.segmapnn and out_dir/semantics.json.
+struct SemanticsReport {
+  size_t train = 0, validation = 0;
+  double train_accuracy = 0, validation_accuracy = 0;
+  std::array<std::array<uint64_t, 3>, 3> validation_confusion{};  // [truth][called]: other, vehicle, building
+};
+Result<SemanticsReport> refine_model_semantics(const dataset::Dataset& data, const TrainParams& p,
+                                               const std::string& model_path, const std::string& out_dir,
+                                               const std::function<void(const Progress&)>& progress);
 
 }  // namespace segmap::train
