@@ -95,10 +95,14 @@ Status Daemon::start() {
   }
   // This run's robots follow a loaded map's in the pose graph.
   for (int r : d.localizer->graph().robots()) d.first_robot = std::max(d.first_robot, r + 1);
+  // A service runs for weeks: its front ends forget segments once complete (the
+  // map has them), so a robot's history is its local map's, not all it ever saw.
+  Config robot_config = d.config;
+  robot_config.front_end.description.keep_complete_segments = false;
   for (size_t i = 0; i < d.robots.size(); ++i) {
     Robot& r = *d.robots[i];
     r.id = d.first_robot + static_cast<int>(i);
-    r.pipeline = std::make_unique<RobotPipeline>(d.config, r.input.odometry, r.id, d.model);
+    r.pipeline = std::make_unique<RobotPipeline>(robot_config, r.input.odometry, r.id, d.model);
   }
   if (!d.config.daemon.socket.empty()) {
     d.socket = std::make_unique<SocketInput>(d.config.daemon.socket, static_cast<uint32_t>(d.config.daemon.max_points_per_frame));

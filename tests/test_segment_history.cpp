@@ -87,5 +87,52 @@ TEST(SegmentHistory, ViewBudgetDescribesNewSegmentsFirstAndCatchesUp) {
   }
 }
 
+// A service's history (keep_complete_segments off) forgets what is complete:
+// it describes exactly what the full history describes, scan by scan, while
+// holding only the segments of the local map (what made segmapd's memory grow
+// with every scan it had ever seen before).
+TEST(SegmentHistory, ForgettingCompleteSegmentsChangesNoViewAndBoundsTheHistory) {
+  sim::WorldParams wp;
+  wp.seed = 23;
+  const sim::Route route = sim::loop_route(240);
+  auto world = sim::generate_world(route, wp);
+  ASSERT_TRUE(world.ok()) << world.error();
+  const auto dirs = test::render_robots(*world, 0, 150, 1, "history_forget");
+  auto seq = io::open_kitti_sequence(dirs[0]);
+  ASSERT_TRUE(seq.ok()) << seq.error();
+  FrontEndParams keep, forget;
+  forget.description.keep_complete_segments = false;
+  FrontEnd full(keep), service(forget);
+  size_t most_kept = 0, most_forgetting = 0, views = 0;
+  for (size_t i = 0; i < seq->scan_files.size(); ++i) {
+    auto scan = io::read_kitti_bin(seq->scan_files[i]);
+    ASSERT_TRUE(scan.ok()) << scan.error();
+    const StampedPose pose{0.1 * static_cast<double>(i), seq->poses[i]};
+    const FrameResult& a = full.process(*scan, pose);
+    const FrameResult& b = service.process(*scan, pose);
+    ASSERT_EQ(a.described.size(), b.described.size()) << "scan " << i;
+    for (size_t k = 0; k < a.described.size(); ++k) {
+      ASSERT_EQ(a.described[k].id, b.described[k].id) << "scan " << i;
+      ASSERT_EQ(a.described[k].view_index, b.described[k].view_index) << "scan " << i;
+      const SegmentView& va = full.history().find(a.described[k].id)->views[a.described[k].view_index];
+      const SegmentView& vb = service.history().find(b.described[k].id)->views[b.described[k].view_index];
+      ASSERT_EQ(va.points, vb.points) << "scan " << i;
+      ASSERT_EQ(va.eigen, vb.eigen) << "scan " << i;
+    }
+    views += a.described.size();
+    // Forgotten: nothing complete outlives the scan after it completed.
+    size_t complete = 0;
+    for (const auto& [id, seg] : service.history().segments()) complete += seg.complete;
+    ASSERT_LE(complete, a.events.retired.size() + a.events.merges.size()) << "scan " << i;
+    most_kept = std::max(most_kept, full.history().segments().size());
+    most_forgetting = std::max(most_forgetting, service.history().segments().size());
+  }
+  std::printf("[measured] %zu views; segments in the history at most: all kept %zu, complete ones forgotten %zu\n",
+              views, most_kept, most_forgetting);
+  ASSERT_GT(views, 50u);
+  EXPECT_LT(most_forgetting * 2, most_kept) << "a lap and a quarter retires most of what it saw";
+  EXPECT_TRUE(service.history().merge_events().empty());
+}
+
 }  // namespace
 }  // namespace segmap

@@ -30,8 +30,10 @@ void SegmentHistory::update(const SegmentationEvents& events, const IncrementalS
                             std::vector<DescribedView>* described) {
   described->clear();
   ++scan_;
+  // Completed in an earlier scan, whose batch has been made from them.
+  if (!params_.keep_complete_segments) std::erase_if(segments_, [](const auto& e) { return e.second.complete; });
   for (const auto& m : events.merges) {
-    merges_.push_back({pose.time, m});
+    if (params_.keep_complete_segments) merges_.push_back({pose.time, m});
     due_.erase(m.before);
     auto it = segments_.find(m.before);
     if (it != segments_.end()) {

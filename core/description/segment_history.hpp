@@ -1,5 +1,6 @@
 #pragma once
 // Segments as observed over time (reference §5): every segment keeps its views;
+// complete ones (retired, merged away) stay unless keep_complete_segments is off;
 // a new view (and a new description) is made only when the segment has grown
 // by at least `min_growth_for_redescription` since its last one. Merges and
 // retirements from the segmenter close segments' histories.
@@ -31,6 +32,11 @@ struct DescriptionParams {
   // scans and are described from their voxels then. Bounds a scan's
   // description time when many segments grow at once (turns multiply it).
   int max_views_per_scan = 0;
+  // Keep segments in the history once retired or merged away (their views are
+  // the tools' training and evaluation data). A service sets it false: then a
+  // complete segment is forgotten at the next scan, and the history holds the
+  // local map's segments only, however long it runs. Not a configuration key.
+  bool keep_complete_segments = true;
 
   bool IsValid(std::string* error) const;
 };
