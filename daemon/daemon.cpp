@@ -114,7 +114,12 @@ Status Daemon::start() {
   d.localization_heartbeat = t;
   d.writer_heartbeat = t;
   d.optimiser_heartbeat = t;
+  // An export a killed process was writing (snapshots' temp files are the store's to clean).
+  const std::string export_path = d.control_from(d.config).export_path;
+  if (const size_t n = remove_stale_temp_files(export_path))
+    d.log->info("removed {} unfinished export temp file(s) beside {}", n, export_path);
   d.writer_thread = std::thread([&d] { d.writer_loop(); });
+  d.exporter_thread = std::thread([&d] { d.exporter_loop(); });
   if (d.config.daemon.optimise_in_background) d.optimiser_thread = std::thread([&d] { d.optimiser_loop(); });
   d.localization_thread = std::thread([&d, ctl = d.control_from(d.config)] { d.localization_loop(ctl); });
   pin(d.localization_thread, d.config.daemon.localization_cpu, "localization", *d.log);
@@ -249,6 +254,9 @@ Status Daemon::stop() {
   d.stop_writer.store(true, std::memory_order_release);
   d.writer_wake.ring();
   d.writer_thread.join();
+  d.stop_exporter.store(true, std::memory_order_release);  // an export under way finishes first
+  d.exporter_wake.ring();
+  d.exporter_thread.join();
   // Every thread has stopped: the map is ours to serialise here.
   // Only the final snapshot decides: earlier failures (a full or missing disk since recovered) cost nothing now.
   const bool saved = d.write_snapshot(d.localizer->serialize());

@@ -146,7 +146,12 @@ struct Daemon::Impl {
   std::atomic<int64_t> localization_heartbeat{0}, writer_heartbeat{0};
   std::atomic<uint64_t> localizations{0}, map_segments{0}, snapshots_written{0}, snapshot_failures{0};
   DropQueue<Control> control{4, DaemonParams::DropPolicy::kDropOldest};
-  DropQueue<WriteJob> jobs{2, DaemonParams::DropPolicy::kDropNewest};
+  DropQueue<WriteJob> jobs{2, DaemonParams::DropPolicy::kDropNewest};  // snapshots, for the writer
+  // Exports, on their own thread: a reconstruction takes seconds on a large
+  // map, and snapshots must not wait behind it (perf_crash measured a kill
+  // during one losing 1.6 s of a 0.25 s snapshot interval).
+  DropQueue<WriteJob> exports{1, DaemonParams::DropPolicy::kDropNewest};
+  std::atomic<bool> stop_exporter{false};
   // The pose graph's optimisation, off the localization thread: one job in flight.
   struct OptimisedGraph {
     PoseGraph graph{BackendParams{}};
@@ -156,10 +161,10 @@ struct Daemon::Impl {
   DropQueue<OptimisedGraph> optimised{1, DaemonParams::DropPolicy::kDropNewest};
   std::atomic<bool> stop_optimiser{false};
   // Doorbells of the consumer threads (wakeup.hpp); drained_wake: stop() waits on it for localization to drain.
-  Wakeup localization_wake, optimiser_wake, writer_wake, drained_wake;
+  Wakeup localization_wake, optimiser_wake, writer_wake, exporter_wake, drained_wake;
   std::atomic<int64_t> optimiser_heartbeat{0};
   Histograms optimiser_stages;  // written by the optimiser thread
-  std::thread localization_thread, writer_thread, socket_thread, optimiser_thread;
+  std::thread localization_thread, writer_thread, exporter_thread, socket_thread, optimiser_thread;
   Daemon::OnLocalization on_localization;
   bool started = false, stopped = false;
 
@@ -182,6 +187,7 @@ struct Daemon::Impl {
   void optimiser_loop();
   // writer_thread.cpp
   void writer_loop();
+  void exporter_loop();
   bool write_snapshot(const std::string& bytes);
   void export_map(const WriteJob& job);
 };

@@ -18,8 +18,10 @@ void Daemon::Impl::localization_loop(Control ctl) {
   BatchMsg msg;
   auto enqueue_job = [&](WriteJob::Kind kind, const std::string& path, double threshold) {
     WriteJob job{kind, localizer->serialize(), ctl.localization, path, static_cast<float>(threshold)};
-    if (!jobs.push(std::move(job))) log->warn("writer busy: {} skipped", kind == WriteJob::Kind::kSnapshot ? "snapshot" : "export");
-    writer_wake.ring();
+    const bool snapshot = kind == WriteJob::Kind::kSnapshot;
+    if (!(snapshot ? jobs : exports).push(std::move(job)))
+      log->warn("{} busy: {} skipped", snapshot ? "writer" : "exporter", snapshot ? "snapshot" : "export");
+    (snapshot ? writer_wake : exporter_wake).ring();
   };
   bool optimising = false;
   double last_batch_time = 0;

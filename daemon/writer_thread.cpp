@@ -1,5 +1,7 @@
-// The writer thread: snapshots of the map (atomic, checksummed) and PLY
-// exports of its reconstruction, off the localization thread.
+// The writer thread: snapshots of the map (atomic, checksummed); and the
+// exporter thread: PLY exports of its reconstruction. Both off the
+// localization thread, each on its own so that a long export never holds a
+// snapshot back.
 #include "daemon/daemon_impl.hpp"
 
 namespace segmap::daemon {
@@ -13,11 +15,21 @@ void Daemon::Impl::writer_loop() {
       writer_wake.wait_for(kHeartbeatPeriod);
       continue;
     }
-    if (job.kind == WriteJob::Kind::kSnapshot) {
-      write_snapshot(job.map_bytes);
-    } else {
-      export_map(job);
+    write_snapshot(job.map_bytes);
+  }
+}
+
+// Not watched by the watchdog: an export is asked for, not the service's
+// duty, and may take longer than any stall bound on a large map.
+void Daemon::Impl::exporter_loop() {
+  WriteJob job;
+  while (true) {
+    if (!exports.try_pop(&job)) {
+      if (stop_exporter.load(std::memory_order_acquire)) break;
+      exporter_wake.wait_for(kHeartbeatPeriod);
+      continue;
     }
+    export_map(job);
   }
 }
 

@@ -111,10 +111,13 @@ std::string newest_snapshot(const std::string& dir, size_t* files) {
   return best;
 }
 
-size_t temp_files(const std::string& dir) {
+// write_file_atomically's temp files in `dir`; with `older_than` > 0, only those last written before it.
+size_t temp_files(const std::string& dir, double older_than = 0) {
   size_t n = 0;
   std::error_code ec;
-  for (const auto& e : fs::directory_iterator(dir, ec)) n += e.path().filename().string().find(".tmp-") != std::string::npos;
+  for (const auto& e : fs::directory_iterator(dir, ec))
+    n += e.path().filename().string().find(".tmp-") != std::string::npos &&
+         (older_than <= 0 || mtime_s(e.path().string()) < older_than);
   return n;
 }
 
@@ -164,6 +167,7 @@ int main(int argc, char** argv) {
   std::uniform_real_distribution<double> run_for(0.3, max_run_s), export_lead(0.0, 1.5);
   size_t loaded = 0, none_yet = 0, not_newest = 0, rejected = 0, foreign = 0, check_failed = 0, export_trials = 0;
   size_t exports_complete = 0, exports_absent = 0, exports_damaged = 0, temp_left = 0, over_interval = 0;
+  size_t temp_survived = 0;  // left by an earlier kill and still there once this run had started
   std::vector<double> lost;
   struct Trial {
     double ran_s = 0, lost_s = 0;
@@ -189,6 +193,7 @@ int main(int argc, char** argv) {
       ::kill(pid, SIGUSR1);
     }
     std::this_thread::sleep_for(std::chrono::duration<double>(run - (run - lead) * with_export));
+    temp_survived += temp_files(state, seconds_since_epoch(start)) + temp_files(work + "/exports", seconds_since_epoch(start));
     ::kill(pid, SIGKILL);
     const auto killed = Clock::now();
     wait_exit(pid);
@@ -255,7 +260,8 @@ int main(int argc, char** argv) {
       .key("trials").value(static_cast<uint64_t>(export_trials)).key("complete").value(static_cast<uint64_t>(exports_complete))
       .key("absent").value(static_cast<uint64_t>(exports_absent)).key("damaged").value(static_cast<uint64_t>(exports_damaged))
       .end_object()
-      .key("temp_files_left").value(static_cast<uint64_t>(temp_left));
+      .key("temp_files_left_by_kills").value(static_cast<uint64_t>(temp_left))
+      .key("temp_files_surviving_a_restart").value(static_cast<uint64_t>(temp_survived));
   j.key("per_trial").begin_array();
   for (const Trial& t : per_trial)
     j.begin_object()
@@ -266,15 +272,18 @@ int main(int argc, char** argv) {
   j.end_array().end_object();
   std::printf("perf_crash on %s: %d kills in %.0f s; loaded %zu (newest %zu), none yet %zu, rejected %zu, check failed %zu; "
               "lost median %.3f s, max %.3f s (%zu over the interval + 0.1 s); exports %zu: %zu complete, %zu absent, "
-              "%zu damaged; temp files left %zu\n",
+              "%zu damaged; temp files left by kills %zu, surviving a restart %zu\n",
               cpu.brand.c_str(), trials, wall, loaded, loaded - not_newest, none_yet, rejected, check_failed,
               perf::quantile(sorted, 0.5), sorted.back(), over_interval, export_trials, exports_complete, exports_absent,
-              exports_damaged, temp_left);
+              exports_damaged, temp_left, temp_survived);
   if (!json_out.empty()) {
     auto s = write_file_atomically(json_out, j.str() + "\n");
     if (!s) { std::fprintf(stderr, "perf_crash: %s\n", s.error().c_str()); return 1; }
   }
   std::error_code ec;
   fs::remove_all(work, ec);
-  return check_failed == 0 && rejected == 0 && foreign == 0 && not_newest == 0 && exports_damaged == 0 ? 0 : 1;
+  return check_failed == 0 && rejected == 0 && foreign == 0 && not_newest == 0 && exports_damaged == 0 &&
+                 temp_survived == 0
+             ? 0
+             : 1;
 }

@@ -103,5 +103,23 @@ TEST(Snapshots, AStateDirectoryRemovedWhileRunningIsMadeAgain) {
   EXPECT_EQ(loc.graph().keyframes(0), 3u);
 }
 
+// What a writer killed mid-write leaves beside an output (an export, the
+// events file): its temp files go at the next start, the output and other
+// files' temps stay.
+TEST(Snapshots, StaleTempFilesOfAnOutputAreRemovedAndNothingElse) {
+  namespace fs = std::filesystem;
+  const std::string dir = test::temp_dir("stale_temps");
+  ASSERT_TRUE(write_file_atomically(dir + "/map.ply", "done").ok());
+  for (const char* name : {".map.ply.tmp-123-456", ".map.ply.tmp-77-1", ".other.ply.tmp-123-456", "map.ply.tmp-9"})
+    std::ofstream(dir + "/" + name) << "half";
+  EXPECT_EQ(remove_stale_temp_files(dir + "/map.ply"), 2u);
+  EXPECT_TRUE(fs::exists(dir + "/map.ply"));
+  EXPECT_TRUE(fs::exists(dir + "/.other.ply.tmp-123-456"));
+  EXPECT_TRUE(fs::exists(dir + "/map.ply.tmp-9"));
+  EXPECT_FALSE(fs::exists(dir + "/.map.ply.tmp-123-456"));
+  EXPECT_EQ(remove_stale_temp_files(dir + "/map.ply"), 0u);
+  EXPECT_EQ(remove_stale_temp_files(dir + "/missing/map.ply"), 0u);
+}
+
 }  // namespace
 }  // namespace segmap

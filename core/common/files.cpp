@@ -36,6 +36,18 @@ Result<std::string> read_file(const std::string& path) {
   return bytes;
 }
 
+size_t remove_stale_temp_files(const std::string& path) {
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  const std::string prefix = "." + target.filename().string() + ".tmp-";
+  size_t removed = 0;
+  std::error_code ec;
+  for (auto it = fs::directory_iterator(dir, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
+    if (it->path().filename().string().rfind(prefix, 0) == 0) removed += fs::remove(it->path(), ec);
+  return removed;
+}
+
 Status write_file_atomically(const std::string& path, std::string_view bytes, bool durable) {
   namespace fs = std::filesystem;
   const fs::path target(path);

@@ -13,6 +13,11 @@ Result<std::string> read_file(const std::string& path);
 // regenerated (rendered scans) skip it and keep only the atomic rename.
 Status write_file_atomically(const std::string& path, std::string_view bytes, bool durable = true);
 
+// Removes the temp files write_file_atomically(path, ...) of a process that
+// died mid-write left beside `path` (".<name>.tmp-<pid>-<tid>"); how many.
+// Only for a path no live process of ours is writing.
+size_t remove_stale_temp_files(const std::string& path);
+
 // Creates the folder `path` lies in when it is missing (a state directory
 // removed while running); false with the reason when that fails.
 bool ensure_parent_directory(const std::string& path, std::string* error = nullptr);
