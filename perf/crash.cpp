@@ -28,10 +28,9 @@
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "core/io/ply.hpp"
+#include "perf/process.hpp"
 #include "perf/stats.hpp"
 #include "segmap/kernels/cpu_features.hpp"
-
-extern char** environ;
 
 namespace {
 
@@ -46,26 +45,8 @@ double mtime_s(const std::string& path) {
   return static_cast<double>(st.st_mtim.tv_sec) + 1e-9 * static_cast<double>(st.st_mtim.tv_nsec);
 }
 
-// Runs argv with stdout and stderr to `log` (appended); returns its pid or -1.
-pid_t spawn(const std::vector<std::string>& args, const std::string& log) {
-  std::vector<char*> argv;
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-  posix_spawn_file_actions_adddup2(&actions, 1, 2);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  return rc == 0 ? pid : -1;
-}
-
-int wait_exit(pid_t pid) {
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-}
+using segmap::perf::spawn;
+using segmap::perf::wait_exit;
 
 struct Check {
   int exit_code = -1;

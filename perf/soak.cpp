@@ -45,9 +45,8 @@
 #include "core/io/kitti.hpp"
 #include "core/pipeline/localizer.hpp"
 #include "daemon/frame.hpp"
+#include "perf/process.hpp"
 #include "segmap/kernels/cpu_features.hpp"
-
-extern char** environ;
 
 namespace {
 
@@ -57,31 +56,8 @@ using namespace segmap;
 
 double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-pid_t spawn(const std::vector<std::string>& args, const std::string& log, const std::vector<std::string>& env_extra = {}) {
-  std::vector<char*> argv;
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  std::vector<std::string> env_store;
-  for (char** e = environ; *e; ++e) env_store.emplace_back(*e);
-  for (const auto& e : env_extra) env_store.push_back(e);
-  std::vector<char*> envp;
-  for (auto& e : env_store) envp.push_back(e.data());
-  envp.push_back(nullptr);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-  posix_spawn_file_actions_adddup2(&actions, 1, 2);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), envp.data());
-  posix_spawn_file_actions_destroy(&actions);
-  return rc == 0 ? pid : -1;
-}
-
-int wait_exit(pid_t pid) {
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-}
+using segmap::perf::spawn;
+using segmap::perf::wait_exit;
 
 double rss_mb(pid_t pid) {
   long pages = 0, resident = 0;

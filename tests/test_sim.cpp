@@ -127,7 +127,8 @@ TEST(Sim, StreetDetailHoldsWhatRealStreetsShow) {
   for (uint16_t c : {kCar, kRoad, kSidewalk, kBuilding, kVegetation, kTrunk, kTerrain, kPerson, kBicycle, kPole})
     EXPECT_GT(by_class[c], 50u) << class_name(c);
 
-  const Route route = loop_route(600);
+  // A loop long enough (about 1.5 km) for every kind to be drawn somewhere.
+  const Route route = loop_route(1500);
   const World basic = make_world(route, 5), street = make_world(route, 5, WorldDetail::kStreet);
   std::map<std::string, size_t> kinds;
   size_t glass = 0, lobed_trees = 0, trees = 0, touching = 0;

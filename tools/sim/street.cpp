@@ -10,6 +10,22 @@ namespace {
 
 float u(Rng& rng, double lo, double hi) { return static_cast<float>(rng.uniform(lo, hi)); }
 
+// Three draws in x, y, z order (a constructor's arguments have no order of evaluation).
+Eigen::Vector3f draw(Rng& rng, double xy_lo, double xy_hi, double z_lo, double z_hi) {
+  const float x = u(rng, xy_lo, xy_hi);
+  const float y = u(rng, xy_lo, xy_hi);
+  const float z = u(rng, z_lo, z_hi);
+  return {x, y, z};
+}
+
+// A bush of these radii, its base on the ground.
+void make_bush(const Eigen::Vector3f& r, Object* o) {
+  o->parts.push_back(ellipsoid({0, 0, r.z() * 0.8f}, r, kVegetation, 0.3f, 3.0f));
+  o->semantic = kVegetation;
+  o->kind = "bush";
+  fit_box(o);
+}
+
 Primitive porous_box(const Eigen::Vector3f& c, const Eigen::Vector3f& half, uint16_t sem, float refl,
                      float density) {
   Primitive p = box(c, half, sem, refl);
@@ -87,8 +103,9 @@ void make_street_tree(Rng& rng, Object* o) {
   } else {  // a broadleaf crown of lobes, lopsided as real ones are
     const int lobes = 3 + static_cast<int>(rng.uniform() * 5);
     for (int i = 0; i < lobes; ++i) {
-      const Eigen::Vector3f c(u(rng, -0.5, 0.5) * R, u(rng, -0.5, 0.5) * R, trunk_h + u(rng, 0.25, 0.75) * H);
-      const Eigen::Vector3f radii(u(rng, 0.45, 0.75) * R, u(rng, 0.45, 0.75) * R, u(rng, 0.3, 0.5) * H);
+      const Eigen::Vector3f c = draw(rng, -0.5, 0.5, 0.25, 0.75).cwiseProduct(Eigen::Vector3f(R, R, H)) +
+                                Eigen::Vector3f(0, 0, trunk_h);
+      const Eigen::Vector3f radii = draw(rng, 0.45, 0.75, 0.3, 0.5).cwiseProduct(Eigen::Vector3f(R, R, H));
       p.push_back(ellipsoid(c, radii, kVegetation, 0.3f, density * u(rng, 0.7, 1.3)));
     }
     p.push_back(cylinder({0, 0, (trunk_h + 0.4f * H) / 2}, r, (trunk_h + 0.4f * H) / 2, kTrunk, 0.4f));
@@ -234,10 +251,8 @@ void place_street_candidate(Placer& placer, Rng& rng, const Eigen::Vector2d& p, 
       fit_box(&o);
       placer.add_here(o, p, road_yaw, 0.6f);
     } else if (kind < 0.70) {
-      const Eigen::Vector3f r(u(rng, 0.5, 1.1), u(rng, 0.5, 1.1), u(rng, 0.4, 0.9));
-      o.parts.push_back(ellipsoid({0, 0, r.z() * 0.8f}, r, kVegetation, 0.3f, 3.0f));
-      o.semantic = kVegetation; o.kind = "bush";
-      fit_box(&o);
+      const Eigen::Vector3f r = draw(rng, 0.5, 1.1, 0.4, 0.9);
+      make_bush(r, &o);
       placer.add_here(o, p, 0.f, std::max(r.x(), r.y()) + 0.2f);
     } else if (kind < 0.85) {
       make_person(rng, &o);
@@ -277,10 +292,8 @@ void place_street_candidate(Placer& placer, Rng& rng, const Eigen::Vector2d& p, 
         const int bushes = 1 + static_cast<int>(rng.uniform() * 3);
         for (int i = 0; i < bushes; ++i) {
           Object bush;
-          const Eigen::Vector3f r(u(rng, 0.5, 1.3), u(rng, 0.5, 1.3), u(rng, 0.4, 1.1));
-          bush.parts.push_back(ellipsoid({0, 0, r.z() * 0.8f}, r, kVegetation, 0.3f, 3.0f));
-          bush.semantic = kVegetation; bush.kind = "bush";
-          fit_box(&bush);
+          const Eigen::Vector3f r = draw(rng, 0.5, 1.3, 0.4, 1.1);
+          make_bush(r, &bush);
           const Eigen::Vector2d at = front.middle + front.along * rng.uniform(-0.45, 0.45) * front.length -
                                      front.normal * (0.6 * r.y());
           placer.add_touching(bush, placer.stand(at, 0.f));
@@ -302,10 +315,8 @@ void place_street_candidate(Placer& placer, Rng& rng, const Eigen::Vector2d& p, 
       const Eigen::Vector2d at = p - normal * (thick / 2 + hedge.box_half.y() + 0.02);
       placer.add_touching(hedge, placer.stand(at, road_yaw));
     } else if (kind < 0.84) {
-      const Eigen::Vector3f r(u(rng, 0.6, 1.5), u(rng, 0.6, 1.5), u(rng, 0.5, 1.2));
-      o.parts.push_back(ellipsoid({0, 0, r.z() * 0.8f}, r, kVegetation, 0.3f, 3.0f));
-      o.semantic = kVegetation; o.kind = "bush";
-      fit_box(&o);
+      const Eigen::Vector3f r = draw(rng, 0.6, 1.5, 0.5, 1.2);
+      make_bush(r, &o);
       placer.add_here(o, p, 0.f, std::max(r.x(), r.y()) + 0.2f);
     }
   }
