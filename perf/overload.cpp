@@ -33,6 +33,7 @@
 #include "core/io/kitti.hpp"
 #include "daemon/daemon.hpp"
 #include "daemon/frame.hpp"
+#include "perf/daemon_client.hpp"
 #include "segmap/kernels/cpu_features.hpp"
 #include "tools/sim/simulate.hpp"
 
@@ -43,46 +44,10 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double rss_mb() {
-  long pages = 0, resident = 0;
-  if (FILE* f = std::fopen("/proc/self/statm", "r")) {
-    if (std::fscanf(f, "%ld %ld", &pages, &resident) != 2) resident = 0;
-    std::fclose(f);
-  }
-  return static_cast<double>(resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) / (1 << 20);
-}
-
-int open_fds() {
-  int n = 0;
-  if (DIR* d = ::opendir("/proc/self/fd")) {
-    while (const dirent* e = ::readdir(d)) n += e->d_name[0] != '.';
-    ::closedir(d);
-  }
-  return n - 1;  // the listing's own
-}
-
-int connect_to(const std::string& path) {
-  sockaddr_un addr{};
-  addr.sun_family = AF_UNIX;
-  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
-  for (int attempt = 0; attempt < 200; ++attempt) {
-    const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-    if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0) return fd;
-    ::close(fd);
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  return -1;
-}
-
-bool write_all(int fd, const std::string& b) {
-  for (size_t done = 0; done < b.size();) {
-    const ssize_t n = ::send(fd, b.data() + done, b.size() - done, MSG_NOSIGNAL);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) return false;
-    done += static_cast<size_t>(n);
-  }
-  return true;
-}
+using perf::connect_to;
+using perf::open_fds;
+using perf::rss_mb;
+using perf::write_all;
 
 // One robot's recording, read scan by scan as it is sent (the benchmark's
 // own memory stays out of the resident size it reports).
@@ -229,7 +194,7 @@ int main(int argc, char** argv) {
   std::vector<Sample> memory;
   // The senders connect first: the descriptors sampled are those of a daemon serving them.
   std::vector<int> fds;
-  for (int r = 0; r < robots; ++r) fds.push_back(connect_to(sock));
+  for (int r = 0; r < robots; ++r) fds.push_back(connect_to(sock, 200));
   for (int fd : fds)
     if (fd < 0) { std::fprintf(stderr, "perf_overload: cannot connect to %s\n", sock.c_str()); return 1; }
   const auto t0 = Clock::now();

@@ -45,6 +45,7 @@
 #include "core/io/kitti.hpp"
 #include "core/pipeline/localizer.hpp"
 #include "daemon/frame.hpp"
+#include "perf/daemon_client.hpp"
 #include "perf/process.hpp"
 #include "segmap/kernels/cpu_features.hpp"
 
@@ -59,42 +60,10 @@ double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 using segmap::perf::spawn;
 using segmap::perf::wait_exit;
 
-double rss_mb(pid_t pid) {
-  long pages = 0, resident = 0;
-  if (FILE* f = std::fopen(("/proc/" + std::to_string(pid) + "/statm").c_str(), "r")) {
-    if (std::fscanf(f, "%ld %ld", &pages, &resident) != 2) resident = 0;
-    std::fclose(f);
-  }
-  return static_cast<double>(resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) / (1 << 20);
-}
-
-size_t open_fds(pid_t pid) {
-  std::error_code ec;
-  size_t n = 0;
-  for (auto it = fs::directory_iterator("/proc/" + std::to_string(pid) + "/fd", ec); !ec && it != fs::directory_iterator();
-       it.increment(ec))
-    ++n;
-  return n;
-}
-
-int connect_to(const std::string& path) {
-  sockaddr_un addr{};
-  addr.sun_family = AF_UNIX;
-  std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
-  const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  if (fd >= 0 && ::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0) return fd;
-  if (fd >= 0) ::close(fd);
-  return -1;
-}
-
-void write_all(int fd, const std::string& b) {
-  for (size_t done = 0; done < b.size();) {
-    const ssize_t n = ::send(fd, b.data() + done, b.size() - done, MSG_NOSIGNAL);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) return;
-    done += static_cast<size_t>(n);
-  }
-}
+using segmap::perf::connect_to;
+using segmap::perf::open_fds;
+using segmap::perf::rss_mb;
+using segmap::perf::write_all;
 
 // The systemd notification socket segmapd writes READY=1, STATUS= and
 // WATCHDOG=1 to (NOTIFY_SOCKET): when each ping came, and the last status.
@@ -337,7 +306,7 @@ int main(int argc, char** argv) {
       Sample s;
       s.t = t;
       s.rss_mb = rss_mb(daemon_pid);
-      s.fds = open_fds(daemon_pid);
+      s.fds = static_cast<size_t>(std::max(0, open_fds(daemon_pid)));
       {
         std::lock_guard<std::mutex> lock(notes.mutex);
         s.segments = status_segments(notes.status);
