@@ -3,9 +3,26 @@
 # build-fuzz with clang, ASan and UBSan). Seeds: the project's configs, real
 # scan and model headers, a small simulated scan folder and map. A crash, a
 # sanitizer report, a leak or a hang fails the run. SECONDS: the time per target.
-#   tests/fuzz_smoke.sh BUILD_FUZZ SRC SHARED SEGMAP [SECONDS]
+#   tests/fuzz_smoke.sh BUILD_FUZZ SRC SHARED SEGMAP [SECONDS] [--runs N]
+#                       [--corpus DIR] [--targets "pcd ply ..."] [--json FILE]
+# --runs: stop each target after N inputs instead (SECONDS then bounds it);
+# --corpus: keep the corpora there (one folder per target) and go on from what
+# they hold; --json: per target its inputs, time, corpus and coverage (edges
+# and features, libFuzzer's cov/ft) at the start and at the end.
 set -u
-fuzzdir=$1; src=$2; shared=$3; segmap=$4; seconds=${5:-8}
+fuzzdir=$1; src=$2; shared=$3; segmap=$4; shift 4
+seconds=8
+[[ ${1:-} =~ ^[0-9]+$ ]] && { seconds=$1; shift; }
+runs=-1; corpus=; json=; targets="pcd ply kitti config map model frame sensor mcap ros2"
+while [[ $# -gt 0 ]]; do
+  case $1 in
+    --runs) runs=$2; shift 2 ;;
+    --corpus) corpus=$2; shift 2 ;;
+    --targets) targets=$2; shift 2 ;;
+    --json) json=$2; shift 2 ;;
+    *) echo "fuzz_smoke.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+done
 if [[ ! -x $fuzzdir/tests/fuzz/fuzz_pcd ]]; then
   echo "FAIL: $fuzzdir has no fuzz targets (scripts/run-fuzz builds them)"; exit 1
 fi
@@ -13,7 +30,8 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 "$segmap" sim --route loop:40 --frames 0:3 --threads 2 --out "$tmp/sim" > /dev/null
 "$segmap" replay "$tmp/sim/robot_0" --map-out "$tmp/map.segmap" --out "$tmp/replay" > /dev/null
-for t in pcd ply kitti config map model frame sensor mcap ros2; do mkdir -p "$tmp/seeds/$t" "$tmp/corpus/$t"; done
+[[ -n $corpus ]] || corpus=$tmp/corpus
+for t in pcd ply kitti config map model frame sensor mcap ros2; do mkdir -p "$tmp/seeds/$t" "$corpus/$t"; done
 pcd=$(ls "$shared"/data/mulls_demo_16scans/demo_data/pcd/*.pcd 2>/dev/null | head -1)
 [[ -n $pcd ]] && head -c 8192 "$pcd" > "$tmp/seeds/pcd/real.pcd"
 head -c 4096 "$(ls "$tmp"/sim/robot_0/velodyne/*.bin | head -1)" > "$tmp/seeds/kitti/scan.bin"
@@ -51,12 +69,30 @@ else
 fi
 printf '\000\000\001\000\000' > "$tmp/seeds/ros2/cdr"
 fail=0
-for t in pcd ply kitti config map model frame sensor mcap ros2; do
-  out=$("$fuzzdir/tests/fuzz/fuzz_$t" "$tmp/corpus/$t" "$tmp/seeds/$t" -max_total_time="$seconds" -max_len=65536 \
+report=()
+for t in $targets; do
+  before=$(ls "$corpus/$t" | wc -l)
+  start=$(date +%s.%N)
+  out=$("$fuzzdir/tests/fuzz/fuzz_$t" "$corpus/$t" "$tmp/seeds/$t" -runs="$runs" -max_total_time="$seconds" -max_len=65536 \
         -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$tmp/" 2>&1)
   rc=$?
-  runs=$(echo "$out" | sed -n 's/^stat::number_of_executed_units: *//p')
+  wall=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { print b - a }')
+  runs_done=$(echo "$out" | sed -n 's/^stat::number_of_executed_units: *//p')
+  after=$(ls "$corpus/$t" | wc -l)
+  # libFuzzer's status lines: "#N INITED cov: C ft: F corp: ..." and the last "#N ... cov: C ft: F ...".
+  inited=$(echo "$out" | grep -m1 'INITED cov' || true)
+  last=$(echo "$out" | grep -E '^#[0-9]+.*cov: ' | tail -1)
+  field() { echo "$1" | sed -n "s/.* $2: \([0-9]*\).*/\1/p"; }
   if [[ $rc -ne 0 ]]; then echo "FAIL: fuzz_$t (exit $rc):"; echo "$out" | tail -40; fail=1
-  else echo "ok: fuzz_$t: ${runs:-?} inputs in ${seconds} s, corpus $(ls "$tmp/corpus/$t" | wc -l)"; fi
+  else echo "ok: fuzz_$t: ${runs_done:-?} inputs in $(printf %.0f "$wall") s, corpus $before -> $after," \
+            "cov $(field "$inited" cov) -> $(field "$last" cov), ft $(field "$inited" ft) -> $(field "$last" ft)"; fi
+  report+=("$(printf '{"target": "fuzz_%s", "clean": %s, "inputs": %s, "seconds": %.1f, "corpus_before": %s, "corpus_after": %s, "cov_start": %s, "cov_end": %s, "ft_start": %s, "ft_end": %s}' \
+      "$t" "$([[ $rc -eq 0 ]] && echo true || echo false)" "${runs_done:-0}" "$wall" "$before" "$after" \
+      "$(field "$inited" cov)" "$(field "$last" cov)" "$(field "$inited" ft)" "$(field "$last" ft)" | sed 's/: ,/: null,/g; s/: }/: null}/g')")
 done
+if [[ -n $json ]]; then
+  { echo '{"cpu": "'"$(sed -n 's/^model name\t*: //p' /proc/cpuinfo | head -1), $(nproc) vCPU, family $(sed -n 's/^cpu family\t*: //p' /proc/cpuinfo | head -1)"'", "max_len": 65536, "targets": ['
+    (IFS=,; echo "${report[*]}") | sed 's/},{/},\n{/g'
+    echo ']}'; } > "$json"
+fi
 exit $fail
