@@ -52,3 +52,7 @@ add_executable(perf_soak soak.cpp)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(perf_soak PRIVATE segmap_core segmap_frame nlohmann_json::nlohmann_json CLI11::CLI11)
 target_compile_definitions(perf_soak PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(perf_fuzz_socket fuzz_socket.cpp)
+target_link_libraries(perf_fuzz_socket PRIVATE segmap_core segmap_frame nlohmann_json::nlohmann_json CLI11::CLI11)
+target_compile_definitions(perf_fuzz_socket PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -122,6 +122,6 @@ if(SEGMAP_BUILD_PERF)
   add_test(NAME perf_overload_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/overload_smoke.sh $<TARGET_FILE:perf_overload>)
   set_tests_properties(perf_overload_smoke PROPERTIES TIMEOUT ${SEGMAP_TEST_TIMEOUT})
   add_test(NAME perf_reliability_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/reliability_smoke.sh $<TARGET_FILE:perf_crash>
-           $<TARGET_FILE:perf_soak> $<TARGET_FILE:segmap>)
+           $<TARGET_FILE:perf_soak> $<TARGET_FILE:segmap> $<TARGET_FILE:perf_fuzz_socket>)
   set_tests_properties(perf_reliability_smoke PROPERTIES TIMEOUT ${SEGMAP_TEST_TIMEOUT})
 endif()
