@@ -138,7 +138,9 @@ void Daemon::Impl::localization_loop(Control ctl) {
       // The file removed (its folder too) while running: opened again where it belongs.
       if (std::error_code ec; events && !std::filesystem::exists(ctl.events_path, ec)) {
         std::fclose(events);
-        ensure_parent_directory(ctl.events_path);
+        if (bool made = false; ensure_parent_directory(ctl.events_path, nullptr, &made) && made)
+          log->warn("events: the state directory {} was gone (removed while running): made again",
+                    std::filesystem::path(ctl.events_path).parent_path().string());
         events = std::fopen(ctl.events_path.c_str(), "a");
         if (!events) log->error("{}: cannot open again; localizations only go to the log", ctl.events_path);
         else log->warn("{}: was gone; opened again", ctl.events_path);

@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <string>
 
 #include <spdlog/sinks/stdout_sinks.h>
@@ -37,7 +38,10 @@ void write_reports(const segmap::daemon::Daemon& d, spdlog::logger& log, bool to
     log.info("latency (all robots):\n{}", text);
   }
   const std::string json_path = dp.latency_json.empty() ? dp.state_dir + "/latency.json" : dp.latency_json;
-  segmap::ensure_parent_directory(json_path);  // the state directory removed while running comes back
+  // The state directory removed while running comes back with whichever write comes first.
+  if (bool made = false; segmap::ensure_parent_directory(json_path, nullptr, &made) && made)
+    log.warn("report: the state directory {} was gone (removed while running): made again",
+             std::filesystem::path(json_path).parent_path().string());
   if (auto s = segmap::write_file_atomically(json_path, Daemon::report_json(r) + "\n", false); !s) log.error("{}", s.error());
   if (!dp.prometheus_textfile.empty())
     if (auto s = segmap::write_file_atomically(dp.prometheus_textfile, Daemon::report_prometheus(r), false); !s)

@@ -63,7 +63,7 @@ Result<SnapshotFile> SnapshotStore::write(const std::string& map_bytes) {
   SnapshotFile f{next_seq_, (fs::path(dir_) / name).string()};
   // The state directory removed while running: made again, so writing resumes.
   std::string why;
-  if (!ensure_parent_directory(f.path, &why)) return Error{why};
+  if (!ensure_parent_directory(f.path, &why, &f.made_directory)) return Error{why};
   auto s = write_file_atomically(f.path, map_bytes, true);
   if (!s) return Error{s.error()};
   ++next_seq_;

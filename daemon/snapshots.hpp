@@ -16,6 +16,7 @@ namespace segmap::daemon {
 struct SnapshotFile {
   uint64_t seq = 0;
   std::string path;
+  bool made_directory = false;  // write(): the state directory was gone (removed while running) and was made again
 };
 
 struct LoadedSnapshot {

@@ -37,6 +37,9 @@ void Daemon::Impl::exporter_loop() {
 bool Daemon::Impl::write_snapshot(const std::string& bytes) {
   auto f = snapshots.write(bytes);
   if (f) {
+    if (f->made_directory)
+      log->warn("snapshot: the state directory {} was gone (removed while running): made again",
+                fs::path(f->path).parent_path().string());
     snapshots_written.fetch_add(1, std::memory_order_relaxed);
     log->info("snapshot {} written ({} bytes)", f->path, bytes.size());
     return true;

@@ -82,6 +82,9 @@ TEST(Pcd, MalformedInputsAreClearErrors) {
       {"VERSION 0.7\nFIELDS x y z\nSIZE 4 4\n", "SIZE lists 2 entries"},
       {"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\nHEIGHT 1\nPOINTS 2\nDATA ascii\n", "WIDTH*HEIGHT"},
       {"VERSION 0.7\nFIELDS x y z\n", "header ends before the DATA line"},
+      // Found by fuzz_pcd (10M-input run): WIDTH*HEIGHT overflowed a signed 64-bit product (UBSan).
+      {"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 12465551246685567\nHEIGHT 655512466\n"
+       "DATA ascii\n1 2 3\n", "WIDTH*HEIGHT = 12465551246685567*655512466 is too large"},
       // Found by fuzz_pcd: a header promising 10^9 points made the reader reserve 16 GB before reading.
       {"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000000000\nHEIGHT 1\n"
        "POINTS 1000000000\nDATA ascii\n1 2 3\n", "truncated"},

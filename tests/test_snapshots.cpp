@@ -92,10 +92,13 @@ TEST(Snapshots, AStateDirectoryRemovedWhileRunningIsMadeAgain) {
   const std::string dir = test::temp_dir("snapshots_removed") + "/state";
   daemon::SnapshotStore store(dir, 2);
   ASSERT_TRUE(store.open().ok());
-  ASSERT_TRUE(store.write(small_map(1)).ok());
+  auto first = store.write(small_map(1));
+  ASSERT_TRUE(first.ok());
+  EXPECT_FALSE(first->made_directory);
   std::filesystem::remove_all(dir);
   auto written = store.write(small_map(3));
   ASSERT_TRUE(written.ok()) << written.error();
+  EXPECT_TRUE(written->made_directory);  // what the daemon logs
   EXPECT_EQ(written->seq, 2u);  // the numbering goes on
   Localizer loc{LocalizerParams{}};
   auto loaded = store.load_newest(&loc);

@@ -87,13 +87,15 @@ Status write_file_atomically(const std::string& path, std::string_view bytes, bo
   return Status::Ok();
 }
 
-bool ensure_parent_directory(const std::string& path, std::string* error) {
+bool ensure_parent_directory(const std::string& path, std::string* error, bool* made) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::path(path).parent_path();
   std::error_code ec;
+  if (made) *made = false;
   if (dir.empty() || fs::is_directory(dir, ec)) return true;
   fs::create_directories(dir, ec);
   if (ec && error) *error = dir.string() + ": cannot create: " + ec.message();
+  if (made) *made = !ec;
   return !ec;
 }
 

@@ -19,7 +19,8 @@ Status write_file_atomically(const std::string& path, std::string_view bytes, bo
 size_t remove_stale_temp_files(const std::string& path);
 
 // Creates the folder `path` lies in when it is missing (a state directory
-// removed while running); false with the reason when that fails.
-bool ensure_parent_directory(const std::string& path, std::string* error = nullptr);
+// removed while running); false with the reason when that fails. `made`:
+// whether it had to be made.
+bool ensure_parent_directory(const std::string& path, std::string* error = nullptr, bool* made = nullptr);
 
 }  // namespace segmap

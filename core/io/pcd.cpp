@@ -112,9 +112,11 @@ Result<PointCloud> parse_pcd(const std::string& bytes, const std::string& name) 
   for (const auto& f : fields)
     if (f.size == 0) return err("field " + f.name + " has no SIZE");
   if (width < 0 || height < 0) return err("WIDTH and HEIGHT are required");
-  if (points < 0) points = width * height;
-  if (width * height != points)
-    return err("WIDTH*HEIGHT = " + std::to_string(width * height) + " but POINTS = " + std::to_string(points));
+  long long area = 0;
+  if (__builtin_mul_overflow(width, height, &area))  // found by fuzz_pcd: the product overflowed
+    return err("WIDTH*HEIGHT = " + std::to_string(width) + "*" + std::to_string(height) + " is too large");
+  if (points < 0) points = area;
+  if (area != points) return err("WIDTH*HEIGHT = " + std::to_string(area) + " but POINTS = " + std::to_string(points));
 
   size_t record = 0;
   for (auto& f : fields) { f.offset = record; record += static_cast<size_t>(f.size) * f.count; }
