@@ -40,5 +40,6 @@ add_library(segmap_core STATIC
 )
 target_include_directories(segmap_core PUBLIC ${PROJECT_SOURCE_DIR})
 find_package(Ceres REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)  # what JsonWriter builds and prints (core/common/json.hpp)
 target_link_libraries(segmap_core PUBLIC segmap_kernels Eigen3::Eigen
-                      PRIVATE tomlplusplus::tomlplusplus Ceres::ceres lz4 zstd)
+                      PRIVATE tomlplusplus::tomlplusplus Ceres::ceres lz4 zstd nlohmann_json::nlohmann_json)

@@ -46,6 +46,7 @@ function(segmap_test name)
 endfunction()
 
 segmap_test(test_io)
+segmap_test(test_json)
 segmap_test(test_config)
 segmap_test(test_config_schema)
 segmap_test(test_voxel_grid)

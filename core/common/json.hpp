@@ -1,15 +1,23 @@
 #pragma once
-// A small streaming JSON writer for summaries and benchmark results: keys and
-// values are appended in order; commas and escaping are handled here.
+// The JSON the tools, benchmarks and the daemon write: keys and values
+// appended in order, in the call style of a streaming writer, into an
+// nlohmann-json document (nlohmann::ordered_json: insertion order kept) that
+// str() prints. nlohmann does the escaping, UTF-8 and number formatting.
+// Reals are rounded to 6 significant digits (the figures' precision, and
+// files that stay readable); non-finite ones are null.
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <string_view>
-#include <vector>
 
 namespace segmap {
 
 class JsonWriter {
  public:
+  JsonWriter();
+  ~JsonWriter();
+  JsonWriter(JsonWriter&&) noexcept;
+  JsonWriter& operator=(JsonWriter&&) noexcept;
   JsonWriter& begin_object();
   JsonWriter& end_object();
   JsonWriter& begin_array();
@@ -28,13 +36,12 @@ class JsonWriter {
     for (; begin != end; ++begin) value(*begin);
     return end_array();
   }
-  const std::string& str() const { return out_; }
+  // The document as compact JSON; invalid UTF-8 in strings is replaced (U+FFFD), never thrown.
+  const std::string& str() const;
 
  private:
-  void separate();
-  std::string out_;
-  std::vector<bool> first_;  // per open container: nothing written yet
-  bool after_key_ = false;
+  struct Document;
+  std::unique_ptr<Document> doc_;
 };
 
 }  // namespace segmap
