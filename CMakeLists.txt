@@ -79,6 +79,7 @@ add_subdirectory(format)
 add_subdirectory(kernels)
 add_subdirectory(core)
 add_subdirectory(tools)
+add_subdirectory(dds)
 add_subdirectory(daemon)
 
 if(SEGMAP_BUILD_TESTS)

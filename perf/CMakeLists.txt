@@ -56,3 +56,7 @@ target_compile_definitions(perf_soak PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE
 add_executable(perf_fuzz_socket fuzz_socket.cpp)
 target_link_libraries(perf_fuzz_socket PRIVATE segmap_core segmap_frame nlohmann_json::nlohmann_json CLI11::CLI11)
 target_compile_definitions(perf_fuzz_socket PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(perf_wire wire.cpp)
+target_link_libraries(perf_wire PRIVATE segmap_dds segmap_frame CLI11::CLI11)
+target_compile_definitions(perf_wire PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,0 +1,71 @@
+#pragma once
+// A robot's segment batch (core/pipeline/localizer.hpp) as the DDS type
+// segmap_wire::SegmentBatch (dds/segmap_wire.idl) and back: what an edge
+// publishes and a server takes in place of the robot thread's SPSC queue.
+// Received batches are checked before anything of them is used: version,
+// descriptor identity fields, sizes, finite values, a rigid odometry pose;
+// a refusal names the robot, the batch and the view.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/common/result.hpp"
+#include "core/description/descriptor_identity.hpp"
+#include "core/pipeline/localizer.hpp"
+#include "segmap_wire.h"
+
+namespace segmap::wire {
+
+struct WireOptions {
+  // Descriptors as int8 with one scale per view (value = q * scale, the
+  // largest magnitude at 127): a quarter of the bytes; retrieval then works
+  // on the rounded values. false: float, as the edge computed them.
+  bool int8_descriptors = false;
+  // Each view's point sample (verification refines closures on it); without,
+  // a closure rests on the segment centroids alone.
+  bool samples = true;
+};
+
+// Longest robot name the type holds (string<64>).
+inline constexpr size_t kMaxRobotName = 64;
+// Limits a received batch must keep (a full batch is far below them).
+inline constexpr uint32_t kMaxViews = 4096, kMaxSample = 4096, kMaxDescriptor = 1024, kMaxEvents = 1 << 16;
+
+// A batch ready for dds_write: the generated struct points into buffers this
+// object owns, so it lives as long as the write.
+class OutgoingBatch {
+ public:
+  OutgoingBatch() = default;
+  OutgoingBatch(const OutgoingBatch&) = delete;
+  OutgoingBatch& operator=(const OutgoingBatch&) = delete;
+  const segmap_wire_SegmentBatch& message() const { return msg_; }
+
+ private:
+  friend Status to_wire(const SegmentBatch&, const std::string&, uint64_t, const DescriptorIdentity&,
+                        const WireOptions&, OutgoingBatch*);
+  segmap_wire_SegmentBatch msg_{};
+  std::vector<segmap_wire_View> views_;
+  std::vector<std::vector<float>> floats_;
+  std::vector<std::vector<uint8_t>> bytes_;
+  std::vector<std::vector<segmap_wire_Vec3>> samples_;
+  std::vector<segmap_wire_Merge> merges_;
+  std::vector<int64_t> retired_;
+};
+
+// Fills `out` with batch `seq` of the robot `robot_name`. Refused only when
+// the name does not fit the type.
+Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_t seq, const DescriptorIdentity& identity,
+               const WireOptions& options, OutgoingBatch* out);
+
+// The message's bytes as DDS serialises it (XCDR1, the payload of its RTPS
+// DATA submessages, before their headers of some 60 bytes).
+size_t cdr_bytes(const segmap_wire_SegmentBatch& m);
+
+// What made a received batch's descriptors.
+DescriptorIdentity identity_of(const segmap_wire_SegmentBatch& m);
+
+// The batch a received message carries, for the robot the receiver numbers
+// `robot`; an error naming what is wrong, and nothing filled, otherwise.
+Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out);
+
+}  // namespace segmap::wire

@@ -1,0 +1,211 @@
+// The DDS wire (dds/): segment batches to the IDL type and back on many
+// random batches, exactly in float and within half a step in int8; received
+// batches that are wrong refused with the robot, batch and view named; and
+// batches through a real Cyclone DDS writer and reader on this machine's
+// loopback, all of them, in order, intact.
+#include <unistd.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "dds/transport.hpp"
+#include "dds/wire.hpp"
+
+namespace segmap {
+namespace {
+
+DescriptorIdentity cnn_identity() { return {"cnn", 0x1a2b3c4du, 64, 8}; }
+
+SegmentBatch random_batch(std::mt19937_64& rng, int robot) {
+  std::uniform_real_distribution<float> u(-50, 50);
+  SegmentBatch b;
+  b.robot = robot;
+  b.time = std::uniform_real_distribution<double>(0, 1e5)(rng);
+  b.odometry = Eigen::Isometry3d::Identity();
+  b.odometry.linear() = Eigen::Quaterniond::UnitRandom().toRotationMatrix();
+  b.odometry.translation() = Eigen::Vector3d(u(rng), u(rng), u(rng));
+  for (size_t n = rng() % 12, i = 0; i < n; ++i) {
+    SegmentObservation s;
+    s.id = static_cast<SegmentId>(rng() % 100000);
+    s.centroid = {u(rng), u(rng), u(rng)};
+    s.descriptor.resize(64);
+    for (float& d : s.descriptor) d = 0.1f * u(rng);
+    if (rng() % 2) {
+      s.aligned_descriptor.resize(64);
+      for (float& d : s.aligned_descriptor) d = 0.1f * u(rng);
+    }
+    s.semantic = static_cast<int>(rng() % 3);
+    s.points = rng() % 20000;
+    for (size_t k = 0, m = rng() % 257; k < m; ++k) s.sample.emplace_back(u(rng), u(rng), u(rng));
+    s.alignment = {0.01f * u(rng), {u(rng), u(rng), u(rng)}, {u(rng), u(rng), u(rng)}, {u(rng), u(rng), u(rng)},
+                   {u(rng), u(rng), u(rng)}};
+    b.described.push_back(std::move(s));
+  }
+  for (size_t n = rng() % 4, i = 0; i < n; ++i)
+    b.merges.push_back({static_cast<SegmentId>(rng() % 1000), static_cast<SegmentId>(rng() % 1000)});
+  for (size_t n = rng() % 6, i = 0; i < n; ++i) b.retired.push_back(static_cast<SegmentId>(rng() % 1000));
+  return b;
+}
+
+// `tolerance`: 0 for float descriptors, else the largest error allowed per value.
+void expect_same(const SegmentBatch& a, const SegmentBatch& b, bool samples, bool int8) {
+  ASSERT_EQ(a.robot, b.robot);
+  EXPECT_EQ(a.time, b.time);
+  EXPECT_TRUE(a.odometry.matrix() == b.odometry.matrix());
+  ASSERT_EQ(a.described.size(), b.described.size());
+  for (size_t i = 0; i < a.described.size(); ++i) {
+    const auto &x = a.described[i], &y = b.described[i];
+    EXPECT_EQ(x.id, y.id);
+    EXPECT_TRUE(x.centroid == y.centroid);
+    ASSERT_EQ(x.descriptor.size(), y.descriptor.size());
+    float peak = 0;
+    for (float d : x.descriptor) peak = std::max(peak, std::abs(d));
+    for (size_t k = 0; k < x.descriptor.size(); ++k) {
+      if (int8) EXPECT_LE(std::abs(x.descriptor[k] - y.descriptor[k]), 0.5f * peak / 127.f * 1.0001f);
+      else EXPECT_EQ(x.descriptor[k], y.descriptor[k]);
+    }
+    EXPECT_EQ(x.aligned_descriptor, y.aligned_descriptor);
+    EXPECT_EQ(x.semantic, y.semantic);
+    EXPECT_EQ(x.points, y.points);
+    if (samples) EXPECT_EQ(x.sample, y.sample);
+    else EXPECT_TRUE(y.sample.empty());
+    EXPECT_EQ(x.alignment.angle, y.alignment.angle);
+    EXPECT_TRUE(x.alignment.min_corner == y.alignment.min_corner && x.alignment.scale == y.alignment.scale &&
+                x.alignment.fit == y.alignment.fit && x.alignment.centre_shift == y.alignment.centre_shift);
+  }
+  ASSERT_EQ(a.merges.size(), b.merges.size());
+  for (size_t i = 0; i < a.merges.size(); ++i)
+    EXPECT_TRUE(a.merges[i].before == b.merges[i].before && a.merges[i].after == b.merges[i].after);
+  EXPECT_EQ(a.retired, b.retired);
+}
+
+TEST(Wire, RandomBatchesComeBackAsTheyWentInEveryEncoding) {
+  std::mt19937_64 rng(11);
+  for (int trial = 0; trial < 400; ++trial) {
+    const SegmentBatch b = random_batch(rng, 3);
+    wire::WireOptions options;
+    options.int8_descriptors = trial % 2;
+    options.samples = trial % 3 != 0;
+    wire::OutgoingBatch out;
+    ASSERT_TRUE(wire::to_wire(b, "robot_" + std::to_string(trial), static_cast<uint64_t>(trial + 1), cnn_identity(), options, &out).ok());
+    EXPECT_EQ(std::string(out.message().robot), "robot_" + std::to_string(trial));
+    EXPECT_EQ(out.message().seq, static_cast<uint64_t>(trial + 1));
+    const DescriptorIdentity id = wire::identity_of(out.message());
+    EXPECT_EQ(id.method, "cnn");
+    EXPECT_EQ(id.model_crc, 0x1a2b3c4du);
+    EXPECT_EQ(id.size, 64);
+    EXPECT_EQ(id.turns, 8);
+    SegmentBatch back;
+    auto s = wire::from_wire(out.message(), 3, &back);
+    ASSERT_TRUE(s.ok()) << s.error();
+    expect_same(b, back, options.samples, options.int8_descriptors);
+    // The serialised size: a header, then per view at least its descriptor's bytes.
+    const size_t per_value = options.int8_descriptors ? 1 : 4;
+    EXPECT_GE(wire::cdr_bytes(out.message()), 100 + b.described.size() * 64 * per_value);
+  }
+}
+
+TEST(Wire, WrongBatchesAreRefusedWithRobotBatchAndView) {
+  std::mt19937_64 rng(12);
+  SegmentBatch b = random_batch(rng, 0);
+  while (b.described.size() < 2) b = random_batch(rng, 0);
+  auto refusal = [&](auto&& spoil, const SegmentBatch& batch) {
+    wire::OutgoingBatch out;
+    EXPECT_TRUE(wire::to_wire(batch, "scout", 7, cnn_identity(), {}, &out).ok());
+    segmap_wire_SegmentBatch m = out.message();
+    spoil(m);
+    SegmentBatch back;
+    back.robot = 99;
+    auto s = wire::from_wire(m, 0, &back);
+    if (!s.ok()) {
+      EXPECT_EQ(back.robot, 99) << "nothing filled on a refusal";
+    }
+    return s.ok() ? std::string("accepted") : s.error();
+  };
+  using testing::HasSubstr;
+  EXPECT_THAT(refusal([](auto& m) { m.version = 2; }, b), HasSubstr("robot 'scout' batch 7: wire version 2; this build reads version 1"));
+  EXPECT_THAT(refusal([](auto& m) { m.descriptor_size = 32; }, b), HasSubstr("view 0 (segment"));
+  EXPECT_THAT(refusal([](auto& m) { m.descriptor_size = 0; }, b), HasSubstr("descriptor size 0"));
+  EXPECT_THAT(refusal([](auto& m) { m.odometry[0] = 2; }, b), HasSubstr("not a rigid transform"));
+  EXPECT_THAT(refusal([](auto& m) { m.odometry[3] = NAN; }, b), HasSubstr("not a rigid transform"));
+  EXPECT_THAT(refusal([](auto& m) { m.time = INFINITY; }, b), HasSubstr("time is not finite"));
+  EXPECT_THAT(refusal([](auto& m) { m.described._buffer[1].centroid.y = NAN; }, b), HasSubstr("view 1 (segment"));
+  EXPECT_THAT(refusal([](auto& m) { m.described._buffer[1].descriptor._length = 0; }, b), HasSubstr("as float or as int8"));
+  EXPECT_THAT(refusal([](auto& m) { m.described._length = wire::kMaxViews + 1; }, b), HasSubstr("more views"));
+  SegmentBatch with_bad_sample = b;
+  with_bad_sample.described[0].sample.assign(3, Eigen::Vector3f(1, INFINITY, 2));
+  EXPECT_THAT(refusal([](auto&) {}, with_bad_sample), HasSubstr("view 0 (segment"));
+  EXPECT_EQ(refusal([](auto&) {}, b), "accepted");
+  wire::OutgoingBatch out;
+  EXPECT_THAT(wire::to_wire(b, std::string(65, 'r'), 1, cnn_identity(), {}, &out).error(), HasSubstr("does not fit"));
+}
+
+// A domain of this process alone (its pid), so parallel test runs do not meet.
+wire::DdsParams loopback() {
+  wire::DdsParams p;
+  p.domain = static_cast<int>(::getpid() % 200) + 1;
+  return p;
+}
+
+TEST(Wire, BatchesCrossALoopbackDdsLinkAllInOrderAndIntact) {
+  auto participant = wire::Participant::create(loopback());
+  ASSERT_TRUE(participant.ok()) << participant.error();
+  auto writer = wire::Endpoint::create(*participant, &segmap_wire_SegmentBatch_desc, "segmap_test_batches", wire::Endpoint::Kind::kWriter);
+  ASSERT_TRUE(writer.ok()) << writer.error();
+  auto reader = wire::Endpoint::create(*participant, &segmap_wire_SegmentBatch_desc, "segmap_test_batches", wire::Endpoint::Kind::kReader);
+  ASSERT_TRUE(reader.ok()) << reader.error();
+  ASSERT_TRUE(writer->wait_for_readers(1, 10.0));
+  std::mt19937_64 rng(13);
+  std::vector<SegmentBatch> sent;
+  std::vector<SegmentBatch> got;
+  std::vector<uint64_t> seqs;
+  auto take = [&] {
+    reader->take([&](const void* sample) {
+      const auto& m = *static_cast<const segmap_wire_SegmentBatch*>(sample);
+      SegmentBatch b;
+      auto s = wire::from_wire(m, 0, &b);
+      ASSERT_TRUE(s.ok()) << s.error();
+      seqs.push_back(m.seq);
+      got.push_back(std::move(b));
+    });
+  };
+  for (uint64_t seq = 1; seq <= 300; ++seq) {
+    sent.push_back(random_batch(rng, 0));
+    wire::OutgoingBatch out;
+    ASSERT_TRUE(wire::to_wire(sent.back(), "scout", seq, cnn_identity(), {}, &out).ok());
+    ASSERT_TRUE(writer->write(&out.message()).ok());
+    if (seq % 50 == 0) take();
+  }
+  for (int i = 0; i < 100 && got.size() < sent.size(); ++i) {
+    reader->wait_for_data(0.1);
+    take();
+  }
+  ASSERT_EQ(got.size(), sent.size());
+  for (size_t i = 0; i < sent.size(); ++i) {
+    EXPECT_EQ(seqs[i], i + 1);
+    expect_same(sent[i], got[i], true, false);
+  }
+}
+
+TEST(Wire, DdsSettingsAreChecked) {
+  std::string why;
+  wire::DdsParams p;
+  EXPECT_TRUE(p.IsValid(&why));
+  p.domain = 233;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_THAT(why, testing::HasSubstr("dds.domain"));
+  p = {};
+  p.interface = "lo\"><x";
+  EXPECT_FALSE(p.IsValid(&why));
+  p = {};
+  p.max_blocking_s = 0;
+  EXPECT_FALSE(p.IsValid(&why));
+}
+
+}  // namespace
+}  // namespace segmap
