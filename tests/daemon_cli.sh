@@ -116,6 +116,8 @@ rm -rf "$tmp/fstate"
 for _ in $(seq 300); do [[ -n $(ls "$tmp/fstate"/snapshot-*.segmap 2>/dev/null) ]] && break; sleep 0.1; done
 [[ -n $(ls "$tmp/fstate"/snapshot-*.segmap 2>/dev/null) ]] && echo "ok: a removed state directory is made again" \
   || { echo "FAIL: no snapshot after the state directory was removed: $(tail -5 "$tmp/flog")"; fail=1; }
+grep -q "state directory .* was gone (removed while running): made again" "$tmp/flog" \
+  && echo "ok: the removed state directory is logged" || { echo "FAIL: the removal is not in the log: $(tail -5 "$tmp/flog")"; fail=1; }
 kill -TERM "$pid"; wait "$pid"; rc=$?
 [[ $rc -eq 0 ]] && echo "ok: SIGTERM after the faults exits 0" || { echo "FAIL: exit $rc after the faults: $(tail -5 "$tmp/flog")"; fail=1; }
 [[ -s $tmp/fstate/latency.json ]] || { echo "FAIL: no latency.json in the state directory made again"; fail=1; }

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # segmapd's state directory on a disk that fills up, then one remounted
-# read-only, then removed, while it serves: each failed write is logged, the
-# daemon serves on and keeps its last good snapshot, and it writes again once
-# there is room or write access again; a removed directory is logged and made
-# again by the next snapshot. Mounts a small tmpfs (as root, or in a user namespace
+# read-only, while it serves: each failed write is logged, the daemon serves
+# on and keeps its last good snapshot, and it writes again once there is room
+# or write access again. (A state directory removed while serving:
+# tests/daemon_cli.sh.) Mounts a small tmpfs (as root, or in a user namespace
 # of its own); exits 77 (skipped) where neither is possible.
 set -u
 segmapd=$1; segmap=$2
@@ -77,15 +77,6 @@ wait_log "Read-only file system" 2 && echo "ok: a read-only state directory fail
 survives "a read-only disk"
 umount "$disk/state"
 resumes "write access came back"
-
-# Removed: the next snapshot makes the directory again and says so.
-rm -rf "$disk/state"
-wait_log "was gone (removed while running): made again" && echo "ok: a removed state directory is logged and made again" \
-  || { echo "FAIL: no report of the removed state directory: $(tail -5 "$tmp/log")"; fail=1; }
-kill -0 "$pid" 2>/dev/null && echo "ok: the daemon serves on after its state directory was removed" \
-  || { echo "FAIL: removing the state directory stopped the daemon"; fail=1; }
-resumes "the state directory was made again"
-loadable && echo "ok: the snapshot in the new state directory is loadable" || { echo "FAIL: nothing loadable after the removal"; fail=1; }
 
 kill -TERM "$pid"; wait "$pid"; rc=$?; pid=
 [[ $rc -eq 0 ]] && echo "ok: SIGTERM after the faults exits 0" || { echo "FAIL: exit $rc after the faults: $(tail -5 "$tmp/log")"; fail=1; }
