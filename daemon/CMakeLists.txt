@@ -7,8 +7,9 @@ find_package(spdlog REQUIRED)
 add_library(segmap_frame STATIC frame.cpp)
 target_link_libraries(segmap_frame PUBLIC segmap_core)
 
-add_library(segmap_daemon STATIC snapshots.cpp socket_input.cpp daemon.cpp robot_thread.cpp localization_thread.cpp writer_thread.cpp)
-target_link_libraries(segmap_daemon PUBLIC segmap_frame segmap_core spdlog::spdlog Threads::Threads)
+add_library(segmap_daemon STATIC snapshots.cpp socket_input.cpp daemon.cpp robot_thread.cpp localization_thread.cpp writer_thread.cpp
+            fleet_thread.cpp)
+target_link_libraries(segmap_daemon PUBLIC segmap_frame segmap_dds segmap_core spdlog::spdlog Threads::Threads)
 # GCC's ThreadSanitizer build: the queues' fences told to TSan (tests/sanitizers/moodycamel_tsan.hpp).
 if(SEGMAP_SANITIZE MATCHES "thread" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   target_compile_options(segmap_daemon PUBLIC -include ${PROJECT_SOURCE_DIR}/tests/sanitizers/moodycamel_tsan.hpp)

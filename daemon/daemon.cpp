@@ -56,6 +56,7 @@ Result<std::unique_ptr<Daemon>> Daemon::create(const Config& config, const std::
   for (size_t i = 0; i < config.robots.size(); ++i) {
     const RobotInput& in = config.robots[i];
     auto r = std::make_unique<Robot>(in, static_cast<int>(i), config.daemon);
+    r->remote = config.daemon.role == DaemonParams::Role::kServer;
     if (!in.replayed().empty()) {
       const std::string key = "robot[" + std::to_string(i) + "]." + (in.dir.empty() ? "recording" : "dir");
       io::RecordingTopics topics;
@@ -80,7 +81,8 @@ Status Daemon::start() {
   if (!s) return s;
   d.log->info("descriptor: {}{}", d.model.identity.describe(),
               d.model.network ? std::string(", ") + d.model.name() + " inference" : std::string());
-  const LoadedSnapshot loaded = d.snapshots.load_newest(d.localizer.get());
+  // An edge holds no map: its batches are the server's to localize.
+  const LoadedSnapshot loaded = d.is_edge() ? LoadedSnapshot{} : d.snapshots.load_newest(d.localizer.get());
   for (const auto& why : loaded.rejected) d.log->warn("snapshot not loaded: {}", why);
   d.state_conflict = !loaded.foreign.empty();
   if (d.state_conflict)
@@ -102,8 +104,16 @@ Status Daemon::start() {
   for (size_t i = 0; i < d.robots.size(); ++i) {
     Robot& r = *d.robots[i];
     r.id = d.first_robot + static_cast<int>(i);
+    if (r.remote) {
+      // Its edge runs the front end; expected until its end of stream (a fast replay waits for it).
+      r.connections.store(1);
+      r.finished.store(true);
+      continue;
+    }
     r.pipeline = std::make_unique<RobotPipeline>(robot_config, r.input.odometry, r.id, d.model);
   }
+  if (d.is_edge() || d.is_server())
+    if (auto f = d.open_fleet(); !f) return f;
   if (!d.config.daemon.socket.empty()) {
     d.socket = std::make_unique<SocketInput>(d.config.daemon.socket, static_cast<uint32_t>(d.config.daemon.max_points_per_frame));
     auto so = d.socket->open();
@@ -118,15 +128,25 @@ Status Daemon::start() {
   const std::string export_path = d.control_from(d.config).export_path;
   if (const size_t n = remove_stale_temp_files(export_path))
     d.log->info("removed {} unfinished export temp file(s) beside {}", n, export_path);
-  d.writer_thread = std::thread([&d] { d.writer_loop(); });
-  d.exporter_thread = std::thread([&d] { d.exporter_loop(); });
-  if (d.config.daemon.optimise_in_background) d.optimiser_thread = std::thread([&d] { d.optimiser_loop(); });
-  d.localization_thread = std::thread([&d, ctl = d.control_from(d.config)] { d.localization_loop(ctl); });
-  pin(d.localization_thread, d.config.daemon.localization_cpu, "localization", *d.log);
+  d.fleet_heartbeat = t;
+  if (d.is_edge()) {
+    d.fleet_thread = std::thread([&d] { d.uplink_loop(); });
+  } else {
+    d.writer_thread = std::thread([&d] { d.writer_loop(); });
+    d.exporter_thread = std::thread([&d] { d.exporter_loop(); });
+    if (d.config.daemon.optimise_in_background) d.optimiser_thread = std::thread([&d] { d.optimiser_loop(); });
+    d.localization_thread = std::thread([&d, ctl = d.control_from(d.config)] { d.localization_loop(ctl); });
+    pin(d.localization_thread, d.config.daemon.localization_cpu, "localization", *d.log);
+    if (d.is_server()) d.fleet_thread = std::thread([&d] { d.downlink_loop(); });
+  }
   const auto& cpus = d.config.daemon.cpus;
   for (size_t i = 0; i < d.robots.size(); ++i) {
     Robot& r = *d.robots[i];
     r.heartbeat_ns = t;
+    if (r.remote) {
+      d.log->info("{}: from its edge over DDS (robot id {})", r.input.name, r.id);
+      continue;
+    }
     r.thread = std::thread([&d, &r] { d.robot_loop(r); });
     if (!cpus.empty()) pin(r.thread, cpus[i % cpus.size()], r.input.name, *d.log);
     d.log->info("{}: {} ({} odometry, robot id {})", r.input.name,
@@ -177,7 +197,8 @@ bool Daemon::healthy(double max_stall_s) const {
   const Impl& d = *impl_;
   const int64_t now = now_ns();
   auto fresh = [&](const std::atomic<int64_t>& hb) { return seconds_between(hb.load(std::memory_order_relaxed), now) <= max_stall_s; };
-  if (!fresh(d.localization_heartbeat) || !fresh(d.writer_heartbeat)) return false;
+  if ((d.is_edge() || d.is_server()) && !fresh(d.fleet_heartbeat)) return false;
+  if (!d.is_edge() && (!fresh(d.localization_heartbeat) || !fresh(d.writer_heartbeat))) return false;
   // A long optimisation is progress too, up to the solver's own time limit.
   if (d.optimiser_thread.joinable() &&
       seconds_between(d.optimiser_heartbeat.load(std::memory_order_relaxed), now) > max_stall_s + d.config.localization.backend.max_solver_time_s)
@@ -233,10 +254,25 @@ Status Daemon::stop() {
     r->wake.ring();
     if (r->thread.joinable()) r->thread.join();
   }
+  if (d.is_edge()) {
+    // The uplink publishes what the robots queued, closes every stream and waits for the server's acknowledgements.
+    d.stop_fleet.store(true, std::memory_order_release);
+    d.localization_wake.ring();
+    if (d.fleet_thread.joinable()) d.fleet_thread.join();
+    d.log->info("stopped: {} robots' streams closed", d.robots.size());
+    return Status::Ok();
+  }
+  if (d.is_server()) {
+    // No more batches come in; what is queued is localized below.
+    d.stop_fleet.store(true, std::memory_order_release);
+    for (auto& r : d.robots) r->wake.ring();
+    if (d.fleet_thread.joinable()) d.fleet_thread.join();
+    for (auto& r : d.robots) r->connections.store(0);
+  }
   // Localization drains what the robots queued (every robot is finished now;
   // live robots never "finish" by replay: their queues must be empty).
   const auto drained = [&d] {
-    if (!d.socket) return d.localization_idle_done.load(std::memory_order_acquire);
+    if (!d.socket && !d.is_server()) return d.localization_idle_done.load(std::memory_order_acquire);
     for (auto& r : d.robots)
       if (r->out.size() != 0) return false;
     return true;

@@ -20,6 +20,8 @@
 #include "core/pipeline/robot.hpp"
 #include "core/pipeline/schedule.hpp"
 #include "daemon/drop_queue.hpp"
+#include "dds/transport.hpp"
+#include "dds/wire.hpp"
 #include "daemon/snapshots.hpp"
 #include "daemon/socket_input.hpp"
 #include "daemon/wakeup.hpp"
@@ -84,6 +86,7 @@ struct Robot {
         live(static_cast<size_t>(d.queue_capacity), d.drop_policy) {}
   RobotInput input;
   int id;                    // pose graph robot id
+  bool remote = false;       // server: an edge runs its front end; its batches come over DDS
   io::Recording seq;         // replay
   std::unique_ptr<RobotPipeline> pipeline;
   DropQueue<BatchMsg> out;
@@ -107,8 +110,9 @@ struct Robot {
   double last_time = -1e300;                  // of the last batch localized
   BatchMsg* head = nullptr;                   // this round's queue head
   bool was_running = false;                   // this round's running()
-  // Written by the socket thread.
+  // Written by the socket thread (server: by the DDS thread, 1 until the edge's end of stream).
   std::atomic<int> connections{0};
+  uint64_t wire_seq = 0;     // edge: the last batch published; server: the last received
   bool is_live() const { return input.replayed().empty(); }
   // Still able to send a batch: replaying, or a sender is connected.
   bool running() const {
@@ -129,6 +133,13 @@ inline void sleep_until_or_stop(int64_t deadline_ns, const std::atomic<bool>& st
   }
 }
 
+// edge, server: the DDS participant and the two topics of a role: an edge
+// writes batches and reads corrections, a server the other way round.
+struct FleetLink {
+  wire::Participant participant;
+  wire::Endpoint batches, corrections;
+};
+
 struct Daemon::Impl {
   Config config;
   std::string config_path;
@@ -139,6 +150,7 @@ struct Daemon::Impl {
   std::unique_ptr<Localizer> localizer;
   SnapshotStore snapshots;
   std::unique_ptr<SocketInput> socket;
+  std::unique_ptr<FleetLink> fleet;  // edge, server
   int first_robot = 0;
 
   std::atomic<bool> stop_socket{false}, stop_inputs{false}, stop_localization{false}, stop_writer{false};
@@ -165,6 +177,11 @@ struct Daemon::Impl {
   std::atomic<int64_t> optimiser_heartbeat{0};
   Histograms optimiser_stages;  // written by the optimiser thread
   std::thread localization_thread, writer_thread, exporter_thread, socket_thread, optimiser_thread;
+  // edge: the uplink (batches out, corrections in); server: the downlink (the other way round).
+  std::thread fleet_thread;
+  std::atomic<bool> stop_fleet{false};
+  std::atomic<int64_t> fleet_heartbeat{0};
+  std::atomic<uint64_t> wire_refused{0}, wire_unknown_robot{0};
   Daemon::OnLocalization on_localization;
   bool started = false, stopped = false;
 
@@ -185,6 +202,12 @@ struct Daemon::Impl {
   void send_corrections(double time);
   std::string localization_json(const Localization& loc) const;
   void optimiser_loop();
+  // fleet_thread.cpp
+  bool is_edge() const { return config.daemon.role == DaemonParams::Role::kEdge; }
+  bool is_server() const { return config.daemon.role == DaemonParams::Role::kServer; }
+  Status open_fleet();
+  void uplink_loop();
+  void downlink_loop();
   // writer_thread.cpp
   void writer_loop();
   void exporter_loop();

@@ -81,7 +81,9 @@ void Daemon::Impl::localization_loop(Control ctl) {
       return robots[k]->head->batch.time;
     });
     if (pick < 0) {
-      if (!any_running && !socket) localization_idle_done.store(true, std::memory_order_release);
+      // A server replaying recorded streams (fast) is done when every edge's stream has ended; a live one serves on.
+      if (!any_running && !socket && (!is_server() || config.daemon.rate == DaemonParams::Rate::kFast))
+        localization_idle_done.store(true, std::memory_order_release);
       drained_wake.ring();
       if (stop_localization.load(std::memory_order_relaxed)) break;
       localization_wake.wait_for(kHeartbeatPeriod);
@@ -105,7 +107,8 @@ void Daemon::Impl::localization_loop(Control ctl) {
     r.wake.ring();  // room in its queue for a batch it holds or waits to push
     SegmentBatch& b = msg.batch;
     r.last_time = b.time;
-    if (r.is_live() && stale_ns > 0 && now_ns() - msg.arrived_ns > stale_ns) {
+    // An edge's stream replayed fast is a replay: nothing is too late (its batches wait for the others' here).
+    if (r.is_live() && !(r.remote && strict_order) && stale_ns > 0 && now_ns() - msg.arrived_ns > stale_ns) {
       // Too late to be worth localizing: its descriptions go, its merges and retirements stay.
       r.carried_merges.insert(r.carried_merges.end(), b.merges.begin(), b.merges.end());
       r.carried_retired.insert(r.carried_retired.end(), b.retired.begin(), b.retired.end());

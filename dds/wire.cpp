@@ -38,6 +38,7 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
   if (robot_name.empty() || robot_name.size() > kMaxRobotName)
     return Error{"robot name '" + robot_name + "' does not fit the wire (1 to 64 characters)"};
   OutgoingBatch& o = *out;
+  const SegmentId base = segment_id_base(batch.robot);
   o.views_.assign(batch.described.size(), segmap_wire_View{});
   o.floats_.assign(2 * batch.described.size(), {});
   o.bytes_.assign(batch.described.size(), {});
@@ -45,7 +46,7 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
   for (size_t i = 0; i < batch.described.size(); ++i) {
     const SegmentObservation& s = batch.described[i];
     segmap_wire_View& v = o.views_[i];
-    v.id = s.id;
+    v.id = s.id - base;
     v.centroid = vec(s.centroid);
     if (options.int8_descriptors) {
       float peak = 0;
@@ -75,8 +76,9 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
     v.alignment = {a.angle, vec(a.min_corner), vec(a.scale), vec(a.fit), vec(a.centre_shift)};
   }
   o.merges_.clear();
-  for (const auto& m : batch.merges) o.merges_.push_back({m.before, m.after});
-  o.retired_.assign(batch.retired.begin(), batch.retired.end());
+  for (const auto& m : batch.merges) o.merges_.push_back({m.before - base, m.after - base});
+  o.retired_.clear();
+  for (SegmentId id : batch.retired) o.retired_.push_back(id - base);
 
   segmap_wire_SegmentBatch& m = o.msg_;
   m = segmap_wire_SegmentBatch{};
@@ -94,6 +96,12 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
   m.merges = borrow<dds_sequence_segmap_wire_Merge>(o.merges_);
   m.retired = borrow<dds_sequence_long_long>(o.retired_);
   return Status::Ok();
+}
+
+Status end_of_stream(const std::string& robot_name, uint64_t seq, const DescriptorIdentity& identity, OutgoingBatch* out) {
+  auto s = to_wire(SegmentBatch{}, robot_name, seq, identity, {}, out);
+  out->msg_.end_of_stream = true;
+  return s;
 }
 
 size_t cdr_bytes(const segmap_wire_SegmentBatch& m) {
@@ -125,6 +133,14 @@ Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out
   if (m.described._length > kMaxViews || m.merges._length > kMaxEvents || m.retired._length > kMaxEvents)
     return refuse("more views, merges or retirements than a batch holds");
   if (!std::isfinite(m.time)) return refuse("time is not finite");
+  if (m.end_of_stream && (m.described._length || m.merges._length || m.retired._length))
+    return refuse("an end of stream carries no views, merges or retirements");
+  constexpr SegmentId kIdRange = SegmentId{1} << kSegmentIdRobotShift;
+  auto id_ok = [&](SegmentId id) { return id >= 0 && id < kIdRange; };
+  for (uint32_t i = 0; i < m.merges._length; ++i)
+    if (!id_ok(m.merges._buffer[i].before) || !id_ok(m.merges._buffer[i].after)) return refuse("a merge's id is outside 0..2^40");
+  for (uint32_t i = 0; i < m.retired._length; ++i)
+    if (!id_ok(m.retired._buffer[i])) return refuse("a retired id is outside 0..2^40");
   Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 4; ++c) T(r, c) = m.odometry[r * 4 + c];
@@ -135,6 +151,7 @@ Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out
   for (uint32_t i = 0; i < m.described._length; ++i) {
     const segmap_wire_View& v = m.described._buffer[i];
     const std::string view = "view " + std::to_string(i) + " (segment " + std::to_string(v.id) + ")";
+    if (!id_ok(v.id)) return refuse(view + ": id outside 0..2^40");
     const bool as_float = v.descriptor._length > 0, as_int8 = v.descriptor_int8._length > 0;
     if (as_float == as_int8) return refuse(view + ": needs its descriptor as float or as int8, one of the two");
     if ((as_float ? v.descriptor._length : v.descriptor_int8._length) != size)
@@ -151,6 +168,7 @@ Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out
     if (!ok) return refuse(view + ": a value is not finite");
   }
 
+  const SegmentId base = segment_id_base(robot);
   SegmentBatch b;
   b.robot = robot;
   b.time = m.time;
@@ -159,7 +177,7 @@ Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out
   for (uint32_t i = 0; i < m.described._length; ++i) {
     const segmap_wire_View& v = m.described._buffer[i];
     SegmentObservation& s = b.described[i];
-    s.id = v.id;
+    s.id = base + v.id;
     s.centroid = vec(v.centroid);
     if (v.descriptor._length > 0) {
       s.descriptor.assign(v.descriptor._buffer, v.descriptor._buffer + v.descriptor._length);
@@ -176,8 +194,9 @@ Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out
     const auto& a = v.alignment;
     s.alignment = {a.angle, vec(a.min_corner), vec(a.scale), vec(a.fit), vec(a.centre_shift)};
   }
-  for (uint32_t i = 0; i < m.merges._length; ++i) b.merges.push_back({m.merges._buffer[i].before, m.merges._buffer[i].after});
-  b.retired.assign(m.retired._buffer, m.retired._buffer + m.retired._length);
+  for (uint32_t i = 0; i < m.merges._length; ++i)
+    b.merges.push_back({base + m.merges._buffer[i].before, base + m.merges._buffer[i].after});
+  for (uint32_t i = 0; i < m.retired._length; ++i) b.retired.push_back(base + m.retired._buffer[i]);
   *out = std::move(b);
   return Status::Ok();
 }

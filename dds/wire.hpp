@@ -12,6 +12,7 @@
 #include "core/common/result.hpp"
 #include "core/description/descriptor_identity.hpp"
 #include "core/pipeline/localizer.hpp"
+#include "core/pipeline/robot.hpp"
 #include "segmap_wire.h"
 
 namespace segmap::wire {
@@ -43,6 +44,7 @@ class OutgoingBatch {
  private:
   friend Status to_wire(const SegmentBatch&, const std::string&, uint64_t, const DescriptorIdentity&,
                         const WireOptions&, OutgoingBatch*);
+  friend Status end_of_stream(const std::string&, uint64_t, const DescriptorIdentity&, OutgoingBatch*);
   segmap_wire_SegmentBatch msg_{};
   std::vector<segmap_wire_View> views_;
   std::vector<std::vector<float>> floats_;
@@ -52,10 +54,14 @@ class OutgoingBatch {
   std::vector<int64_t> retired_;
 };
 
-// Fills `out` with batch `seq` of the robot `robot_name`. Refused only when
-// the name does not fit the type.
+// Fills `out` with batch `seq` of the robot `robot_name`; segment ids go as
+// ids within batch.robot's range (core/pipeline/robot.hpp). Refused when the
+// name does not fit the type.
 Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_t seq, const DescriptorIdentity& identity,
                const WireOptions& options, OutgoingBatch* out);
+
+// A robot's last message, `seq`: it sends nothing after it.
+Status end_of_stream(const std::string& robot_name, uint64_t seq, const DescriptorIdentity& identity, OutgoingBatch* out);
 
 // The message's bytes as DDS serialises it (XCDR1, the payload of its RTPS
 // DATA submessages, before their headers of some 60 bytes).
@@ -65,7 +71,9 @@ size_t cdr_bytes(const segmap_wire_SegmentBatch& m);
 DescriptorIdentity identity_of(const segmap_wire_SegmentBatch& m);
 
 // The batch a received message carries, for the robot the receiver numbers
-// `robot`; an error naming what is wrong, and nothing filled, otherwise.
+// `robot` (its segment ids moved into that robot's range); an error naming
+// what is wrong, and nothing filled, otherwise. An end-of-stream message
+// gives an empty batch.
 Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out);
 
 }  // namespace segmap::wire

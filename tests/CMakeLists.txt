@@ -115,6 +115,9 @@ add_test(NAME daemon_cli COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_cli.sh $<TAR
          ${PROJECT_SOURCE_DIR})
 add_test(NAME daemon_disk COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_disk.sh $<TARGET_FILE:segmapd> $<TARGET_FILE:segmap>)
 set_tests_properties(daemon_disk PROPERTIES SKIP_RETURN_CODE 77)
+add_test(NAME daemon_fleet COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/daemon_fleet.sh $<TARGET_FILE:segmapd> $<TARGET_FILE:segmap>
+         ${PROJECT_SOURCE_DIR})
+set_tests_properties(daemon_fleet PROPERTIES TIMEOUT ${SEGMAP_TEST_TIMEOUT})
 # The fuzz targets live in their own clang build, run by scripts/run-fuzz
 # (tests/fuzz_smoke.sh), not here: that second, instrumented build of the core
 # is more than a 2-core machine's test run can spare.

@@ -31,7 +31,7 @@ SegmentBatch random_batch(std::mt19937_64& rng, int robot) {
   b.odometry.translation() = Eigen::Vector3d(u(rng), u(rng), u(rng));
   for (size_t n = rng() % 12, i = 0; i < n; ++i) {
     SegmentObservation s;
-    s.id = static_cast<SegmentId>(rng() % 100000);
+    s.id = segment_id_base(robot) + static_cast<SegmentId>(rng() % 100000);
     s.centroid = {u(rng), u(rng), u(rng)};
     s.descriptor.resize(64);
     for (float& d : s.descriptor) d = 0.1f * u(rng);
@@ -46,9 +46,10 @@ SegmentBatch random_batch(std::mt19937_64& rng, int robot) {
                    {u(rng), u(rng), u(rng)}};
     b.described.push_back(std::move(s));
   }
+  const SegmentId base = segment_id_base(robot);
   for (size_t n = rng() % 4, i = 0; i < n; ++i)
-    b.merges.push_back({static_cast<SegmentId>(rng() % 1000), static_cast<SegmentId>(rng() % 1000)});
-  for (size_t n = rng() % 6, i = 0; i < n; ++i) b.retired.push_back(static_cast<SegmentId>(rng() % 1000));
+    b.merges.push_back({base + static_cast<SegmentId>(rng() % 1000), base + static_cast<SegmentId>(rng() % 1000)});
+  for (size_t n = rng() % 6, i = 0; i < n; ++i) b.retired.push_back(base + static_cast<SegmentId>(rng() % 1000));
   return b;
 }
 
@@ -110,6 +111,29 @@ TEST(Wire, RandomBatchesComeBackAsTheyWentInEveryEncoding) {
   }
 }
 
+// A server numbers the robots it hears of itself: the ids an edge's robot 0
+// gave its segments arrive in the server's range for that robot.
+TEST(Wire, SegmentIdsMoveIntoTheReceiversRangeForTheRobot) {
+  std::mt19937_64 rng(14);
+  SegmentBatch b = random_batch(rng, 0);
+  while (b.described.empty() || b.merges.empty() || b.retired.empty()) b = random_batch(rng, 0);
+  wire::OutgoingBatch out;
+  ASSERT_TRUE(wire::to_wire(b, "scout", 1, cnn_identity(), {}, &out).ok());
+  SegmentBatch back;
+  ASSERT_TRUE(wire::from_wire(out.message(), 5, &back).ok());
+  EXPECT_EQ(back.robot, 5);
+  for (size_t i = 0; i < b.described.size(); ++i) EXPECT_EQ(back.described[i].id, b.described[i].id + segment_id_base(5));
+  EXPECT_EQ(back.merges[0].before, b.merges[0].before + segment_id_base(5));
+  EXPECT_EQ(back.retired[0], b.retired[0] + segment_id_base(5));
+
+  wire::OutgoingBatch last;
+  ASSERT_TRUE(wire::end_of_stream("scout", 2, cnn_identity(), &last).ok());
+  EXPECT_TRUE(last.message().end_of_stream);
+  SegmentBatch none;
+  ASSERT_TRUE(wire::from_wire(last.message(), 5, &none).ok());
+  EXPECT_TRUE(none.described.empty() && none.merges.empty() && none.retired.empty());
+}
+
 TEST(Wire, WrongBatchesAreRefusedWithRobotBatchAndView) {
   std::mt19937_64 rng(12);
   SegmentBatch b = random_batch(rng, 0);
@@ -137,6 +161,8 @@ TEST(Wire, WrongBatchesAreRefusedWithRobotBatchAndView) {
   EXPECT_THAT(refusal([](auto& m) { m.described._buffer[1].centroid.y = NAN; }, b), HasSubstr("view 1 (segment"));
   EXPECT_THAT(refusal([](auto& m) { m.described._buffer[1].descriptor._length = 0; }, b), HasSubstr("as float or as int8"));
   EXPECT_THAT(refusal([](auto& m) { m.described._length = wire::kMaxViews + 1; }, b), HasSubstr("more views"));
+  EXPECT_THAT(refusal([](auto& m) { m.described._buffer[0].id = -1; }, b), HasSubstr("view 0 (segment -1): id outside"));
+  EXPECT_THAT(refusal([](auto& m) { m.end_of_stream = true; }, b), HasSubstr("an end of stream carries no views"));
   SegmentBatch with_bad_sample = b;
   with_bad_sample.described[0].sample.assign(3, Eigen::Vector3f(1, INFINITY, 2));
   EXPECT_THAT(refusal([](auto&) {}, with_bad_sample), HasSubstr("view 0 (segment"));

@@ -140,7 +140,11 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
                        "\" is not an MCAP recording (FILE.mcap or FILE.mcap#/NS)");
     if (in.recording.empty() && (!in.points_topic.empty() || !in.odometry_topic.empty() || !in.frame.empty()))
       errors.push_back(at + " robot[" + std::to_string(i) + "]: points_topic, odometry_topic and frame need a recording");
-    if (in.replayed().empty() && cfg.daemon.socket.empty())
+    const bool server = cfg.daemon.role == DaemonParams::Role::kServer;
+    if (server && !in.replayed().empty())
+      errors.push_back(name + ": robot[" + std::to_string(i) + "]: a server's robots are its edges' (daemon.role = \"server\"): "
+                       "no dir or recording here");
+    if (!server && in.replayed().empty() && cfg.daemon.socket.empty())
       errors.push_back(name + ": robot[" + std::to_string(i) + "]: no dir, no recording and no daemon.socket: it has no input");
   }
   // The recognizer's partitions follow the local map's size.
@@ -155,6 +159,9 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
 
 bool DaemonParams::IsValid(std::string* error) const {
   if (state_dir.empty()) return *error = "daemon.state_dir: must not be empty", false;
+  if (role != Role::kFull && dds_interface.empty()) return *error = "daemon.dds_interface: must not be empty", false;
+  if (role == Role::kServer && !socket.empty())
+    return *error = "daemon.socket: a server takes its robots' batches over DDS, not scans on a socket", false;
   if (socket.size() >= 108) return *error = "daemon.socket: a UNIX socket path must be shorter than 108 bytes", false;
   return true;
 }

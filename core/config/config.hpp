@@ -38,6 +38,16 @@ struct RobotInput {
 // segmapd ([daemon]); paths are relative to the working directory, empty
 // output paths fall back to files in state_dir.
 struct DaemonParams {
+  // What this process runs (docs/fleet.md): everything (full); a robot's
+  // front end and description, its batches published over DDS (edge); or
+  // localization and the map, fed over DDS by edges (server: its [[robot]]
+  // tables name the robots the edges run, with no input of their own).
+  enum class Role { kFull, kEdge, kServer };
+  Role role = Role::kFull;
+  int dds_domain = 0;                   // edge, server: the DDS domain id
+  std::string dds_interface = "127.0.0.1";  // edge, server: the interface DDS speaks on (unicast discovery)
+  bool dds_int8_descriptors = false;    // edge: descriptors as int8 on the wire (a quarter of their bytes)
+  bool dds_samples = true;              // edge: the views' point samples on the wire (verification's ICP)
   std::string state_dir = "/var/lib/segmap";  // snapshots, localizations.jsonl, latency.json
   std::string socket;                         // live input (UNIX stream socket); empty: none
   int max_points_per_frame = 400000;          // larger frames are refused from their header

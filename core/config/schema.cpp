@@ -183,6 +183,18 @@ std::vector<ConfigKey> make_schema() {
       integer("backend", "keyframe_stride", [](Config& c) { return &c.localization.backend.keyframe_stride; }, 1, 100000,
               "the optimisation solves for every this-many-th keyframe (and closures' ones); those between follow"),
       // [daemon]
+      choice("daemon", "role", {"full", "edge", "server"}, [](const Config& c) { return static_cast<int>(c.daemon.role); },
+             [](Config& c, int i) { c.daemon.role = static_cast<DaemonParams::Role>(i); },
+             "what this process runs: everything (full), a robot's front end publishing its batches over DDS (edge), "
+             "or localization and the map fed by edges (server; its robots have no input)"),
+      integer("daemon", "dds_domain", [](Config& c) { return &c.daemon.dds_domain; }, 0, 232,
+              "edge, server: the DDS domain id"),
+      string("daemon", "dds_interface", [](Config& c) { return &c.daemon.dds_interface; },
+             "edge, server: the address or interface DDS speaks on (discovery by unicast to it)"),
+      boolean("daemon", "dds_int8_descriptors", [](Config& c) { return &c.daemon.dds_int8_descriptors; },
+              "edge: descriptors as int8 with one scale per view on the wire"),
+      boolean("daemon", "dds_samples", [](Config& c) { return &c.daemon.dds_samples; },
+              "edge: the views' point samples on the wire (closures are refined on them)"),
       string("daemon", "state_dir", [](Config& c) { return &c.daemon.state_dir; },
              "snapshots, localizations.jsonl, latency.json"),
       string("daemon", "socket", [](Config& c) { return &c.daemon.socket; },

@@ -28,7 +28,7 @@ Result<DescriptorModel> load_descriptor(const DescriptionParams& dp) {
 
 RobotPipeline::RobotPipeline(const Config& config, OdometryParams::Source source, int robot,
                              const DescriptorModel& model)
-    : robot_(robot), front_end_(config.front_end, robot, (static_cast<SegmentId>(robot) << 40) + 1) {
+    : robot_(robot), front_end_(config.front_end, robot, segment_id_base(robot) + 1) {
   if (source == OdometryParams::Source::kIcp) icp_ = std::make_unique<IcpOdometry>(config.odometry.icp);
   if (model.network) {
     workspace_ = std::make_unique<kernels::Workspace>(*model.network, 64);

@@ -21,6 +21,10 @@ struct DescriptorModel {
 };
 Result<DescriptorModel> load_descriptor(const DescriptionParams& params);
 
+// Segment ids of robot r lie in [r << 40, (r + 1) << 40): disjoint per robot.
+inline constexpr int kSegmentIdRobotShift = 40;
+inline SegmentId segment_id_base(int robot) { return static_cast<SegmentId>(robot) << kSegmentIdRobotShift; }
+
 struct RobotStepTimes {
   double odometry_ms = 0, filter_ms = 0, voxel_ms = 0, segment_ms = 0, preprocess_ms = 0, describe_ms = 0;
 };
