@@ -22,6 +22,23 @@ Seq borrow(std::vector<T>& v) {
   return s;
 }
 
+// Symmetric int8: the largest magnitude at 127; returns the scale (value = q * scale).
+float quantize(const std::vector<float>& v, std::vector<uint8_t>* q) {
+  float peak = 0;
+  for (float d : v) peak = std::max(peak, std::abs(d));
+  const float scale = peak > 0 ? peak / 127.f : 1.f;
+  q->resize(v.size());
+  for (size_t k = 0; k < v.size(); ++k)
+    (*q)[k] = static_cast<uint8_t>(static_cast<int8_t>(std::lround(std::clamp(v[k] / scale, -127.f, 127.f))));
+  return scale;
+}
+
+std::vector<float> dequantize(const dds_sequence_octet& q, float scale) {
+  std::vector<float> v(q._length);
+  for (uint32_t k = 0; k < q._length; ++k) v[k] = static_cast<float>(static_cast<int8_t>(q._buffer[k])) * scale;
+  return v;
+}
+
 bool finite(const segmap_wire_Vec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
 
 template <typename Seq>
@@ -41,7 +58,7 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
   const SegmentId base = segment_id_base(batch.robot);
   o.views_.assign(batch.described.size(), segmap_wire_View{});
   o.floats_.assign(2 * batch.described.size(), {});
-  o.bytes_.assign(batch.described.size(), {});
+  o.bytes_.assign(2 * batch.described.size(), {});
   o.samples_.assign(batch.described.size(), {});
   for (size_t i = 0; i < batch.described.size(); ++i) {
     const SegmentObservation& s = batch.described[i];
@@ -49,21 +66,16 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
     v.id = s.id - base;
     v.centroid = vec(s.centroid);
     if (options.int8_descriptors) {
-      float peak = 0;
-      for (float d : s.descriptor) peak = std::max(peak, std::abs(d));
-      v.descriptor_scale = peak > 0 ? peak / 127.f : 1.f;
-      auto& q = o.bytes_[i];
-      q.resize(s.descriptor.size());
-      for (size_t k = 0; k < q.size(); ++k)
-        q[k] = static_cast<uint8_t>(static_cast<int8_t>(std::lround(std::clamp(s.descriptor[k] / v.descriptor_scale, -127.f, 127.f))));
-      v.descriptor_int8 = borrow<dds_sequence_octet>(q);
+      v.descriptor_scale = quantize(s.descriptor, &o.bytes_[2 * i]);
+      v.descriptor_int8 = borrow<dds_sequence_octet>(o.bytes_[2 * i]);
+      v.aligned_scale = quantize(s.aligned_descriptor, &o.bytes_[2 * i + 1]);
+      v.aligned_descriptor_int8 = borrow<dds_sequence_octet>(o.bytes_[2 * i + 1]);
     } else {
       o.floats_[2 * i] = s.descriptor;
       v.descriptor = borrow<dds_sequence_float>(o.floats_[2 * i]);
-      v.descriptor_scale = 0;
+      o.floats_[2 * i + 1] = s.aligned_descriptor;
+      v.aligned_descriptor = borrow<dds_sequence_float>(o.floats_[2 * i + 1]);
     }
-    o.floats_[2 * i + 1] = s.aligned_descriptor;
-    v.aligned_descriptor = borrow<dds_sequence_float>(o.floats_[2 * i + 1]);
     v.semantic = s.semantic;
     v.points = static_cast<uint32_t>(std::min<size_t>(s.points, UINT32_MAX));
     if (options.samples) {
@@ -157,12 +169,14 @@ Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out
     if ((as_float ? v.descriptor._length : v.descriptor_int8._length) != size)
       return refuse(view + ": descriptor of " + std::to_string(as_float ? v.descriptor._length : v.descriptor_int8._length) +
                     " values; the batch's are " + std::to_string(size));
-    if (v.aligned_descriptor._length != 0 && v.aligned_descriptor._length != size)
-      return refuse(view + ": aligned descriptor of " + std::to_string(v.aligned_descriptor._length) + " values");
+    if (v.aligned_descriptor._length != 0 && v.aligned_descriptor_int8._length != 0)
+      return refuse(view + ": aligned descriptor as float and as int8");
+    const uint32_t aligned = v.aligned_descriptor._length + v.aligned_descriptor_int8._length;
+    if (aligned != 0 && aligned != size) return refuse(view + ": aligned descriptor of " + std::to_string(aligned) + " values");
     if (v.sample._length > kMaxSample) return refuse(view + ": sample of more than " + std::to_string(kMaxSample) + " points");
     const auto& a = v.alignment;
     bool ok = finite(v.centroid) && all_finite(v.descriptor) && all_finite(v.aligned_descriptor) &&
-              std::isfinite(v.descriptor_scale) && std::isfinite(a.angle) && finite(a.min_corner) && finite(a.scale) &&
+              std::isfinite(v.descriptor_scale) && std::isfinite(v.aligned_scale) && std::isfinite(a.angle) && finite(a.min_corner) && finite(a.scale) &&
               finite(a.fit) && finite(a.centre_shift);
     for (uint32_t k = 0; ok && k < v.sample._length; ++k) ok = finite(v.sample._buffer[k]);
     if (!ok) return refuse(view + ": a value is not finite");
@@ -179,14 +193,11 @@ Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out
     SegmentObservation& s = b.described[i];
     s.id = base + v.id;
     s.centroid = vec(v.centroid);
-    if (v.descriptor._length > 0) {
-      s.descriptor.assign(v.descriptor._buffer, v.descriptor._buffer + v.descriptor._length);
-    } else {
-      s.descriptor.resize(v.descriptor_int8._length);
-      for (uint32_t k = 0; k < v.descriptor_int8._length; ++k)
-        s.descriptor[k] = static_cast<float>(static_cast<int8_t>(v.descriptor_int8._buffer[k])) * v.descriptor_scale;
-    }
-    s.aligned_descriptor.assign(v.aligned_descriptor._buffer, v.aligned_descriptor._buffer + v.aligned_descriptor._length);
+    s.descriptor = v.descriptor._length > 0 ? std::vector<float>(v.descriptor._buffer, v.descriptor._buffer + v.descriptor._length)
+                                            : dequantize(v.descriptor_int8, v.descriptor_scale);
+    s.aligned_descriptor = v.aligned_descriptor_int8._length > 0
+                               ? dequantize(v.aligned_descriptor_int8, v.aligned_scale)
+                               : std::vector<float>(v.aligned_descriptor._buffer, v.aligned_descriptor._buffer + v.aligned_descriptor._length);
     s.semantic = v.semantic;
     s.points = v.points;
     s.sample.reserve(v.sample._length);

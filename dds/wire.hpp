@@ -18,9 +18,10 @@
 namespace segmap::wire {
 
 struct WireOptions {
-  // Descriptors as int8 with one scale per view (value = q * scale, the
-  // largest magnitude at 127): a quarter of the bytes; retrieval then works
-  // on the rounded values. false: float, as the edge computed them.
+  // Descriptors (and aligned descriptors) as int8 with one scale each (value
+  // = q * scale, the largest magnitude at 127): a quarter of the bytes;
+  // retrieval then works on the rounded values. false: float, as the edge
+  // computed them.
   bool int8_descriptors = false;
   // Each view's point sample (verification refines closures on it); without,
   // a closure rests on the segment centroids alone.

@@ -64,17 +64,27 @@ void expect_same(const SegmentBatch& a, const SegmentBatch& b, bool samples, boo
     EXPECT_EQ(x.id, y.id);
     EXPECT_TRUE(x.centroid == y.centroid);
     ASSERT_EQ(x.descriptor.size(), y.descriptor.size());
-    float peak = 0;
-    for (float d : x.descriptor) peak = std::max(peak, std::abs(d));
-    for (size_t k = 0; k < x.descriptor.size(); ++k) {
-      if (int8) EXPECT_LE(std::abs(x.descriptor[k] - y.descriptor[k]), 0.5f * peak / 127.f * 1.0001f);
-      else EXPECT_EQ(x.descriptor[k], y.descriptor[k]);
-    }
-    EXPECT_EQ(x.aligned_descriptor, y.aligned_descriptor);
+    auto same_values = [&](const std::vector<float>& p, const std::vector<float>& q) {
+      ASSERT_EQ(p.size(), q.size());
+      float peak = 0;
+      for (float d : p) peak = std::max(peak, std::abs(d));
+      for (size_t k = 0; k < p.size(); ++k) {
+        if (int8) {
+          EXPECT_LE(std::abs(p[k] - q[k]), 0.5f * peak / 127.f * 1.0001f);
+        } else {
+          EXPECT_EQ(p[k], q[k]);
+        }
+      }
+    };
+    same_values(x.descriptor, y.descriptor);
+    same_values(x.aligned_descriptor, y.aligned_descriptor);
     EXPECT_EQ(x.semantic, y.semantic);
     EXPECT_EQ(x.points, y.points);
-    if (samples) EXPECT_EQ(x.sample, y.sample);
-    else EXPECT_TRUE(y.sample.empty());
+    if (samples) {
+      EXPECT_EQ(x.sample, y.sample);
+    } else {
+      EXPECT_TRUE(y.sample.empty());
+    }
     EXPECT_EQ(x.alignment.angle, y.alignment.angle);
     EXPECT_TRUE(x.alignment.min_corner == y.alignment.min_corner && x.alignment.scale == y.alignment.scale &&
                 x.alignment.fit == y.alignment.fit && x.alignment.centre_shift == y.alignment.centre_shift);
@@ -108,6 +118,10 @@ TEST(Wire, RandomBatchesComeBackAsTheyWentInEveryEncoding) {
     // The serialised size: a header, then per view at least its descriptor's bytes.
     const size_t per_value = options.int8_descriptors ? 1 : 4;
     EXPECT_GE(wire::cdr_bytes(out.message()), 100 + b.described.size() * 64 * per_value);
+    if (options.int8_descriptors) {  // at most a byte a value and a few for each sequence's length and padding
+      EXPECT_LE(wire::cdr_bytes(out.message()),
+                200 + b.described.size() * (2 * 64 + 160 + 12 * 256) + 16 * (b.merges.size() + b.retired.size()));
+    }
   }
 }
 
