@@ -75,6 +75,10 @@ TEST(DaemonConfig, BadKeysTypesCpusAndFilesAreRefusedWithFileAndLine) {
       {"[[robot]]\ndir = \"a\"\npoints_topic = \"/p\"\n", "robot[0]: points_topic, odometry_topic and frame need a recording"},
       {"[[robot]]\ndir = \"a\"\nname = \"x\"\n[[robot]]\ndir = \"b\"\nname = \"x\"\n", "robot[1].name: \"x\" is also robot[0]'s"},
       {"robot = 3\n", "segmapd.toml:1: robot: expected [[robot]] tables"},
+      {"[daemon]\nrole = \"relay\"\n", "segmapd.toml:2: daemon.role: \"relay\" is not one of"},
+      {"[daemon]\nrole = \"server\"\n[[robot]]\ndir = \"a\"\n", "robot[0]: a server's robots are its edges'"},
+      {"[daemon]\nrole = \"server\"\nsocket = \"/tmp/s\"\n", "daemon.socket: a server takes its robots' batches over DDS"},
+      {"[daemon]\nrole = \"edge\"\ndds_domain = 233\n", "segmapd.toml:3: daemon.dds_domain: 233 is outside [0, 232]"},
   };
   for (const auto& c : cases) {
     auto cfg = parse_config(c.text, "segmapd.toml");
