@@ -1,5 +1,6 @@
 #include "daemon/daemon_impl.hpp"
 
+#include <malloc.h>
 #include <pthread.h>
 #include <sched.h>
 
@@ -304,6 +305,9 @@ DaemonReport Daemon::report() const {
   const Impl& d = *impl_;
   DaemonReport r;
   r.descriptor = d.model.name();
+  const struct mallinfo2 heap = mallinfo2();
+  r.heap_in_use_bytes = heap.uordblks + heap.hblkhd;  // small blocks in the arenas, and mmap()ed ones
+  r.heap_free_bytes = heap.fordblks;
   for (const auto& rb : d.robots) {
     RobotReport rr;
     rr.name = rb->input.name;
@@ -394,6 +398,8 @@ std::string Daemon::report_json(const DaemonReport& r) {
   j.key("descriptor").value(r.descriptor);
   j.key("localizations").value(r.localizations).key("map_segments").value(r.map_segments);
   j.key("snapshots").value(r.snapshots).key("snapshot_failures").value(r.snapshot_failures);
+  j.key("memory").begin_object().key("heap_in_use_bytes").value(r.heap_in_use_bytes);
+  j.key("heap_free_bytes").value(r.heap_free_bytes).end_object();
   j.key("frames").begin_object().key("connections").value(r.socket_connections);
   j.key("accepted").value(r.frames_accepted).key("rejected").value(r.frames_rejected);
   j.key("unknown_robot").value(r.frames_unknown_robot);
@@ -456,6 +462,8 @@ std::string Daemon::report_prometheus(const DaemonReport& r) {
            {"{reason=\"bad_values\"}", f.bad_values}, {"{reason=\"cut_off\"}", f.cut_off}});
   counter("segmap_localizations_total", "Localizations found", {{"", r.localizations}});
   counter("segmap_map_segments", "Segments in the target map", {{"", r.map_segments}}, "gauge");
+  counter("segmap_heap_bytes", "Heap bytes in use, and freed but kept for reuse",
+          {{"{state=\"in_use\"}", r.heap_in_use_bytes}, {"{state=\"free\"}", r.heap_free_bytes}}, "gauge");
   return out;
 }
 

@@ -49,6 +49,10 @@ struct DaemonReport {
   uint64_t localizations = 0, map_segments = 0, snapshots = 0, snapshot_failures = 0;
   uint64_t socket_connections = 0, frames_accepted = 0, frames_rejected = 0, frames_unknown_robot = 0;
   FrameRefusals frames_refused;
+  // The heap (glibc's mallinfo2, every arena): bytes in use, and bytes freed
+  // but kept for reuse (core/common/allocator.hpp keeps up to 256 MB), which
+  // the resident size counts too.
+  uint64_t heap_in_use_bytes = 0, heap_free_bytes = 0;
   std::string descriptor;  // eigen, fp32, int8
 };
 

@@ -145,6 +145,7 @@ void run_chaos(const std::string& sock, const std::string& good_frame, uint16_t 
 
 struct Sample {
   double t = 0, rss_mb = 0;
+  double heap_mb = -1;  // in use, from the daemon's last report (-1: none yet)
   size_t fds = 0, segments = 0;
 };
 
@@ -311,8 +312,14 @@ int main(int argc, char** argv) {
         std::lock_guard<std::mutex> lock(notes.mutex);
         s.segments = status_segments(notes.status);
       }
+      // The heap in use (the resident size also holds freed memory kept for reuse: core/common/allocator.hpp).
+      if (auto text = read_file(state + "/latency.json"); text) {
+        const auto r = nlohmann::json::parse(*text, nullptr, false);
+        if (r.is_object() && r.contains("memory")) s.heap_mb = r["memory"].value("heap_in_use_bytes", 0.0) / (1 << 20);
+      }
       samples.push_back(s);
-      std::printf("t %5.0f s: RSS %.0f MB, %zu descriptors, %zu segments\n", t, s.rss_mb, s.fds, s.segments);
+      std::printf("t %5.0f s: RSS %.0f MB, heap in use %.0f MB, %zu descriptors, %zu segments\n", t, s.rss_mb, s.heap_mb,
+                  s.fds, s.segments);
       std::fflush(stdout);
       next_sample += 10;
     }
@@ -378,15 +385,17 @@ int main(int argc, char** argv) {
     for (size_t i = 1; i < notes.pings.size(); ++i) max_gap = std::max(max_gap, notes.pings[i] - notes.pings[i - 1]);
   }
   // Memory after warm-up (the first two minutes): growth, and what the map's growth explains.
-  double rss_warm = 0, rss_end = 0;
+  double rss_warm = 0, rss_end = 0, heap_warm = -1, heap_end = -1, t_warm = 0, t_end = 0;
   size_t seg_warm = 0, seg_end = 0;
   size_t fds_min = SIZE_MAX, fds_max = 0;
   for (const Sample& s : samples) {
     fds_min = std::min(fds_min, s.fds);
     fds_max = std::max(fds_max, s.fds);
-    if (rss_warm == 0 && s.t >= std::min(120.0, run_s / 3)) { rss_warm = s.rss_mb; seg_warm = s.segments; }
+    if (rss_warm == 0 && s.t >= std::min(120.0, run_s / 3)) { rss_warm = s.rss_mb; seg_warm = s.segments; heap_warm = s.heap_mb; t_warm = s.t; }
     rss_end = s.rss_mb;
     seg_end = s.segments;
+    heap_end = s.heap_mb;
+    t_end = s.t;
   }
   const double bytes_per_segment =
       seg_end > seg_warm ? (rss_end - rss_warm) * (1 << 20) / static_cast<double>(seg_end - seg_warm) : 0.0;
@@ -407,12 +416,20 @@ int main(int argc, char** argv) {
   j.key("true").value(static_cast<uint64_t>(true_ones)).key("worst_false_m").value(worst_m).key("worst_false_deg").value(worst_deg).end_object();
   j.key("memory").begin_object().key("rss_after_warmup_mb").value(rss_warm).key("rss_end_mb").value(rss_end);
   j.key("segments_after_warmup").value(static_cast<uint64_t>(seg_warm)).key("segments_end").value(static_cast<uint64_t>(seg_end));
-  j.key("rss_bytes_per_new_segment").value(bytes_per_segment).end_object();
+  j.key("rss_bytes_per_new_segment").value(bytes_per_segment);
+  // Per scan of all robots (10 Hz each) after warm-up: what grows with time rather than with the map.
+  const double scans_after_warmup = (t_end - t_warm) * 10.0 * static_cast<double>(n_robots);
+  j.key("heap_in_use_after_warmup_mb").value(heap_warm).key("heap_in_use_end_mb").value(heap_end);
+  j.key("heap_bytes_per_scan_after_warmup")
+      .value(scans_after_warmup > 0 && heap_warm >= 0 ? (heap_end - heap_warm) * (1 << 20) / scans_after_warmup : 0.0);
+  j.key("rss_bytes_per_scan_after_warmup")
+      .value(scans_after_warmup > 0 ? (rss_end - rss_warm) * (1 << 20) / scans_after_warmup : 0.0).end_object();
   j.key("fds").begin_object().key("min").value(static_cast<uint64_t>(fds_min == SIZE_MAX ? 0 : fds_min));
   j.key("max").value(static_cast<uint64_t>(fds_max)).end_object();
   j.key("samples").begin_array();
   for (const Sample& s : samples)
-    j.begin_object().key("t_s").value(s.t).key("rss_mb").value(s.rss_mb).key("fds").value(static_cast<uint64_t>(s.fds))
+    j.begin_object().key("t_s").value(s.t).key("rss_mb").value(s.rss_mb).key("heap_in_use_mb").value(s.heap_mb)
+        .key("fds").value(static_cast<uint64_t>(s.fds))
         .key("segments").value(static_cast<uint64_t>(s.segments)).end_object();
   j.end_array().end_object();
   // The daemon's own report beside: frames by reason, drops, per-stage latency over the run.

@@ -328,6 +328,10 @@ TEST(Daemon, FiveRobotsAtTenHertzAreLinkedWithTrueLocalizationsAndCountEveryDrop
     EXPECT_EQ(json.at("robots").at(r).at("batches").get<uint64_t>(), run.report.robots[r].batches);
     EXPECT_EQ(json.at("robots").at(r).at("dropped").get<uint64_t>(), run.report.robots[r].dropped);
   }
+  // The heap in use holds at least the map this process built, and is reported as it was measured.
+  EXPECT_GT(run.report.heap_in_use_bytes, 1u << 20);
+  EXPECT_EQ(json.at("memory").at("heap_in_use_bytes").get<uint64_t>(), run.report.heap_in_use_bytes);
+  EXPECT_THAT(prom, testing::HasSubstr("segmap_heap_bytes{state=\"in_use\"} " + std::to_string(run.report.heap_in_use_bytes)));
 }
 
 // An idle CNN daemon on `state` (more [daemon] keys in `extra`) asked for
