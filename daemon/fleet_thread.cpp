@@ -16,18 +16,6 @@ namespace {
 constexpr const char* kBatchTopic = "segmap_batches";
 constexpr const char* kCorrectionTopic = "segmap_corrections";
 
-void put_pose(const Eigen::Isometry3d& T, double out[12]) {
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) out[r * 4 + c] = T.matrix()(r, c);
-}
-
-Eigen::Isometry3d get_pose(const double in[12]) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) T.matrix()(r, c) = in[r * 4 + c];
-  return T;
-}
-
 }  // namespace
 
 Status Daemon::Impl::open_fleet() {
@@ -100,7 +88,7 @@ void Daemon::Impl::uplink_loop() {
     fleet->corrections.take([&](const void* sample) {
       const auto& c = *static_cast<const segmap_wire_Correction*>(sample);
       for (auto& r : robots)
-        if (r->input.name == c.robot) r->corrections.push(Correction{get_pose(c.world_T_odometry), c.time});
+        if (r->input.name == c.robot) r->corrections.push(Correction{wire::pose_from_wire(c.world_T_odometry), c.time});
     });
     const bool all_ended = std::all_of(ended.begin(), ended.end(), [](bool e) { return e; });
     if (all_ended && !acked) {
@@ -196,7 +184,7 @@ void Daemon::Impl::downlink_loop() {
         segmap_wire_Correction w{};
         std::snprintf(w.robot, sizeof w.robot, "%s", r->input.name.c_str());
         w.time = c.time;
-        put_pose(c.world_T_odometry, w.world_T_odometry);
+        wire::pose_to_wire(c.world_T_odometry, w.world_T_odometry);
         if (auto s = fleet->corrections.write(&w); !s) log->warn("{}: {}", r->input.name, s.error());
       }
     }

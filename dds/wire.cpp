@@ -102,8 +102,7 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
   m.descriptor_size = static_cast<uint16_t>(identity.size);
   m.turns = static_cast<uint16_t>(identity.turns);
   m.time = batch.time;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) m.odometry[r * 4 + c] = batch.odometry.matrix()(r, c);
+  pose_to_wire(batch.odometry, m.odometry);
   m.described = borrow<dds_sequence_segmap_wire_View>(o.views_);
   m.merges = borrow<dds_sequence_segmap_wire_Merge>(o.merges_);
   m.retired = borrow<dds_sequence_long_long>(o.retired_);
@@ -123,6 +122,18 @@ size_t cdr_bytes(const segmap_wire_SegmentBatch& m) {
   const size_t n = os.m_index;
   dds_ostream_fini(&os);
   return n;
+}
+
+void pose_to_wire(const Eigen::Isometry3d& T, double out[12]) {
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) out[r * 4 + c] = T.matrix()(r, c);
+}
+
+Eigen::Isometry3d pose_from_wire(const double in[12]) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) T.matrix()(r, c) = in[r * 4 + c];
+  return T;
 }
 
 DescriptorIdentity identity_of(const segmap_wire_SegmentBatch& m) {
@@ -153,9 +164,7 @@ Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out
     if (!id_ok(m.merges._buffer[i].before) || !id_ok(m.merges._buffer[i].after)) return refuse("a merge's id is outside 0..2^40");
   for (uint32_t i = 0; i < m.retired._length; ++i)
     if (!id_ok(m.retired._buffer[i])) return refuse("a retired id is outside 0..2^40");
-  Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) T(r, c) = m.odometry[r * 4 + c];
+  const Eigen::Matrix4d T = pose_from_wire(m.odometry).matrix();
   const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
   if (!T.allFinite() || (R * R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-3 || R.determinant() < 0)
     return refuse("odometry pose is not a rigid transform (or not finite)");

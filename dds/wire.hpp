@@ -68,6 +68,10 @@ Status end_of_stream(const std::string& robot_name, uint64_t seq, const Descript
 // DATA submessages, before their headers of some 60 bytes).
 size_t cdr_bytes(const segmap_wire_SegmentBatch& m);
 
+// A pose as the wire's double[12] (the top 3x4 of its matrix, row-major), and back.
+void pose_to_wire(const Eigen::Isometry3d& T, double out[12]);
+Eigen::Isometry3d pose_from_wire(const double in[12]);
+
 // What made a received batch's descriptors.
 DescriptorIdentity identity_of(const segmap_wire_SegmentBatch& m);
 
