@@ -4,6 +4,7 @@ add_library(segmap_core STATIC
   common/json.cpp
   common/latency_histogram.cpp
   common/point_cloud.cpp
+  io/batch_file.cpp
   io/kitti.cpp
   io/map_file.cpp
   io/mcap.cpp

@@ -7,7 +7,7 @@ find_package(spdlog REQUIRED)
 add_library(segmap_frame STATIC frame.cpp)
 target_link_libraries(segmap_frame PUBLIC segmap_core)
 
-add_library(segmap_daemon STATIC snapshots.cpp socket_input.cpp daemon.cpp robot_thread.cpp localization_thread.cpp writer_thread.cpp
+add_library(segmap_daemon STATIC outbox.cpp snapshots.cpp socket_input.cpp daemon.cpp robot_thread.cpp localization_thread.cpp writer_thread.cpp
             fleet_thread.cpp)
 target_link_libraries(segmap_daemon PUBLIC segmap_frame segmap_dds segmap_core spdlog::spdlog Threads::Threads)
 # GCC's ThreadSanitizer build: the queues' fences told to TSan (tests/sanitizers/moodycamel_tsan.hpp).

@@ -128,8 +128,9 @@ TEST(MapFile, DescriptorIdentityIsRecordedAndAMapOfAnotherIsRefused) {
   EXPECT_THAT(identity_mismatch(shipped, {"cnn", 1, 8, 8}), ::testing::HasSubstr("another model file"));
   EXPECT_THAT(identity_mismatch(shipped, {"eigen", 0, 7, 1}), ::testing::HasSubstr("method cnn vs eigen; descriptor size 8 vs 7"));
 
-  // A map of version 3 (no identity) loads under any; its descriptors are taken to be ours.
-  std::string v3 = bytes.substr(0, 8) + std::string("\x03\0\0\0", 4) + bytes.substr(12 + 13);
+  // A map of version 3 (no identity, no streams) loads under any; its descriptors are taken to be ours.
+  std::string v3 = bytes.substr(0, 8) + std::string("\x03\0\0\0", 4) + bytes.substr(12 + 13, bytes.size() - 25 - 8) +
+                   std::string(4, '\0');
   const uint32_t crc = format::crc32(v3.data(), v3.size() - 4);
   std::memcpy(v3.data() + v3.size() - 4, &crc, 4);
   Localizer other{LocalizerParams{}, {"cnn", 7, 8, 1}};
@@ -142,6 +143,48 @@ TEST(MapFile, DescriptorIdentityIsRecordedAndAMapOfAnotherIsRefused) {
   auto s = Localizer{LocalizerParams{}}.deserialize(lying, "lying.segmap");
   ASSERT_FALSE(s.ok());
   EXPECT_THAT(s.error(), ::testing::HasSubstr("lying.segmap: segment 10 has a descriptor of 8 values in a map of cnn, 16 values"));
+}
+
+// Version 5: a fleet server's stream positions travel with the map; a file
+// without them (version 4) loads with none; damaged ones are refused by name.
+TEST(MapFile, StreamPositionsSurviveTheFileAndBadOnesAreRefused) {
+  std::mt19937 rng(3);
+  const DescriptorIdentity made_by{"cnn", 9, 8, 1};
+  Localizer loc{LocalizerParams{}, made_by};
+  ASSERT_TRUE(loc.deserialize(map_described_by(made_by, 8, &rng), "m").ok());
+  EXPECT_TRUE(loc.streams().empty());
+  std::uniform_int_distribution<uint64_t> seq(0, 1ull << 40);
+  for (int trial = 0; trial < 50; ++trial) {
+    std::vector<StreamPosition> streams;
+    const int n = trial % 6;
+    for (int k = 0; k < n; ++k) streams.push_back({"robot_" + std::string(1 + k * 11, 'a' + k), k * 3 + trial % 2, seq(rng)});
+    Localizer back{LocalizerParams{}, made_by};
+    const std::string bytes = loc.serialize(streams);
+    ASSERT_TRUE(back.deserialize(bytes, "s.segmap").ok());
+    EXPECT_EQ(back.streams(), streams);
+    EXPECT_EQ(back.map().size(), loc.map().size());
+  }
+  // The same robot twice, and a name longer than the wire's 64 bytes (cut to 64 on writing).
+  auto s = Localizer{LocalizerParams{}, made_by}.deserialize(loc.serialize({{"r", 1, 5}, {"r", 2, 6}}), "twice.segmap");
+  ASSERT_FALSE(s.ok());
+  EXPECT_THAT(s.error(), ::testing::HasSubstr("twice.segmap: stream of robot 'r' twice"));
+  Localizer cut{LocalizerParams{}, made_by};
+  ASSERT_TRUE(cut.deserialize(loc.serialize({{std::string(80, 'x'), 1, 5}}), "cut").ok());
+  EXPECT_EQ(cut.streams().at(0).robot, std::string(64, 'x'));
+  // Cut anywhere in the streams: refused with the offset, the map held kept.
+  const std::string whole = loc.serialize({{"robot_0", 0, 77}, {"robot_1", 1, 78}});
+  for (size_t cut_at = whole.size() - 4 - 40; cut_at < whole.size() - 4; cut_at += 3) {
+    std::string b = whole.substr(0, cut_at);
+    b.resize(b.size() + 4);
+    const uint32_t crc = format::crc32(b.data(), b.size() - 4);
+    std::memcpy(b.data() + b.size() - 4, &crc, 4);
+    Localizer held{LocalizerParams{}, made_by};
+    ASSERT_TRUE(held.deserialize(whole, "whole").ok());
+    auto r = held.deserialize(b, "cut.segmap");
+    ASSERT_FALSE(r.ok()) << cut_at;
+    EXPECT_THAT(r.error(), ::testing::HasSubstr("cut.segmap"));
+    EXPECT_EQ(held.streams().size(), 2u);
+  }
 }
 
 }  // namespace

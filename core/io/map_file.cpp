@@ -9,8 +9,10 @@ namespace {
 
 // Version 2 adds each segment's alignment and local_T_odometry (reconstruction);
 // version 3 its descriptor as aligned when the map's is the mean over turns;
-// version 4 what made the descriptors (DescriptorIdentity) after the version.
-constexpr format::Envelope kMapFile{"SEGMAPMP", 4, 1, 4, "map"};
+// version 4 what made the descriptors (DescriptorIdentity) after the version;
+// version 5 the fleet's stream positions at the end.
+constexpr format::Envelope kMapFile{"SEGMAPMP", 4, 1, 5, "map"};
+constexpr size_t kMaxRobotName = 64;  // the wire's robot name bound (dds/segmap_wire.idl)
 constexpr const char* kMethods[] = {"", "eigen", "cnn"};  // DescriptorIdentity::method by its code in the file
 
 void put_identity(ByteWriter* w, const DescriptorIdentity& d) {
@@ -68,7 +70,8 @@ Result<uint32_t> open_map(const std::string& b, const std::string& name) {
 }  // namespace
 
 std::string encode_map_file(const DescriptorIdentity& made_by, const PoseGraph& graph, const TargetMap& map,
-                            const std::map<SegmentId, SegmentPlacement>& placed) {
+                            const std::map<SegmentId, SegmentPlacement>& placed,
+                            const std::vector<StreamPosition>& streams) {
   ByteWriter w;
   format::begin(&w.str(), kMapFile);
   put_identity(&w, made_by);
@@ -93,6 +96,14 @@ std::string encode_map_file(const DescriptorIdentity& made_by, const PoseGraph& 
     put_alignment(&w, p.alignment, p.local_T_odometry);
     w.put(static_cast<uint32_t>(p.aligned_descriptor.size()));
     w.put_bytes(p.aligned_descriptor.data(), p.aligned_descriptor.size() * 4);
+  }
+  w.put(static_cast<uint32_t>(streams.size()));
+  for (const auto& st : streams) {
+    const std::string name = st.robot.substr(0, kMaxRobotName);
+    w.put(static_cast<uint16_t>(name.size()));
+    w.put_bytes(name.data(), name.size());
+    w.put(static_cast<int32_t>(st.id));
+    w.put(st.seq);
   }
   format::seal(&w.str());
   return w.str();
@@ -163,6 +174,28 @@ Status decode_map_file(const std::string& b, const std::string& path, MapState* 
     p.time = s.time;
     out->map.upsert(s);
     out->placed[id] = std::move(p);
+  }
+  if (version >= 5) {
+    uint32_t streams = 0;
+    if (!r.get_count(&streams, 14, "stream count")) return Error{r.error()};
+    for (uint32_t k = 0; k < streams; ++k) {
+      uint16_t len = 0;
+      StreamPosition st;
+      int32_t id = 0;
+      if (!r.get(&len, "stream robot name")) return Error{r.error()};
+      if (len == 0 || len > kMaxRobotName) return Error{path + ": stream " + std::to_string(k) + " has a robot name of " +
+                                                        std::to_string(len) + " bytes (1 to 64) at offset " + std::to_string(r.offset())};
+      st.robot.resize(len);
+      if (!r.get_bytes(st.robot.data(), len, "stream robot name") || !r.get(&id, "stream robot id") ||
+          !r.get(&st.seq, "stream seq"))
+        return Error{r.error()};
+      st.id = id;
+      if (id < 0) return Error{path + ": stream of robot '" + st.robot + "' names robot id " + std::to_string(id)};
+      for (const auto& other : out->streams)
+        if (other.robot == st.robot || other.id == st.id)
+          return Error{path + ": stream of robot '" + st.robot + "' twice (name or id " + std::to_string(id) + ")"};
+      out->streams.push_back(std::move(st));
+    }
   }
   if (r.offset() != b.size() - 4) return Error{path + ": " + std::to_string(b.size() - 4 - r.offset()) + " unexpected bytes at offset " + std::to_string(r.offset())};
   return Status::Ok();

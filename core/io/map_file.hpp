@@ -1,7 +1,7 @@
 #pragma once
 // The map file: the back end's state (the pose graph, the target map and where
 // each map segment sits in the graph), in the shared envelope ("SEGMAPMP",
-// versions 1 to 4, CRC-32; segmap/format/envelope.hpp). Snapshots, `segmap
+// versions 1 to 5, CRC-32; segmap/format/envelope.hpp). Snapshots, `segmap
 // replay --save-map` and `segmap reconstruct` read and write it through here.
 //
 //   identity   what made the descriptors (version 4 on; unknown before)
@@ -10,6 +10,7 @@
 //              points, link keyframe, centroid and point sample relative to it,
 //              alignment and local_T_odometry (version 2 on), the descriptor as
 //              aligned when the map's is a mean over turns (version 3 on)
+//   u32 n, then n streams (version 5 on): robot name, robot id, seq
 #include <map>
 #include <string>
 #include <vector>
@@ -36,6 +37,16 @@ struct SegmentPlacement {
   std::vector<float> aligned_descriptor;            // with the alignment: what decodes (empty: the map's descriptor)
 };
 
+// How far a fleet server's map holds one edge robot's batch stream: its
+// batches through `seq` are in it (docs/fleet.md: after a restart the server
+// takes that robot's stream on from there, as the same robot).
+struct StreamPosition {
+  std::string robot;  // the robot's name on the wire
+  int id = 0;         // its robot id in the pose graph
+  uint64_t seq = 0;
+  bool operator==(const StreamPosition&) const = default;
+};
+
 // What a map file holds. Construct it with the process's parameters (the
 // graph's and the map's), then decode into it.
 struct MapState {
@@ -44,10 +55,12 @@ struct MapState {
   PoseGraph graph;
   TargetMap map;
   std::map<SegmentId, SegmentPlacement> placed;  // one per map segment
+  std::vector<StreamPosition> streams;           // empty unless a fleet server wrote it
 };
 
 std::string encode_map_file(const DescriptorIdentity& made_by, const PoseGraph& graph, const TargetMap& map,
-                            const std::map<SegmentId, SegmentPlacement>& placed);
+                            const std::map<SegmentId, SegmentPlacement>& placed,
+                            const std::vector<StreamPosition>& streams = {});
 // Every value checked against the file's own extent and consistency (a
 // descriptor of the size its identity names, links to existing keyframes, no
 // trailing bytes); errors name `name` and the offset.

@@ -283,7 +283,9 @@ Status Localizer::load(const std::string& path) {
   return deserialize(*bytes, path);
 }
 
-std::string Localizer::serialize() const { return encode_map_file(descriptor_, graph_, map_, placed_); }
+std::string Localizer::serialize(const std::vector<StreamPosition>& streams) const {
+  return encode_map_file(descriptor_, graph_, map_, placed_, streams);
+}
 
 Status Localizer::deserialize(const std::string& bytes, const std::string& name) {
   MapState read(params_.backend, params_.matching);
@@ -294,6 +296,7 @@ Status Localizer::deserialize(const std::string& bytes, const std::string& name)
   graph_ = std::move(read.graph);
   map_ = std::move(read.map);
   placed_ = std::move(read.placed);
+  streams_ = std::move(read.streams);
   if (!descriptor_.known()) descriptor_ = read.made_by;
   sources_.clear();
   recognizers_.clear();

@@ -145,8 +145,11 @@ class Localizer {
   Status load(const std::string& path);
   // The bytes save() writes, and their inverse (`name` is used in errors):
   // the daemon serialises on the localization thread and writes elsewhere.
-  std::string serialize() const;
+  // `streams`: a fleet server's stream positions, kept in the file beside
+  // the map; streams() gives back those of the last deserialised one.
+  std::string serialize(const std::vector<StreamPosition>& streams = {}) const;
   Status deserialize(const std::string& bytes, const std::string& name);
+  const std::vector<StreamPosition>& streams() const { return streams_; }
 
   // What the decoder needs to rebuild a map segment in the world frame:
   // world point = world_T_odometry * (decoded voxel through the alignment).
@@ -182,6 +185,7 @@ class Localizer {
   TargetMap map_;
   PoseGraph graph_;
   std::map<SegmentId, Placed> placed_;                    // map segments
+  std::vector<StreamPosition> streams_;                   // of the map loaded
   std::map<int, std::map<SegmentId, Source>> sources_;    // per robot: segments of its local map
   std::map<std::pair<int, int>, std::unique_ptr<Recognizer>> recognizers_;
   std::map<std::pair<int, int>, double> last_localization_;

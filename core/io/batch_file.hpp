@@ -1,0 +1,32 @@
+#pragma once
+// A robot's segment batches as self-checking records, one after another in a
+// file: what an edge keeps on disk until a server has them (daemon/outbox.hpp)
+// and a recorded batch stream. A record is a u32 length of what follows, then
+// the shared envelope ("SMBT", version 1, CRC-32; segmap/format/envelope.hpp)
+// around: seq, follows, end of stream, robot, time, odometry (3x4), views
+// (id, centroid, descriptor, aligned descriptor, semantic, points, sample,
+// alignment), merges, retirements.
+#include <cstdint>
+#include <string>
+
+#include "core/common/result.hpp"
+#include "core/pipeline/localizer.hpp"
+
+namespace segmap {
+
+struct BatchRecord {
+  uint64_t seq = 0;      // the robot's batches in order, from 1
+  uint64_t follows = 0;  // the seq of the batch before it in the stream: any between are lost for good
+  bool end_of_stream = false;
+  SegmentBatch batch;
+};
+
+// The whole record, its length prefix included.
+std::string encode_batch_record(const BatchRecord& r);
+// The record at `offset` of `bytes`; on success `*next` is the offset after it.
+// Every value is checked (sizes against the record's extent, finite numbers);
+// errors name `name` and the offset.
+Status decode_batch_record(const std::string& bytes, size_t offset, const std::string& name, BatchRecord* out,
+                           size_t* next);
+
+}  // namespace segmap
