@@ -96,6 +96,7 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
   m = segmap_wire_SegmentBatch{};
   std::memcpy(m.robot, robot_name.c_str(), robot_name.size() + 1);
   m.seq = seq;
+  m.follows = seq > 0 ? seq - 1 : 0;
   m.version = segmap_wire_kBatchVersion;
   std::snprintf(m.method, sizeof m.method, "%s", identity.method.c_str());
   m.model_crc = identity.model_crc;
@@ -112,6 +113,14 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
 Status end_of_stream(const std::string& robot_name, uint64_t seq, const DescriptorIdentity& identity, OutgoingBatch* out) {
   auto s = to_wire(SegmentBatch{}, robot_name, seq, identity, {}, out);
   out->msg_.end_of_stream = true;
+  return s;
+}
+
+Status to_wire(const BatchRecord& r, const std::string& robot_name, const DescriptorIdentity& identity,
+               const WireOptions& options, OutgoingBatch* out) {
+  auto s = r.end_of_stream ? end_of_stream(robot_name, r.seq, identity, out)
+                           : to_wire(r.batch, robot_name, r.seq, identity, options, out);
+  out->msg_.follows = r.follows;
   return s;
 }
 
@@ -156,6 +165,8 @@ Status from_wire(const segmap_wire_SegmentBatch& m, int robot, SegmentBatch* out
   if (m.described._length > kMaxViews || m.merges._length > kMaxEvents || m.retired._length > kMaxEvents)
     return refuse("more views, merges or retirements than a batch holds");
   if (!std::isfinite(m.time)) return refuse("time is not finite");
+  if (m.seq == 0 || m.follows >= m.seq)
+    return refuse("follows " + std::to_string(m.follows) + ": not a batch before it");
   if (m.end_of_stream && (m.described._length || m.merges._length || m.retired._length))
     return refuse("an end of stream carries no views, merges or retirements");
   constexpr SegmentId kIdRange = SegmentId{1} << kSegmentIdRobotShift;

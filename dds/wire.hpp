@@ -11,6 +11,7 @@
 
 #include "core/common/result.hpp"
 #include "core/description/descriptor_identity.hpp"
+#include "core/io/batch_file.hpp"
 #include "core/pipeline/localizer.hpp"
 #include "core/pipeline/robot.hpp"
 #include "segmap_wire.h"
@@ -46,6 +47,8 @@ class OutgoingBatch {
   friend Status to_wire(const SegmentBatch&, const std::string&, uint64_t, const DescriptorIdentity&,
                         const WireOptions&, OutgoingBatch*);
   friend Status end_of_stream(const std::string&, uint64_t, const DescriptorIdentity&, OutgoingBatch*);
+  friend Status to_wire(const BatchRecord&, const std::string&, const DescriptorIdentity&, const WireOptions&,
+                        OutgoingBatch*);
   segmap_wire_SegmentBatch msg_{};
   std::vector<segmap_wire_View> views_;
   std::vector<std::vector<float>> floats_;
@@ -59,6 +62,11 @@ class OutgoingBatch {
 // ids within batch.robot's range (core/pipeline/robot.hpp). Refused when the
 // name does not fit the type.
 Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_t seq, const DescriptorIdentity& identity,
+               const WireOptions& options, OutgoingBatch* out);
+
+// A held batch record (daemon/outbox.hpp) as the message: its seq, follows
+// and end of stream travel with it.
+Status to_wire(const BatchRecord& record, const std::string& robot_name, const DescriptorIdentity& identity,
                const WireOptions& options, OutgoingBatch* out);
 
 // A robot's last message, `seq`: it sends nothing after it.

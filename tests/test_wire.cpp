@@ -94,6 +94,31 @@ TEST(Wire, RandomBatchesComeBackAsTheyWentInEveryEncoding) {
   }
 }
 
+// An outbox's record goes out with the seq and follows it was kept with: a
+// follows below seq - 1 is how the server learns of batches the edge lost.
+TEST(Wire, RecordsGoOutWithTheirSeqAndFollows) {
+  std::mt19937_64 rng(15);
+  for (int trial = 0; trial < 50; ++trial) {
+    BatchRecord r;
+    r.seq = 1 + rng() % 1000;
+    r.follows = rng() % r.seq;
+    r.end_of_stream = trial % 5 == 0;
+    if (!r.end_of_stream) r.batch = random_batch(rng, 0);
+    wire::OutgoingBatch out;
+    ASSERT_TRUE(wire::to_wire(r, "scout", cnn_identity(), {}, &out).ok());
+    EXPECT_EQ(out.message().seq, r.seq);
+    EXPECT_EQ(out.message().follows, r.follows);
+    EXPECT_EQ(out.message().end_of_stream, r.end_of_stream);
+    SegmentBatch back;
+    auto s = wire::from_wire(out.message(), 0, &back);
+    ASSERT_TRUE(s.ok()) << s.error();
+    if (!r.end_of_stream) expect_same(r.batch, back, true, false);
+  }
+  wire::OutgoingBatch plain;
+  ASSERT_TRUE(wire::to_wire(random_batch(rng, 0), "scout", 9, cnn_identity(), {}, &plain).ok());
+  EXPECT_EQ(plain.message().follows, 8u) << "a batch with no record follows the one before it";
+}
+
 // A server numbers the robots it hears of itself: the ids an edge's robot 0
 // gave its segments arrive in the server's range for that robot.
 TEST(Wire, SegmentIdsMoveIntoTheReceiversRangeForTheRobot) {
@@ -135,7 +160,10 @@ TEST(Wire, WrongBatchesAreRefusedWithRobotBatchAndView) {
     return s.ok() ? std::string("accepted") : s.error();
   };
   using testing::HasSubstr;
-  EXPECT_THAT(refusal([](auto& m) { m.version = 2; }, b), HasSubstr("robot 'scout' batch 7: wire version 2; this build reads version 1"));
+  EXPECT_THAT(refusal([](auto& m) { m.version = 1; }, b), HasSubstr("robot 'scout' batch 7: wire version 1; this build reads version 2"));
+  EXPECT_THAT(refusal([](auto& m) { m.follows = 7; }, b), HasSubstr("batch 7: follows 7: not a batch before it"));
+  EXPECT_THAT(refusal([](auto& m) { m.seq = 0; }, b), HasSubstr("not a batch before it"));
+  EXPECT_EQ(refusal([](auto& m) { m.follows = 2; }, b), "accepted") << "a declared gap (batches 3 to 6 lost) is the receiver's to count";
   EXPECT_THAT(refusal([](auto& m) { m.descriptor_size = 32; }, b), HasSubstr("view 0 (segment"));
   EXPECT_THAT(refusal([](auto& m) { m.descriptor_size = 0; }, b), HasSubstr("descriptor size 0"));
   EXPECT_THAT(refusal([](auto& m) { m.odometry[0] = 2; }, b), HasSubstr("not a rigid transform"));
