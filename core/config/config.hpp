@@ -48,6 +48,15 @@ struct DaemonParams {
   std::string dds_interface = "127.0.0.1";  // edge, server: the interface DDS speaks on (unicast discovery)
   bool dds_int8_descriptors = false;    // edge: descriptors as int8 on the wire (a quarter of their bytes)
   bool dds_samples = true;              // edge: the views' point samples on the wire (verification's ICP)
+  // edge: each robot's batches are held until a server has them for good
+  // (docs/fleet.md): this many in memory, then up to dds_outbox_disk_mb in a
+  // spool file in state_dir; beyond both, batches are lost (counted).
+  int dds_outbox_batches = 600;
+  int dds_outbox_disk_mb = 1024;
+  // edge: once its streams have ended (or it is told to stop), how long it
+  // waits with no server acknowledging its robots before it exits saying what
+  // is not delivered (a server that refuses them does not count).
+  double dds_ack_wait_s = 30.0;
   std::string state_dir = "/var/lib/segmap";  // snapshots, localizations.jsonl, latency.json
   std::string socket;                         // live input (UNIX stream socket); empty: none
   int max_points_per_frame = 400000;          // larger frames are refused from their header
