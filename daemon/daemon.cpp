@@ -106,6 +106,14 @@ Status Daemon::start() {
     Robot& r = *d.robots[i];
     r.id = d.first_robot + static_cast<int>(i);
     if (r.remote) {
+      // An edge's stream that the loaded map holds goes on as the same robot (its frame, its segment ids).
+      for (const auto& st : d.localizer->streams())
+        if (st.robot == r.input.name) {
+          r.id = st.id;
+          r.wire_seq = r.applied_seq = st.seq;
+          r.persisted_seq.store(st.seq);
+          d.log->info("{}: the map holds its stream through batch {}: taken on from there", r.input.name, st.seq);
+        }
       // Its edge runs the front end; expected until its end of stream (a fast replay waits for it).
       r.connections.store(1);
       r.finished.store(true);
@@ -261,6 +269,7 @@ Status Daemon::stop() {
     d.localization_wake.ring();
     if (d.fleet_thread.joinable()) d.fleet_thread.join();
     d.log->info("stopped: {} robots' streams closed", d.robots.size());
+    if (d.undelivered) return Error{std::to_string(d.undelivered) + " batches were not delivered to a server"};
     return Status::Ok();
   }
   if (d.is_server()) {
@@ -296,7 +305,15 @@ Status Daemon::stop() {
   d.exporter_thread.join();
   // Every thread has stopped: the map is ours to serialise here.
   // Only the final snapshot decides: earlier failures (a full or missing disk since recovered) cost nothing now.
-  const bool saved = d.write_snapshot(d.localizer->serialize());
+  const auto streams = d.stream_positions();
+  const bool saved = d.write_snapshot(d.localizer->serialize(streams), streams);
+  if (d.is_server()) {
+    // What the edges may now forget, on the way before this process goes.
+    d.publish_acks();
+    // An edge that has them exits at once, often before its reader confirms them: not a failure.
+    if (dds_wait_for_acks(d.fleet->acks.handle(), DDS_SECS(2)) < 0)
+      d.log->info("DDS: not every edge confirmed the final acknowledgements within 2 s");
+  }
   d.log->info("stopped: {} segments in the map, {} localizations", d.localizer->map().size(), d.localizations.load());
   return saved ? Status::Ok() : Status(Error{"the final snapshot could not be written"});
 }

@@ -42,6 +42,7 @@ struct BatchMsg {
   SegmentBatch batch;
   int64_t arrived_ns = 0;   // the scan was due (replay) or received (socket)
   int64_t enqueued_ns = 0;
+  uint64_t wire_seq = 0;    // server: its seq on its edge's stream
 };
 
 // Socket -> robot: a parsed frame and when it was complete.
@@ -71,6 +72,7 @@ struct WriteJob {
   LocalizerParams localization;  // export: what the map is read back with (the settings of the moment)
   std::string path;         // export
   float threshold = 0.75f;  // export: decoder probability of a point
+  std::vector<StreamPosition> streams;  // snapshot (server): how far each edge's stream is in it
 };
 
 struct Histograms {
@@ -112,7 +114,14 @@ struct Robot {
   bool was_running = false;                   // this round's running()
   // Written by the socket thread (server: by the DDS thread, 1 until the edge's end of stream).
   std::atomic<int> connections{0};
-  uint64_t wire_seq = 0;     // edge: the last batch published; server: the last received
+  // Server: the edge's stream. The last batch taken (the DDS thread), the
+  // last localized or dropped (localization), the last in a written snapshot
+  // (the writer); the end of stream's seq once taken (the DDS thread).
+  uint64_t wire_seq = 0;
+  uint64_t applied_seq = 0;
+  std::atomic<uint64_t> persisted_seq{0};
+  uint64_t end_seq = 0, end_after = 0;  // and the last batch taken before it
+  std::string refusal;                  // why its batches are refused (the DDS thread); empty: taken
   bool is_live() const { return input.replayed().empty(); }
   // Still able to send a batch: replaying, or a sender is connected.
   bool running() const {
@@ -137,7 +146,7 @@ inline void sleep_until_or_stop(int64_t deadline_ns, const std::atomic<bool>& st
 // writes batches and reads corrections, a server the other way round.
 struct FleetLink {
   wire::Participant participant;
-  wire::Endpoint batches, corrections;
+  wire::Endpoint batches, corrections, acks;
 };
 
 struct Daemon::Impl {
@@ -182,6 +191,12 @@ struct Daemon::Impl {
   std::atomic<bool> stop_fleet{false};
   std::atomic<int64_t> fleet_heartbeat{0};
   std::atomic<uint64_t> wire_refused{0}, wire_unknown_robot{0};
+  // Server: batches an edge sent again that it holds (dropped), ones ahead of
+  // one still coming (dropped: the edge sends again from the gap), and ones
+  // an edge's outbox lost (never coming).
+  std::atomic<uint64_t> wire_repeats{0}, wire_ahead{0}, wire_lost{0};
+  uint64_t incarnation = 0;  // server: this process's, in its acknowledgements
+  size_t undelivered = 0;    // edge: batches no server acknowledged before it gave up (uplink, then stop())
   Daemon::OnLocalization on_localization;
   bool started = false, stopped = false;
 
@@ -208,10 +223,15 @@ struct Daemon::Impl {
   Status open_fleet();
   void uplink_loop();
   void downlink_loop();
+  // Server: what the edges may forget: each remote robot's seq in the newest
+  // snapshot (or taken, when no snapshots are written), and its end of
+  // stream once everything before it is.
+  void publish_acks();
+  std::vector<StreamPosition> stream_positions() const;
   // writer_thread.cpp
   void writer_loop();
   void exporter_loop();
-  bool write_snapshot(const std::string& bytes);
+  bool write_snapshot(const std::string& bytes, const std::vector<StreamPosition>& streams = {});
   void export_map(const WriteJob& job);
 };
 

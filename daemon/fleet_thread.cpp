@@ -1,20 +1,38 @@
 // The roles' DDS threads (docs/fleet.md). An edge's uplink takes its robots'
-// batches where the localization thread would and publishes them in order,
-// each robot's stream closed by an end of stream; corrections come back. A
-// server's downlink takes the edges' batches into its remote robots' queues,
-// where their robot threads would have put them, and publishes corrections.
+// batches where the localization thread would, holds each robot's in its
+// outbox until a server has them for good, and publishes them in order, each
+// robot's stream closed by an end of stream; a restarted server says what it
+// holds and is sent the rest again; corrections come back. A server's
+// downlink takes the edges' batches into its remote robots' queues, where
+// their robot threads would have put them, in each stream's order (repeats
+// dropped, a batch ahead of a missing one dropped until the edge sends the
+// gap, losses the edge declares taken as such), acknowledges what its
+// snapshots hold, and publishes corrections.
 #include <dds/dds.h>
 
 #include <deque>
+#include <random>
 
 #include "core/description/descriptor_identity.hpp"
 #include "daemon/daemon_impl.hpp"
+#include "daemon/outbox.hpp"
 
 namespace segmap::daemon {
 namespace {
 
 constexpr const char* kBatchTopic = "segmap_batches";
 constexpr const char* kCorrectionTopic = "segmap_corrections";
+constexpr const char* kAckTopic = "segmap_acks";
+// A server acknowledges as its snapshots advance and at least this often, so
+// that an edge that joins (or a stream that waits) learns where it stands.
+constexpr int64_t kAckPeriodNs = 500'000'000;
+// An edge matched to a server that has not acknowledged one of its robots
+// (one without a [[robot]] for it, or of an older build) publishes that
+// robot's batches after this long anyway (the server then names what it refuses).
+constexpr int64_t kUnacknowledgedNs = 2'000'000'000;
+
+// 1, 2, 4, 8, ...: log the first of a repeated event and then ever more rarely.
+bool power_of_two(uint64_t n) { return n != 0 && (n & (n - 1)) == 0; }
 
 }  // namespace
 
@@ -25,13 +43,18 @@ Status Daemon::Impl::open_fleet() {
   auto participant = wire::Participant::create(p);
   if (!participant) return Error{"daemon.role " + std::string(is_edge() ? "edge" : "server") + ": " + participant.error()};
   using Kind = wire::Endpoint::Kind;
-  auto batches = wire::Endpoint::create(*participant, &segmap_wire_SegmentBatch_desc, kBatchTopic,
-                                        is_edge() ? Kind::kWriter : Kind::kReader);
+  const Kind out = is_edge() ? Kind::kWriter : Kind::kReader, in = is_edge() ? Kind::kReader : Kind::kWriter;
+  auto batches = wire::Endpoint::create(*participant, &segmap_wire_SegmentBatch_desc, kBatchTopic, out);
   if (!batches) return Error{batches.error()};
-  auto corrections = wire::Endpoint::create(*participant, &segmap_wire_Correction_desc, kCorrectionTopic,
-                                            is_edge() ? Kind::kReader : Kind::kWriter);
+  auto corrections = wire::Endpoint::create(*participant, &segmap_wire_Correction_desc, kCorrectionTopic, in);
   if (!corrections) return Error{corrections.error()};
-  fleet.reset(new FleetLink{std::move(*participant), std::move(*batches), std::move(*corrections)});
+  auto acks = wire::Endpoint::create(*participant, &segmap_wire_Ack_desc, kAckTopic, in);
+  if (!acks) return Error{acks.error()};
+  fleet.reset(new FleetLink{std::move(*participant), std::move(*batches), std::move(*corrections), std::move(*acks)});
+  if (is_server()) {
+    std::random_device rd;
+    while (incarnation == 0) incarnation = (static_cast<uint64_t>(rd()) << 32) ^ rd();
+  }
   log->info("DDS domain {} on {}: {} {}", p.domain, p.interface, is_edge() ? "publishing batches to" : "taking batches from",
             is_edge() ? "a server" : "edges");
   return Status::Ok();
@@ -41,48 +64,122 @@ void Daemon::Impl::uplink_loop() {
   wire::WireOptions options;
   options.int8_descriptors = config.daemon.dds_int8_descriptors;
   options.samples = config.daemon.dds_samples;
-  std::vector<bool> ended(robots.size(), false);
+  const size_t n = robots.size();
+  std::vector<std::unique_ptr<Outbox>> boxes;
+  for (const auto& r : robots) {
+    OutboxParams p;
+    p.memory_batches = static_cast<size_t>(config.daemon.dds_outbox_batches);
+    p.disk_bytes = static_cast<uint64_t>(config.daemon.dds_outbox_disk_mb) << 20;
+    if (p.disk_bytes > 0) p.spool_path = (fs::path(config.daemon.state_dir) / ("outbox-" + r->input.name + ".spool")).string();
+    boxes.push_back(std::make_unique<Outbox>(p));
+    if (auto s = boxes.back()->open(); !s) {
+      log->error("{}: {}; its batches beyond {} held in memory are lost while no server takes them", r->input.name,
+                 s.error(), p.memory_batches);
+      p.spool_path.clear();
+      boxes.back() = std::make_unique<Outbox>(p);
+    }
+  }
+  std::vector<bool> ended(n, false), synced(n, false);
+  std::vector<uint64_t> incarnation_of(n, 0), published_through(n, 0);
+  std::vector<std::string> refusal_of(n);
   wire::OutgoingBatch out;
   BatchMsg msg;
-  uint64_t failed = 0;
-  auto publish = [&] {
-    const auto s = fleet->batches.write(&out.message());
-    // A write waits (bounded) for room at the server; what still fails is lost and said so.
-    if (!s) {
-      ++failed;
-      if ((failed & (failed - 1)) == 0) log->error("{} ({} batches lost so far)", s.error(), failed);
-    }
-    return s.ok();
+  std::string error;
+  bool matched = false;
+  int64_t matched_since = 0, progress_ns = now_ns();
+  undelivered = 0;
+  auto find = [&](const char* name) -> int {
+    for (size_t k = 0; k < n; ++k)
+      if (robots[k]->input.name == name) return static_cast<int>(k);
+    return -1;
   };
-  bool acked = false, matched = false;
   log->info("DDS: waiting for a server to take the batches");
   while (true) {
-    fleet_heartbeat.store(now_ns(), std::memory_order_relaxed);
+    const int64_t now = now_ns();
+    fleet_heartbeat.store(now, std::memory_order_relaxed);
     const bool stopping = stop_fleet.load(std::memory_order_acquire);
-    // Batches written before a server is matched would reach nobody: they wait in the robots' queues.
-    if (!matched && !stopping) {
-      matched = fleet->batches.wait_for_readers(1, 0.02);
-      if (matched) log->info("DDS: a server is taking the batches");
-      continue;
-    }
     bool moved = false;
-    for (size_t k = 0; k < robots.size(); ++k) {
+    // Every batch goes into its robot's outbox at once, server or not: the robots' queues stay free.
+    for (size_t k = 0; k < n; ++k) {
       Robot& r = *robots[k];
+      Outbox& box = *boxes[k];
       while (r.out.try_pop(&msg)) {
         r.wake.ring();  // room for the robot thread
-        if (auto s = wire::to_wire(msg.batch, r.input.name, ++r.wire_seq, model.identity, options, &out); !s) {
-          log->error("{}: {}", r.input.name, s.error());
-          continue;
-        }
-        if (publish()) r.batches.fetch_add(1, std::memory_order_relaxed);
+        if (!box.keep(std::move(msg.batch), false, &error) && power_of_two(box.lost()))
+          log->error("{}: {} ({} lost so far)", r.input.name, error, box.lost());
         moved = true;
+        progress_ns = now;
       }
       // A replay that has ended, or every robot once the daemon stops: its stream is closed.
       const bool done = (!r.is_live() && r.finished.load(std::memory_order_acquire)) || stopping;
       if (!ended[k] && done && r.out.size() == 0) {
-        if (wire::end_of_stream(r.input.name, ++r.wire_seq, model.identity, &out).ok()) publish();
+        if (!box.keep(SegmentBatch{}, true, &error)) log->error("{}: {}", r.input.name, error);
         ended[k] = true;
-        log->info("{}: end of stream after {} batches", r.input.name, r.wire_seq - 1);
+        log->info("{}: end of stream after {} batches", r.input.name, box.last_seq() - 1);
+      }
+    }
+    // What the server holds: forgotten here; a new server's first word rewinds the stream to it.
+    fleet->acks.take([&](const void* sample) {
+      const auto& a = *static_cast<const segmap_wire_Ack*>(sample);
+      const int k = find(a.robot);
+      if (k < 0) return;
+      Outbox& box = *boxes[static_cast<size_t>(k)];
+      // A server that refuses the robot's batches is no progress: they wait for one that takes them.
+      if (a.refusal[0] != '\0') {
+        if (refusal_of[static_cast<size_t>(k)] != a.refusal) log->error("{}: the server refuses its batches: {}", a.robot, a.refusal);
+        refusal_of[static_cast<size_t>(k)] = a.refusal;
+        return;
+      }
+      refusal_of[static_cast<size_t>(k)].clear();
+      // A server that acknowledges is alive and has the robot: waiting for it is progress.
+      progress_ns = now;
+      if (a.incarnation != incarnation_of[static_cast<size_t>(k)]) {
+        box.resend_after(a.seq);
+        log->info("{}: a server holds its batches through {}: publishing the {} held after them", a.robot, a.seq,
+                  box.held());
+        incarnation_of[static_cast<size_t>(k)] = a.incarnation;
+        synced[static_cast<size_t>(k)] = true;
+      } else {
+        box.acknowledged(a.seq);
+      }
+    });
+    const bool matched_now = fleet->batches.wait_for_readers(1, 0);
+    if (matched_now != matched) {
+      log->info(matched_now ? "DDS: a server is taking the batches" : "DDS: no server takes the batches: holding them");
+      matched_since = now;
+      matched = matched_now;
+    }
+    if (matched) {
+      bool failed = false;
+      for (size_t k = 0; k < n && !failed; ++k) {
+        Robot& r = *robots[k];
+        Outbox& box = *boxes[k];
+        if (!synced[k] && now - matched_since > kUnacknowledgedNs) {
+          synced[k] = true;
+          log->warn("{}: no acknowledgement from the server: publishing from its oldest batch held", r.input.name);
+        }
+        if (!synced[k]) continue;
+        error.clear();
+        while (const BatchRecord* rec = box.next(&error)) {
+          if (auto s = wire::to_wire(*rec, r.input.name, model.identity, options, &out); !s) {
+            log->error("{}: {}", r.input.name, s.error());
+            box.published();  // never publishable: skipped (the server takes the next as following a lost one)
+            continue;
+          }
+          // A write waits (bounded) for room at the server; one that fails is tried again.
+          if (auto s = fleet->batches.write(&out.message()); !s) {
+            log->warn("{}: {}: held, published again later", r.input.name, s.error());
+            failed = true;
+            break;
+          }
+          if (rec->seq > published_through[k]) {
+            published_through[k] = rec->seq;
+            if (!rec->end_of_stream) r.batches.fetch_add(1, std::memory_order_relaxed);
+          }
+          box.published();
+          moved = true;
+        }
+        if (!error.empty()) log->error("{}: {}", r.input.name, error);
       }
     }
     fleet->corrections.take([&](const void* sample) {
@@ -90,15 +187,24 @@ void Daemon::Impl::uplink_loop() {
       for (auto& r : robots)
         if (r->input.name == c.robot) r->corrections.push(Correction{wire::pose_from_wire(c.world_T_odometry), c.time});
     });
-    const bool all_ended = std::all_of(ended.begin(), ended.end(), [](bool e) { return e; });
-    if (all_ended && !acked) {
-      // Reliable delivery: what the server has not acknowledged is still in the writer.
-      const dds_return_t rc = dds_wait_for_acks(fleet->batches.handle(), DDS_SECS(30));
-      if (rc < 0) log->warn("DDS: not every batch was acknowledged within 30 s: {}", dds_strretcode(rc));
-      acked = true;
-      if (!socket) localization_idle_done.store(true, std::memory_order_release);
+    bool delivered = true;
+    size_t unacknowledged = 0;
+    for (size_t k = 0; k < n; ++k) {
+      delivered = delivered && ended[k] && boxes[k]->held() == 0;
+      unacknowledged += boxes[k]->held();
     }
-    if (stopping && all_ended) break;
+    // A replay edge is done when a server holds all of its streams, or when
+    // no server has taken any more of them for dds_ack_wait_s.
+    const bool all_ended = std::all_of(ended.begin(), ended.end(), [](bool e) { return e; });
+    const bool given_up = (stopping || (all_ended && !socket)) && !delivered &&
+                          seconds_between(progress_ns, now) > config.daemon.dds_ack_wait_s;
+    if (given_up && !undelivered) {
+      undelivered = unacknowledged;
+      log->error("DDS: {} batches were not acknowledged by a server within {} s: not delivered", unacknowledged,
+                 config.daemon.dds_ack_wait_s);
+    }
+    if ((delivered || given_up) && !socket) localization_idle_done.store(true, std::memory_order_release);
+    if (stopping && (delivered || given_up)) break;
     if (!moved) localization_wake.wait_for(kHeartbeatPeriod);
   }
 }
@@ -116,8 +222,13 @@ void Daemon::Impl::downlink_loop() {
       if (robots[k]->remote && robots[k]->input.name == name) return static_cast<int>(k);
     return -1;
   };
+  int64_t last_acks = 0;
   while (!stop_fleet.load(std::memory_order_acquire)) {
     fleet_heartbeat.store(now_ns(), std::memory_order_relaxed);
+    if (now_ns() - last_acks >= kAckPeriodNs) {
+      publish_acks();
+      last_acks = now_ns();
+    }
     fleet->batches.wait_for_data(0.02);
     fleet->batches.take([&](const void* sample) {
       const auto& m = *static_cast<const segmap_wire_SegmentBatch*>(sample);
@@ -135,24 +246,48 @@ void Daemon::Impl::downlink_loop() {
                                                    "this server");
           !why.empty()) {
         if (wire_refused.fetch_add(1, std::memory_order_relaxed) == 0) log->error("DDS: {}", why);
+        r.refusal = why;
         return;
       }
-      if (m.seq != r.wire_seq + 1)
-        log->warn("{}: batch {} after {}: {} missing", r.input.name, m.seq, r.wire_seq,
-                  m.seq > r.wire_seq ? m.seq - r.wire_seq - 1 : 0);
+      r.refusal.clear();
+      // The stream's order: a repeat (an edge resending, or replaying again
+      // after its restart) is dropped; so is a batch ahead of one still
+      // coming (the edge sends again from the gap after a server restart);
+      // batches the edge says are gone are counted lost.
+      if (m.seq <= r.wire_seq) {
+        wire_repeats.fetch_add(1, std::memory_order_relaxed);
+        return;
+      }
+      if (m.seq != r.wire_seq + 1) {
+        if (m.follows > r.wire_seq) {
+          if (power_of_two(wire_ahead.fetch_add(1, std::memory_order_relaxed) + 1))
+            log->info("{}: batch {} ahead of {} still coming: dropped until its edge sends from there", r.input.name,
+                      m.seq, r.wire_seq + 1);
+          return;
+        }
+        const uint64_t gone = m.seq - r.wire_seq - 1;
+        wire_lost.fetch_add(gone, std::memory_order_relaxed);
+        log->warn("{}: batches {} to {} are lost (its edge could not hold them)", r.input.name, r.wire_seq + 1, m.seq - 1);
+      }
+      // Taken, whatever follows: one refused below would be refused again.
+      const uint64_t before = r.wire_seq;
       r.wire_seq = m.seq;
       if (m.end_of_stream) {
         ended[static_cast<size_t>(k)] = true;
+        r.end_seq = m.seq;
+        r.end_after = before;
         log->info("{}: end of stream after {} batches", r.input.name, m.seq - 1);
         return;
       }
       BatchMsg msg;
+      msg.wire_seq = m.seq;
       if (auto s = wire::from_wire(m, r.id, &msg.batch); !s) {
         wire_refused.fetch_add(1, std::memory_order_relaxed);
         log->error("DDS: {}", s.error());
         return;
       }
-      ended[static_cast<size_t>(k)] = false;  // a stream begun again (the edge restarted)
+      ended[static_cast<size_t>(k)] = false;  // a stream that goes on after its end (its edge began again)
+      r.end_seq = 0;
       r.connections.store(1, std::memory_order_relaxed);
       msg.arrived_ns = msg.enqueued_ns = now_ns();
       if (fast) {
@@ -188,6 +323,28 @@ void Daemon::Impl::downlink_loop() {
         if (auto s = fleet->corrections.write(&w); !s) log->warn("{}: {}", r->input.name, s.error());
       }
     }
+  }
+}
+
+std::vector<StreamPosition> Daemon::Impl::stream_positions() const {
+  std::vector<StreamPosition> out;
+  for (const auto& r : robots)
+    if (r->remote) out.push_back({r->input.name, r->id, r->applied_seq});
+  return out;
+}
+
+void Daemon::Impl::publish_acks() {
+  const bool snapshots_kept = config.daemon.snapshot_interval_s > 0;
+  for (const auto& r : robots) {
+    if (!r->remote) continue;
+    segmap_wire_Ack a{};
+    std::snprintf(a.robot, sizeof a.robot, "%s", r->input.name.c_str());
+    a.incarnation = incarnation;
+    a.seq = snapshots_kept ? r->persisted_seq.load(std::memory_order_acquire) : r->wire_seq;
+    std::snprintf(a.refusal, sizeof a.refusal, "%s", r->refusal.c_str());
+    // Every batch before its end of stream held: the end too.
+    if (r->end_seq != 0 && a.seq >= r->end_after) a.seq = r->end_seq;
+    if (auto s = fleet->acks.write(&a); !s) log->warn("{}: {}", r->input.name, s.error());
   }
 }
 

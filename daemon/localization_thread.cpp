@@ -17,8 +17,9 @@ void Daemon::Impl::localization_loop(Control ctl) {
   const bool strict_order = config.daemon.rate == DaemonParams::Rate::kFast && !socket;
   BatchMsg msg;
   auto enqueue_job = [&](WriteJob::Kind kind, const std::string& path, double threshold) {
-    WriteJob job{kind, localizer->serialize(), ctl.localization, path, static_cast<float>(threshold)};
     const bool snapshot = kind == WriteJob::Kind::kSnapshot;
+    std::vector<StreamPosition> streams = snapshot ? stream_positions() : std::vector<StreamPosition>{};
+    WriteJob job{kind, localizer->serialize(streams), ctl.localization, path, static_cast<float>(threshold), std::move(streams)};
     if (!(snapshot ? jobs : exports).push(std::move(job)))
       log->warn("{} busy: {} skipped", snapshot ? "writer" : "exporter", snapshot ? "snapshot" : "export");
     (snapshot ? writer_wake : exporter_wake).ring();
@@ -69,6 +70,7 @@ void Daemon::Impl::localization_loop(Control ctl) {
       // Read before the queue: a robot that finishes in between has queued its last batch already.
       r.was_running = r.running();
       r.head = r.out.peek([&](const BatchMsg& dropped) {
+        r.applied_seq = std::max(r.applied_seq, dropped.wire_seq);
         // Its descriptions are lost; its merges and retirements must not be.
         r.carried_merges.insert(r.carried_merges.end(), dropped.batch.merges.begin(), dropped.batch.merges.end());
         r.carried_retired.insert(r.carried_retired.end(), dropped.batch.retired.begin(), dropped.batch.retired.end());
@@ -105,6 +107,7 @@ void Daemon::Impl::localization_loop(Control ctl) {
     Robot& r = *robots[static_cast<size_t>(pick)];
     r.out.try_pop(&msg);
     r.wake.ring();  // room in its queue for a batch it holds or waits to push
+    r.applied_seq = std::max(r.applied_seq, msg.wire_seq);
     SegmentBatch& b = msg.batch;
     r.last_time = b.time;
     // An edge's stream replayed fast is a replay: nothing is too late (its batches wait for the others' here).
@@ -188,10 +191,11 @@ void Daemon::Impl::send_corrections(double time) {
 
 std::string Daemon::Impl::localization_json(const Localization& loc) const {
   JsonWriter j;
+  // A robot of this run (a server's edge robot may keep the id a loaded map gave it), or one of the map's.
   auto name_of = [&](int id) -> std::string {
-    const int k = id - first_robot;
-    return k >= 0 && k < static_cast<int>(robots.size()) ? robots[static_cast<size_t>(k)]->input.name
-                                                         : "map_robot_" + std::to_string(id);
+    for (const auto& r : robots)
+      if (r->id == id) return r->input.name;
+    return "map_robot_" + std::to_string(id);
   };
   j.begin_object();
   j.key("time").value(loc.time);

@@ -15,7 +15,7 @@ void Daemon::Impl::writer_loop() {
       writer_wake.wait_for(kHeartbeatPeriod);
       continue;
     }
-    write_snapshot(job.map_bytes);
+    write_snapshot(job.map_bytes, job.streams);
   }
 }
 
@@ -34,9 +34,13 @@ void Daemon::Impl::exporter_loop() {
 }
 
 // False when it failed (counted and logged; the last good snapshot stays).
-bool Daemon::Impl::write_snapshot(const std::string& bytes) {
+bool Daemon::Impl::write_snapshot(const std::string& bytes, const std::vector<StreamPosition>& streams) {
   auto f = snapshots.write(bytes);
   if (f) {
+    // Durable now: the edges may forget these batches.
+    for (const auto& st : streams)
+      for (auto& r : robots)
+        if (r->remote && r->input.name == st.robot) r->persisted_seq.store(st.seq, std::memory_order_release);
     if (f->made_directory)
       log->warn("snapshot: the state directory {} was gone (removed while running): made again",
                 fs::path(f->path).parent_path().string());
