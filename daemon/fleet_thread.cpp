@@ -135,8 +135,8 @@ void Daemon::Impl::uplink_loop() {
       progress_ns = now;
       if (a.incarnation != incarnation_of[static_cast<size_t>(k)]) {
         box.resend_after(a.seq);
-        log->info("{}: a server holds its batches through {}: publishing the {} held after them", a.robot, a.seq,
-                  box.held());
+        log->info("{}: a server holds its batches through {}: publishing the {} held after them ({} from the spool)",
+                  a.robot, a.seq, box.held(), box.on_disk());
         incarnation_of[static_cast<size_t>(k)] = a.incarnation;
         synced[static_cast<size_t>(k)] = true;
       } else {

@@ -106,7 +106,7 @@ grep -q "robot_0: end of stream after $scans batches" server_e.log && ! grep -q 
 # both edges replay at 10 Hz and hold their batches meanwhile.
 d3=$((domain + 2))
 config server server_s $d3 fast "snapshot_interval_s = 0.5" robot_0 robot_1
-config edge edge_s0 $d3 recorded "" robot_0
+config edge edge_s0 $d3 recorded "dds_outbox_batches = 8" robot_0  # the rest it holds goes to its spool
 config edge edge_s1 $d3 recorded "" robot_1
 start server_s; server=$started
 start edge_s0; s0=$started
@@ -122,6 +122,9 @@ grep -q "robot_0: the map holds its stream through batch" server_s.log && grep -
   && echo "ok: the restarted server takes the streams on where its snapshot held them" || { echo "FAIL: $(grep -i 'stream\|holds' server_s.log edge_s0.log | tail -6)"; fail=1; }
 grep -q "robot_1: end of stream after $scans batches" server_s.log && ! grep -q "are lost" server_s.log \
   && echo "ok: the whole streams, nothing lost across the server's restart" || { echo "FAIL: $(grep 'lost\|end of stream' server_s.log | head -3)"; fail=1; }
+grep -q "robot_0: a server holds its batches through [1-9][0-9]*: publishing the [0-9]* held after them ([1-9][0-9]* from the spool)" edge_s0.log \
+  && [[ ! -e edge_s0/outbox-robot_0.spool ]] && echo "ok: the edge held its batches beyond 8 in its spool, removed at its end" \
+  || { echo "FAIL: spool: $(grep 'holds its batches' edge_s0.log; ls edge_s0)"; fail=1; }
 # The robots first meet 20 s in, long after the kill: what the server found
 # before it (nothing) is not found twice, so the whole run is the full one's.
 same_as_full "a server killed and started again" server_s/localizations.jsonl server_s.log
