@@ -43,6 +43,7 @@ struct BatchMsg {
   int64_t arrived_ns = 0;   // the scan was due (replay) or received (socket)
   int64_t enqueued_ns = 0;
   uint64_t wire_seq = 0;    // server: its seq on its edge's stream
+  int64_t sent_ns = 0;      // server: when its edge published it, on this clock (0: as arrived_ns)
 };
 
 // Socket -> robot: a parsed frame and when it was complete.

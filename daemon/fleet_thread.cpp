@@ -34,6 +34,16 @@ constexpr int64_t kUnacknowledgedNs = 2'000'000'000;
 // 1, 2, 4, 8, ...: log the first of a repeated event and then ever more rarely.
 bool power_of_two(uint64_t n) { return n != 0 && (n & (n - 1)) == 0; }
 
+// An edge's publish time (its system clock) on this process's steady clock.
+// Ages outside [0, 10 s] are the two clocks disagreeing, not the wire (a batch
+// sent again is stamped again): then the batch counts from its arrival.
+int64_t sent_on_this_clock(int64_t sent_unix_ns, int64_t arrived_ns) {
+  const int64_t unix_now =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  const int64_t age = unix_now - sent_unix_ns;
+  return sent_unix_ns > 0 && age >= 0 && age <= 10'000'000'000 ? arrived_ns - age : arrived_ns;
+}
+
 }  // namespace
 
 Status Daemon::Impl::open_fleet() {
@@ -290,6 +300,7 @@ void Daemon::Impl::downlink_loop() {
       r.end_seq = 0;
       r.connections.store(1, std::memory_order_relaxed);
       msg.arrived_ns = msg.enqueued_ns = now_ns();
+      msg.sent_ns = sent_on_this_clock(m.sent_unix_ns, msg.arrived_ns);
       if (fast) {
         pending[static_cast<size_t>(k)].push_back(std::move(msg));
       } else {

@@ -134,7 +134,7 @@ void Daemon::Impl::localization_loop(Control ctl) {
     r.loc_stages.record_ms(Stage::kMatch, lt.match_ms);
     r.loc_stages.record_ms(Stage::kVerify, lt.verify_ms);
     if (lt.optimise_ms > 0) r.loc_stages.record_ms(Stage::kOptimise, lt.optimise_ms);
-    r.loc_stages.record(Stage::kEndToEnd, seconds_between(msg.arrived_ns, now_ns()));
+    r.loc_stages.record(Stage::kEndToEnd, seconds_between(msg.sent_ns ? msg.sent_ns : msg.arrived_ns, now_ns()));
     r.batches.fetch_add(1, std::memory_order_relaxed);
     map_segments.store(localizer->map().size(), std::memory_order_relaxed);
     for (const Localization& loc : found) {

@@ -1,6 +1,7 @@
 #include "dds/wire.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -97,6 +98,7 @@ Status to_wire(const SegmentBatch& batch, const std::string& robot_name, uint64_
   std::memcpy(m.robot, robot_name.c_str(), robot_name.size() + 1);
   m.seq = seq;
   m.follows = seq > 0 ? seq - 1 : 0;
+  m.sent_unix_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
   m.version = segmap_wire_kBatchVersion;
   std::snprintf(m.method, sizeof m.method, "%s", identity.method.c_str());
   m.model_crc = identity.model_crc;

@@ -5,6 +5,7 @@
 // loopback, all of them, in order, intact.
 #include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <random>
 #include <string>
@@ -75,6 +76,9 @@ TEST(Wire, RandomBatchesComeBackAsTheyWentInEveryEncoding) {
     ASSERT_TRUE(wire::to_wire(b, "robot_" + std::to_string(trial), static_cast<uint64_t>(trial + 1), cnn_identity(), options, &out).ok());
     EXPECT_EQ(std::string(out.message().robot), "robot_" + std::to_string(trial));
     EXPECT_EQ(out.message().seq, static_cast<uint64_t>(trial + 1));
+    const auto unix_now = std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+    EXPECT_LE(out.message().sent_unix_ns, unix_now);
+    EXPECT_GT(out.message().sent_unix_ns, unix_now - 5'000'000'000) << "stamped when it is encoded, that is, published";
     const DescriptorIdentity id = wire::identity_of(out.message());
     EXPECT_EQ(id.method, "cnn");
     EXPECT_EQ(id.model_crc, 0x1a2b3c4du);
