@@ -20,9 +20,9 @@
 namespace segmap::daemon {
 namespace {
 
-constexpr const char* kBatchTopic = "segmap_batches";
-constexpr const char* kCorrectionTopic = "segmap_corrections";
-constexpr const char* kAckTopic = "segmap_acks";
+using wire::kAckTopic;
+using wire::kBatchTopic;
+using wire::kCorrectionTopic;
 // A server acknowledges as its snapshots advance and at least this often, so
 // that an edge that joins (or a stream that waits) learns where it stands.
 constexpr int64_t kAckPeriodNs = 500'000'000;
@@ -89,6 +89,27 @@ void Daemon::Impl::uplink_loop() {
       boxes.back() = std::make_unique<Outbox>(p);
     }
   }
+  // The recorded streams: every batch, whatever the outbox could hold.
+  std::vector<std::unique_ptr<BatchFileWriter>> recorders(n);
+  for (size_t k = 0; k < n && config.daemon.dds_record_batches; ++k) {
+    recorders[k] = std::make_unique<BatchFileWriter>();
+    const std::string path = (fs::path(config.daemon.state_dir) / ("batches-" + robots[k]->input.name + ".smbt")).string();
+    if (auto s = recorders[k]->open(path); !s) log->error("{}: {}: not recorded", robots[k]->input.name, s.error());
+  }
+  auto record = [&](size_t k, const SegmentBatch& batch, bool end_of_stream) {
+    BatchFileWriter* w = recorders[k].get();
+    if (w == nullptr || !w->is_open()) return;
+    BatchRecord r;
+    r.seq = boxes[k]->last_seq() + 1;
+    r.follows = r.seq - 1;
+    r.end_of_stream = end_of_stream;
+    r.batch = batch;
+    const Status appended = w->append(r);
+    if (!appended) log->error("{}: {}; its recording stops here", robots[k]->input.name, appended.error());
+    if (!appended || end_of_stream) {
+      if (auto c = w->close(); !c) log->error("{}: {}", robots[k]->input.name, c.error());
+    }
+  };
   std::vector<bool> ended(n, false), synced(n, false);
   std::vector<uint64_t> incarnation_of(n, 0), published_through(n, 0);
   std::vector<std::string> refusal_of(n);
@@ -115,6 +136,7 @@ void Daemon::Impl::uplink_loop() {
       Outbox& box = *boxes[k];
       while (r.out.try_pop(&msg)) {
         r.wake.ring();  // room for the robot thread
+        record(k, msg.batch, false);
         if (!box.keep(std::move(msg.batch), false, &error) && power_of_two(box.lost()))
           log->error("{}: {} ({} lost so far)", r.input.name, error, box.lost());
         moved = true;
@@ -123,6 +145,7 @@ void Daemon::Impl::uplink_loop() {
       // A replay that has ended, or every robot once the daemon stops: its stream is closed.
       const bool done = (!r.is_live() && r.finished.load(std::memory_order_acquire)) || stopping;
       if (!ended[k] && done && r.out.size() == 0) {
+        record(k, SegmentBatch{}, true);
         if (!box.keep(SegmentBatch{}, true, &error)) log->error("{}: {}", r.input.name, error);
         ended[k] = true;
         log->info("{}: end of stream after {} batches", r.input.name, box.last_seq() - 1);

@@ -18,6 +18,11 @@
 
 namespace segmap::wire {
 
+// The fleet's DDS topics (docs/fleet.md).
+inline constexpr const char* kBatchTopic = "segmap_batches";
+inline constexpr const char* kCorrectionTopic = "segmap_corrections";
+inline constexpr const char* kAckTopic = "segmap_acks";
+
 struct WireOptions {
   // Descriptors (and aligned descriptors) as int8 with one scale each (value
   // = q * scale, the largest magnitude at 127): a quarter of the bytes;

@@ -66,13 +66,24 @@ full_segments=$(echo "$LAST_OUT" | sed -n 's/.*exit: .* scans, \([0-9]*\) segmen
 config server server $domain fast "" "${all[@]}"
 start server; server=$started
 edges=()
-for k in 0 1 2 3 4; do config edge edge$k $domain fast "" robot_$k; start edge$k; edges+=($started); done
+for k in 0 1 2 3 4; do
+  config edge edge$k $domain fast "$( ((k == 0)) && echo 'dds_record_batches = true')" robot_$k; start edge$k; edges+=($started)
+done
 for k in 0 1 2 3 4; do wait ${edges[$k]} || { echo "FAIL: edge $k: $(tail -5 edge$k.log)"; fail=1; }; done
 wait $server && echo "ok: five edges and the server exit 0 once every stream ended" || { echo "FAIL: server: $(tail -5 server.log)"; fail=1; }
 same_as_full "5 edges + a server" server/localizations.jsonl server.log
 scans=$(ls sim/robot_0/velodyne | wc -l)
 grep -q "DDS: a server is taking the batches" edge0.log && grep -q "robot_0: end of stream after $scans batches" server.log \
   && echo "ok: the edge waits for a server, the server sees its stream end" || { echo "FAIL: $(cat edge0.log server.log | tail -8)"; fail=1; }
+# The edge recorded its stream: every batch and its end, checked record by record; cut, it is named where.
+check 0 "segmap batches on the edge's recording" "$segmap" batches edge0/batches-robot_0.smbt --json rec.json
+python3 -c "
+import json; s = json.load(open('rec.json'))['streams'][0]
+assert s['whole'] and s['records'] == $scans + 1 and s['lost'] == 0 and s['end_of_stream'] and s['views'] > 100, s
+print(f'ok: the recording holds all {s[\"records\"] - 1} batches and the end, {s[\"views\"]} views of {s[\"segments\"]} segments')" || fail=1
+head -c 100000 edge0/batches-robot_0.smbt > cut.smbt
+check 1 "a cut recording" "$segmap" batches cut.smbt
+expect_text "the cut is named with its offset" "cut.smbt: record at offset"
 
 # Two robots that meet, in one full segmapd: what the restarts below must give.
 check 0 "sim of two robots" "$segmap" sim --route loop:600 --robots 2 --seed 7 --threads 2 --out sim2

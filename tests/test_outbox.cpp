@@ -15,6 +15,7 @@
 #include <gtest/gtest.h>
 
 #include "batch_support.hpp"
+#include "core/common/files.hpp"
 #include "core/io/batch_file.hpp"
 #include "daemon/outbox.hpp"
 
@@ -99,6 +100,54 @@ TEST(BatchRecord, CutAndDamagedRecordsAreRefusedWithTheOffset) {
   r.follows = 9;
   EXPECT_THAT(decode_batch_record(encode_batch_record(r), 0, "spool", &out, &next).error(),
               ::testing::HasSubstr("follows (9 of batch 9) out of range"));
+}
+
+// A recorded stream as an edge writes it: read back whole; cut anywhere (the
+// recorder killed mid-write), every record before the cut still read, and the
+// cut named with its offset.
+TEST(BatchRecord, ARecordedStreamReadsBackAndACutOneKeepsWhatWasWhole) {
+  const std::string dir = ::testing::TempDir() + "/segmap_batch_file_" + std::to_string(::getpid());
+  const std::string path = dir + "/batches-scout.smbt";
+  std::mt19937_64 rng(31);
+  std::vector<BatchRecord> records;
+  std::vector<size_t> ends;  // each record's end offset in the file
+  BatchFileWriter w;
+  ASSERT_TRUE(w.open(path).ok()) << "its folder is made";
+  size_t bytes = 0;
+  for (uint64_t seq = 1; seq <= 60; ++seq) {
+    BatchRecord r;
+    r.seq = seq;
+    r.follows = seq - 1;
+    r.end_of_stream = seq == 60;
+    if (!r.end_of_stream) r.batch = random_batch(rng, 2);
+    ASSERT_TRUE(w.append(r).ok());
+    bytes += encode_batch_record(r).size();
+    ends.push_back(bytes);
+    records.push_back(std::move(r));
+  }
+  ASSERT_TRUE(w.close().ok());
+  std::vector<BatchRecord> back;
+  ASSERT_TRUE(read_batch_file(path, &back).ok());
+  ASSERT_EQ(back.size(), records.size());
+  for (size_t i = 0; i < back.size(); ++i) {
+    EXPECT_EQ(back[i].seq, records[i].seq);
+    expect_identical(back[i].batch, records[i].batch);
+  }
+  const std::string whole = *read_file(path);
+  for (int trial = 0; trial < 30; ++trial) {
+    const size_t cut = 1 + rng() % (whole.size() - 1);
+    ASSERT_TRUE(write_file_atomically(path, std::string_view(whole).substr(0, cut), false).ok());
+    std::vector<BatchRecord> part;
+    const auto s = read_batch_file(path, &part);
+    const size_t whole_records = static_cast<size_t>(std::upper_bound(ends.begin(), ends.end(), cut) - ends.begin());
+    EXPECT_EQ(part.size(), whole_records) << "cut at " << cut;
+    if (whole_records == ends.size() || (whole_records > 0 && ends[whole_records - 1] == cut)) continue;
+    ASSERT_FALSE(s.ok()) << "cut at " << cut;
+    EXPECT_THAT(s.error(), ::testing::HasSubstr(path + ": record at offset " +
+                                                std::to_string(whole_records ? ends[whole_records - 1] : 0)));
+  }
+  EXPECT_THAT(read_batch_file(dir + "/none.smbt", &back).error(), ::testing::HasSubstr("none.smbt"));
+  std::filesystem::remove_all(dir);
 }
 
 // A server as the fleet protocol has it: applies a robot's batch when it is

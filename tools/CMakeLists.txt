@@ -37,6 +37,7 @@ add_executable(segmap
   segmap/cmd_config.cpp
   segmap/cmd_reconstruct.cpp
   segmap/cmd_send.cpp
+  segmap/cmd_batches.cpp
 )
 target_link_libraries(segmap PRIVATE segmap_core segmap_sim segmap_dataset segmap_eval segmap_frame CLI11::CLI11)
 

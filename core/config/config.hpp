@@ -57,6 +57,10 @@ struct DaemonParams {
   // waits with no server acknowledging its robots before it exits saying what
   // is not delivered (a server that refuses them does not count).
   double dds_ack_wait_s = 30.0;
+  // edge: every batch of each robot also recorded to
+  // state_dir/batches-<robot>.smbt (core/io/batch_file.hpp), the stream a
+  // server can be fed again (perf_server) or examined (segmap batches).
+  bool dds_record_batches = false;
   std::string state_dir = "/var/lib/segmap";  // snapshots, localizations.jsonl, latency.json
   std::string socket;                         // live input (UNIX stream socket); empty: none
   int max_points_per_frame = 400000;          // larger frames are refused from their header

@@ -201,6 +201,8 @@ std::vector<ConfigKey> make_schema() {
               "edge: the spool file's bound per robot (MB); beyond memory and spool, batches are lost"),
       number("daemon", "dds_ack_wait_s", [](Config& c) { return &c.daemon.dds_ack_wait_s; }, 0, 1e6,
              "edge: once its streams ended, how long it waits with no server acknowledging them before it exits"),
+      boolean("daemon", "dds_record_batches", [](Config& c) { return &c.daemon.dds_record_batches; },
+              "edge: also record every robot's batches to state_dir/batches-<robot>.smbt (perf_server replays them)"),
       string("daemon", "state_dir", [](Config& c) { return &c.daemon.state_dir; },
              "snapshots, localizations.jsonl, latency.json"),
       string("daemon", "socket", [](Config& c) { return &c.daemon.socket; },

@@ -1,9 +1,14 @@
 #include "core/io/batch_file.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 
 #include "core/common/binary.hpp"
+#include "core/common/files.hpp"
 #include "segmap/format/envelope.hpp"
 
 namespace segmap {
@@ -150,6 +155,54 @@ Status decode_batch_record(const std::string& bytes, size_t offset, const std::s
     return Error{at + ": " + std::to_string(envelope.size() - 4 - r.offset()) + " unexpected bytes"};
   *out = std::move(rec);
   *next = offset + 4 + length;
+  return Status::Ok();
+}
+
+Status read_batch_file(const std::string& path, std::vector<BatchRecord>* out) {
+  auto bytes = read_file(path);
+  if (!bytes) return Error{bytes.error()};
+  for (size_t offset = 0; offset < bytes->size();) {
+    BatchRecord r;
+    size_t next = 0;
+    if (auto s = decode_batch_record(*bytes, offset, path, &r, &next); !s)
+      return Error{s.error() + " (" + std::to_string(out->size()) + " whole records before it)"};
+    out->push_back(std::move(r));
+    offset = next;
+  }
+  return Status::Ok();
+}
+
+BatchFileWriter::~BatchFileWriter() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+Status BatchFileWriter::open(const std::string& path) {
+  if (fd_ >= 0) ::close(fd_);
+  path_ = path;
+  std::string why;
+  if (!ensure_parent_directory(path, &why, nullptr)) return Error{why};
+  fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_APPEND | O_CLOEXEC, 0644);
+  if (fd_ < 0) return Error{path + ": cannot create the batch recording: " + std::strerror(errno)};
+  return Status::Ok();
+}
+
+Status BatchFileWriter::append(const BatchRecord& r) {
+  if (fd_ < 0) return Error{path_ + ": the batch recording is not open"};
+  const std::string bytes = encode_batch_record(r);
+  const ssize_t n = ::write(fd_, bytes.data(), bytes.size());
+  if (n != static_cast<ssize_t>(bytes.size()))
+    return Error{path_ + ": cannot record batch " + std::to_string(r.seq) + ": " +
+                 (n < 0 ? std::strerror(errno) : "a short write (the disk is full?)")};
+  return Status::Ok();
+}
+
+Status BatchFileWriter::close() {
+  if (fd_ < 0) return Status::Ok();
+  const bool synced = ::fsync(fd_) == 0;
+  const int err = errno;
+  ::close(fd_);
+  fd_ = -1;
+  if (!synced) return Error{path_ + ": cannot sync the batch recording: " + std::strerror(err)};
   return Status::Ok();
 }
 

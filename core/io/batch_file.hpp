@@ -8,6 +8,7 @@
 // alignment), merges, retirements.
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "core/common/result.hpp"
 #include "core/pipeline/localizer.hpp"
@@ -28,5 +29,30 @@ std::string encode_batch_record(const BatchRecord& r);
 // errors name `name` and the offset.
 Status decode_batch_record(const std::string& bytes, size_t offset, const std::string& name, BatchRecord* out,
                            size_t* next);
+
+// A recorded batch stream (an edge's `dds_record_batches`): its records, one
+// after another. Every whole record before a cut or damaged one is read into
+// `out`; the error then names the file and the offset where reading stopped
+// (a recorder killed mid-write leaves a cut last record).
+Status read_batch_file(const std::string& path, std::vector<BatchRecord>* out);
+
+// Appends records to a recorded stream: each one written whole with one
+// write(2), so a crash cuts at most the last; fsync on close.
+class BatchFileWriter {
+ public:
+  BatchFileWriter() = default;
+  BatchFileWriter(const BatchFileWriter&) = delete;
+  BatchFileWriter& operator=(const BatchFileWriter&) = delete;
+  ~BatchFileWriter();
+  Status open(const std::string& path);  // created, or emptied
+  Status append(const BatchRecord& r);
+  Status close();
+  bool is_open() const { return fd_ >= 0; }
+  const std::string& path() const { return path_; }
+
+ private:
+  int fd_ = -1;
+  std::string path_;
+};
 
 }  // namespace segmap

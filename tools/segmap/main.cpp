@@ -18,6 +18,7 @@ const Command& compare_command();
 const Command& config_reference_command();
 const Command& reconstruct_command();
 const Command& send_command();
+const Command& batches_command();
 }
 
 int main(int argc, char** argv) {
@@ -25,7 +26,7 @@ int main(int argc, char** argv) {
   const Command* commands[] = {&segment_command(), &sim_command(), &model_command(), &replay_command(),
                               &dataset_command(), &train_command(), &eval_command(), &eval_real_command(), &compare_command(),
                               &config_reference_command(),
-                              &reconstruct_command(), &send_command()};
+                              &reconstruct_command(), &send_command(), &batches_command()};
   auto overview = [&](FILE* out) {
     std::fprintf(out, "usage: segmap <command> [options]\n\ncommands:\n");
     for (const Command* c : commands) std::fprintf(out, "  %-17s %s\n", c->name.c_str(), c->summary.c_str());
