@@ -60,3 +60,7 @@ target_compile_definitions(perf_fuzz_socket PRIVATE SEGMAP_SOURCE_DIR="${PROJECT
 add_executable(perf_wire wire.cpp)
 target_link_libraries(perf_wire PRIVATE segmap_dds segmap_frame CLI11::CLI11)
 target_compile_definitions(perf_wire PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(perf_server server.cpp)
+target_link_libraries(perf_server PRIVATE segmap_dds nlohmann_json::nlohmann_json CLI11::CLI11)
+target_compile_definitions(perf_server PRIVATE SEGMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SEGMAP_BINARY_DIR="${PROJECT_BINARY_DIR}")

@@ -32,6 +32,7 @@
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
 #include "core/pipeline/replay.hpp"
+#include "perf/config_sections.hpp"
 #include "perf/stats.hpp"
 #include "daemon/daemon.hpp"
 #include "segmap/kernels/cpu_features.hpp"
@@ -42,27 +43,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// A run's configuration, section by section: the descriptor's ("eigen",
-// "fp32", "int8", the CNN ones with "xK" for description.turns = K), the
-// daemon's, and what --set adds ("section.key=value").
-using Sections = std::map<std::string, std::vector<std::string>>;
-void add_descriptor(const std::string& d, Sections* s) {
-  if (d == "eigen") return;
-  const size_t x = d.find('x');
-  auto& lines = (*s)["description"];
-  lines.push_back("descriptor = \"cnn\"");
-  lines.push_back("model = \"" SEGMAP_SOURCE_DIR "/models/segmap64.segmapnn\"");
-  lines.push_back(std::string("int8 = ") + (d.substr(0, x) == "int8" ? "true" : "false"));
-  lines.push_back("turns = " + (x == std::string::npos ? std::string("1") : d.substr(x + 1)));
-}
-std::string to_toml(const Sections& s) {
-  std::string out;
-  for (const auto& [name, lines] : s) {
-    out += "[" + name + "]\n";
-    for (const auto& l : lines) out += l + "\n";
-  }
-  return out;
-}
+using perf::Sections;
+using perf::to_toml;
+void add_descriptor(const std::string& d, Sections* s) { perf::add_descriptor(d, SEGMAP_SOURCE_DIR "/models/segmap64.segmapnn", s); }
 
 struct RunResult {
   int robots = 0;
@@ -194,16 +177,10 @@ int main(int argc, char** argv) {
         return ok ? std::string{} : "expects eigen, fp32[xK] or int8[xK], not '" + d + "'";
       });
   app.add_option("--set", sets, "section.key=value added to every run's configuration (repeatable)")
-      ->check([](const std::string& kv) {
-        return kv.find('.') < kv.find('=') && kv.find('=') != std::string::npos ? std::string{}
-                                                                                : "expects section.key=value, not '" + kv + "'";
-      });
+      ->check(perf::check_set);
   app.add_option("--json", json_out, "write the results here");
   if (auto exit_code = segmap::command_line::parse(app, argc, argv, "perf_latency")) return *exit_code;
-  for (const std::string& kv : sets) {
-    const size_t dot = kv.find('.'), eq = kv.find('=');
-    extra[kv.substr(0, dot)].push_back(kv.substr(dot + 1, eq - dot - 1) + " = " + kv.substr(eq + 1));
-  }
+  for (const std::string& kv : sets) perf::add_set(kv, &extra);
   // One world per robot count above 1: the route split that many ways (one
   // robot drives the first split's robot 0). --world names rendered ones.
   std::vector<int> splits;
