@@ -127,6 +127,9 @@ if(SEGMAP_BUILD_PERF)
   add_test(NAME perf_frontend_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/perf_smoke.sh $<TARGET_FILE:perf_frontend>
            ${SEGMAP_SHARED_DIR})
   set_tests_properties(perf_frontend_smoke PROPERTIES SKIP_RETURN_CODE 77)
+  add_test(NAME perf_server_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/server_smoke.sh $<TARGET_FILE:perf_server>
+           $<TARGET_FILE:segmap> $<TARGET_FILE:segmapd>)
+  set_tests_properties(perf_server_smoke PROPERTIES TIMEOUT ${SEGMAP_TEST_TIMEOUT})
   add_test(NAME perf_overload_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/overload_smoke.sh $<TARGET_FILE:perf_overload>)
   set_tests_properties(perf_overload_smoke PROPERTIES TIMEOUT ${SEGMAP_TEST_TIMEOUT})
   add_test(NAME perf_reliability_smoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/reliability_smoke.sh $<TARGET_FILE:perf_crash>
