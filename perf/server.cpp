@@ -6,7 +6,7 @@
 // The publisher shares the machine with the server (a few % of a core).
 //
 //   perf_server --world DIR | --batches DIR [--descriptor int8] [--robots 10,25,50]
-//               [--set section.key=value]... [--segmapd PATH] [--json out.json]
+//               [--set section.key=value]... [--segmapd PATH] [--keep DIR] [--json out.json]
 // --world: robot_K folders (segmap sim --robots K): each robot's scans go
 // through the edge's own robot step and are recorded to DIR/batches/ first;
 // --batches: batches-<robot>.smbt files an edge recorded (daemon.dds_record_batches,
@@ -240,6 +240,8 @@ int main(int argc, char** argv) {
   app.add_option("--set", sets, "section.key=value added to the edges' and the server's configuration (repeatable)")
       ->check(perf::check_set);
   app.add_option("--segmapd", segmapd, "the segmapd binary (default: this build's)");
+  std::string keep;
+  app.add_option("--keep", keep, "keep each run's server folder (config, log, latency.json, localizations) in DIR/server_N");
   app.add_option("--json", json_out, "write the results here");
   if (auto exit_code = command_line::parse(app, argc, argv, "perf_server")) return *exit_code;
   if (world.empty() == batches_dir.empty()) { std::fprintf(stderr, "perf_server: give --world or --batches\n"); return 2; }
@@ -256,7 +258,8 @@ int main(int argc, char** argv) {
   perf::add_descriptor(descriptor, SEGMAP_SOURCE_DIR "/models/segmap64.segmapnn", &sections);
   for (const std::string& kv : sets) perf::add_set(kv, &sections);
   const std::string descriptor_toml = perf::to_toml(sections);
-  const std::string work = (fs::temp_directory_path() / ("perf_server_" + std::to_string(::getpid()))).string();
+  const std::string work =
+      keep.empty() ? (fs::temp_directory_path() / ("perf_server_" + std::to_string(::getpid()))).string() : keep;
   fs::create_directories(work);
   if (auto s = write_file_atomically(work + "/descriptor.toml", descriptor_toml, false); !s) {
     std::fprintf(stderr, "perf_server: %s\n", s.error().c_str());
@@ -322,7 +325,7 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
   }
   j.end_array().key("robots_within_budget").value(carried).end_object();
-  fs::remove_all(work);
+  if (keep.empty()) fs::remove_all(work);
   if (!json_out.empty()) {
     if (auto s = write_file_atomically(json_out, j.str() + "\n"); !s) {
       std::fprintf(stderr, "perf_server: %s\n", s.error().c_str());

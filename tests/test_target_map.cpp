@@ -110,5 +110,79 @@ TEST(TargetMap, DuplicatesOfOneRobotMergeKeepingTheOlderGeometry) {
   EXPECT_EQ(map.size(), 3u);
 }
 
+
+// The duplicate filter compared against every pair, as the reference does it,
+// on random streams of upserts (new segments, and old ones grown or moved),
+// erasures and filter calls over several robots: the same ids removed and the
+// same map every time.
+std::vector<SegmentId> every_pair_filter(std::map<SegmentId, MapSegment>* segments, float distance) {
+  std::vector<SegmentId> remove;
+  std::map<int, std::vector<MapSegment*>> by_robot;
+  for (auto& [id, s] : *segments) by_robot[s.robot].push_back(&s);
+  for (auto& [robot, list] : by_robot) {
+    std::sort(list.begin(), list.end(), [](const MapSegment* a, const MapSegment* b) { return a->time < b->time; });
+    std::vector<bool> gone(list.size(), false);
+    for (size_t i = 0; i < list.size(); ++i) {
+      if (gone[i]) continue;
+      for (size_t j = i + 1; j < list.size(); ++j) {
+        if (gone[j] || (list[i]->centroid - list[j]->centroid).squaredNorm() > distance * distance) continue;
+        list[i]->descriptor = list[j]->descriptor;
+        list[i]->semantic = list[j]->semantic;
+        gone[j] = true;
+        remove.push_back(list[j]->id);
+      }
+    }
+  }
+  for (SegmentId id : remove) segments->erase(id);
+  return remove;
+}
+
+TEST(TargetMap, DuplicateFilterOnChangesEqualsEveryPairOnRandomStreams) {
+  for (int seed = 0; seed < 40; ++seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> where(0.f, 30.f), shift(-1.5f, 1.5f);
+    MatchingParams p;
+    TargetMap map(p);
+    std::map<SegmentId, MapSegment> reference;
+    SegmentId next = 1;
+    double time = 0;
+    size_t removed_total = 0;
+    for (int step = 0; step < 300; ++step) {
+      const int op = static_cast<int>(rng() % 10);
+      if (op < 5 || reference.empty()) {  // a new segment
+        MapSegment s{next++, static_cast<int>(rng() % 3), time += 0.1 * (rng() % 3), {where(rng), where(rng), 0.f},
+                     {static_cast<float>(rng() % 100)}, static_cast<int>(rng() % 3), 100};
+        map.upsert(s);
+        reference[s.id] = s;
+      } else if (op < 7) {  // an old one seen again: moved a little, newer
+        auto it = std::next(reference.begin(), static_cast<long>(rng() % reference.size()));
+        MapSegment s = it->second;
+        s.centroid += Eigen::Vector3f(shift(rng), shift(rng), 0.f);
+        s.time = time += 0.1;
+        s.descriptor = {static_cast<float>(rng() % 100)};
+        map.upsert(s);
+        it->second = s;
+      } else if (op < 8) {  // merged away
+        auto it = std::next(reference.begin(), static_cast<long>(rng() % reference.size()));
+        map.erase(it->first);
+        reference.erase(it);
+      } else {
+        const auto got = map.filter_duplicates();
+        const auto want = reference.size() > 2 ? every_pair_filter(&reference, 2.0f) : std::vector<SegmentId>{};
+        ASSERT_EQ(got, want) << "seed " << seed << " step " << step;
+        removed_total += got.size();
+      }
+      ASSERT_EQ(map.size(), reference.size());
+    }
+    for (const auto& [id, s] : reference) {
+      const MapSegment* m = map.find(id);
+      ASSERT_NE(m, nullptr);
+      EXPECT_EQ(m->descriptor, s.descriptor);
+      EXPECT_EQ(m->semantic, s.semantic);
+    }
+    EXPECT_GT(removed_total, 0u) << "seed " << seed << ": the streams make duplicates";
+  }
+}
+
 }  // namespace
 }  // namespace segmap

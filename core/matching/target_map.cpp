@@ -34,6 +34,7 @@ TargetMap& TargetMap::operator=(TargetMap&&) noexcept = default;
 
 void TargetMap::upsert(const MapSegment& s) {
   segments_[s.id] = s;
+  touched_.insert(s.id);
   if (index_) {
     if (index_->row_of.count(s.id)) index_->stale.insert(s.id);
     index_->pending.insert(s.id);
@@ -41,6 +42,7 @@ void TargetMap::upsert(const MapSegment& s) {
 }
 
 void TargetMap::erase(SegmentId id) {
+  touched_.erase(id);
   if (!segments_.erase(id) || !index_) return;
   if (index_->row_of.count(id)) index_->stale.insert(id);
   index_->pending.erase(id);
@@ -52,18 +54,33 @@ const MapSegment* TargetMap::find(SegmentId id) const {
 }
 
 std::vector<SegmentId> TargetMap::filter_duplicates() {
-  if (segments_.size() <= 2 || params_.duplicate_distance_m <= 0) return {};
+  if (params_.duplicate_distance_m <= 0) touched_.clear();
+  if (segments_.size() <= 2 || touched_.empty()) return {};
   // Same-robot segments only: other robots' centroids are in other frames.
+  // Two untouched segments are farther apart than the distance (the last
+  // call left none closer, and neither moved), so only robots with a touched
+  // segment are visited, and in them only pairs with a touched one.
   const float d2 = static_cast<float>(params_.duplicate_distance_m * params_.duplicate_distance_m);
   std::vector<SegmentId> remove;
+  std::set<int> robots_touched;
+  for (SegmentId id : touched_) robots_touched.insert(segments_.at(id).robot);
   std::map<int, std::vector<const MapSegment*>> by_robot;
-  for (const auto& [id, s] : segments_) by_robot[s.robot].push_back(&s);
+  for (const auto& [id, s] : segments_)
+    if (robots_touched.count(s.robot)) by_robot[s.robot].push_back(&s);
   for (auto& [robot, list] : by_robot) {
     std::sort(list.begin(), list.end(), [](const MapSegment* a, const MapSegment* b) { return a->time < b->time; });
-    std::vector<bool> gone(list.size(), false);
+    std::vector<bool> gone(list.size(), false), touched(list.size(), false);
+    std::vector<size_t> touched_at;  // ascending
+    for (size_t i = 0; i < list.size(); ++i)
+      if (touched_.count(list[i]->id)) touched[i] = true, touched_at.push_back(i);
     for (size_t i = 0; i < list.size(); ++i) {
       if (gone[i]) continue;
-      for (size_t j = i + 1; j < list.size(); ++j) {
+      // The j after i: every one when i is touched, else the touched ones.
+      const size_t first =
+          touched[i] ? 0 : static_cast<size_t>(std::upper_bound(touched_at.begin(), touched_at.end(), i) - touched_at.begin());
+      const size_t count = touched[i] ? list.size() - i - 1 : touched_at.size() - first;
+      for (size_t c = 0; c < count; ++c) {
+        const size_t j = touched[i] ? i + 1 + c : touched_at[first + c];
         if (gone[j] || (list[i]->centroid - list[j]->centroid).squaredNorm() > d2) continue;
         // Keep the older geometry (i), with the newer description.
         MapSegment& keep = segments_[list[i]->id];
@@ -78,6 +95,7 @@ std::vector<SegmentId> TargetMap::filter_duplicates() {
       }
     }
   }
+  touched_.clear();
   for (SegmentId id : remove) erase(id);
   return remove;
 }

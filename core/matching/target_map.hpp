@@ -6,6 +6,7 @@
 // start in unknown relative frames); the localizer relates frames.
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -53,7 +54,9 @@ class TargetMap {
   void erase(SegmentId id);
   // The reference's duplicate filter: segments closer than the threshold on the
   // same robot are one; the older geometry stays, the newer descriptor wins.
-  // Returns the ids removed.
+  // Returns the ids removed. After it no two segments of one robot are that
+  // close, so it looks only at pairs with a segment upserted since: the same
+  // result as comparing every pair, at the cost of the robots that changed.
   std::vector<SegmentId> filter_duplicates();
   // Up to k nearest neighbours of a descriptor (ascending distance).
   void knn(const std::vector<float>& descriptor, int k, std::vector<Neighbour>* out) const;
@@ -66,6 +69,7 @@ class TargetMap {
   void rebuild() const;
   MatchingParams params_;
   std::map<SegmentId, MapSegment> segments_;
+  std::set<SegmentId> touched_;  // upserted since the last filter_duplicates
   // The kNN index: built lazily, then kept while changes are few (see the .cpp).
   struct Index;
   mutable std::unique_ptr<Index> index_;
