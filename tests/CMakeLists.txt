@@ -59,6 +59,7 @@ segmap_test(test_kernels)
 segmap_test(test_recognition)
 segmap_test(test_pose_graph)
 segmap_test(test_target_map)
+segmap_test(test_refine)
 segmap_test(test_map_file)
 segmap_test(test_localizer)
 # Five robots on the KITTI 00 route's revisits: minutes on 2 cores. The whole
