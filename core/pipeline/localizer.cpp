@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <optional>
+#include <unordered_map>
 
 #include "core/common/files.hpp"
 #include "core/common/stage_timer.hpp"
@@ -131,16 +132,33 @@ void Localizer::update_live_segments(const SegmentBatch& batch, NodeId here) {
 
 std::map<int, std::vector<Match>> Localizer::candidates_by_target(const SegmentBatch& batch) const {
   std::map<int, std::vector<Match>> by_target;
+  // Many live segments share neighbours: each map segment is looked up and
+  // placed in the world once a call.
+  struct Target {
+    const MapSegment* segment = nullptr;  // null: gone from the map, or not placed
+    Eigen::Vector3f world;
+  };
+  std::unordered_map<SegmentId, Target> targets;
+  targets.reserve(map_.size());
   for (const auto& [id, s] : sources_.at(batch.robot)) {
     if (s.neighbours.empty()) continue;
     const Eigen::Vector3f a = (graph_.pose(s.where.link) * s.where.local.cast<double>()).cast<float>();
     for (const auto& n : s.neighbours) {
       if (n.id == id) continue;
-      const MapSegment* t = map_.find(n.id);
-      if (!t || placed_.find(n.id) == placed_.end()) continue;
+      auto [it, fresh] = targets.try_emplace(n.id);
+      if (fresh) {
+        const MapSegment* t = map_.find(n.id);
+        const auto placed = placed_.find(n.id);
+        if (t && placed != placed_.end()) {
+          it->second.segment = t;
+          it->second.world = (graph_.pose(placed->second.link) * placed->second.local.cast<double>()).cast<float>();
+        }
+      }
+      const MapSegment* t = it->second.segment;
+      if (!t) continue;
       if (t->robot == batch.robot && std::abs(t->time - batch.time) < params_.matching.min_time_between_segments_s)
         continue;
-      by_target[t->robot].push_back({id, n.id, a, world_centroid(n.id)});
+      by_target[t->robot].push_back({id, n.id, a, it->second.world});
     }
   }
   return by_target;
