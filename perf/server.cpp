@@ -6,7 +6,7 @@
 // The publisher shares the machine with the server (a few % of a core).
 //
 //   perf_server --world DIR | --batches DIR [--descriptor int8] [--robots 10,25,50]
-//               [--set section.key=value]... [--segmapd PATH] [--keep DIR] [--json out.json]
+//               [--set section.key=value]... [--repeats 3] [--segmapd PATH] [--keep DIR] [--json out.json]
 // --world: robot_K folders (segmap sim --robots K): each robot's scans go
 // through the edge's own robot step and are recorded to DIR/batches/ first;
 // --batches: batches-<robot>.smbt files an edge recorded (daemon.dds_record_batches,
@@ -35,6 +35,7 @@
 #include "dds/wire.hpp"
 #include "perf/config_sections.hpp"
 #include "perf/process.hpp"
+#include "perf/stats.hpp"
 #include "segmap/kernels/cpu_features.hpp"
 
 namespace {
@@ -241,6 +242,8 @@ int main(int argc, char** argv) {
       ->check(perf::check_set);
   app.add_option("--segmapd", segmapd, "the segmapd binary (default: this build's)");
   std::string keep;
+  int repeats = 3;
+  app.add_option("--repeats", repeats, "runs per robot count; the median p99 decides (default 3)")->check(CLI::Range(1, 100));
   app.add_option("--keep", keep, "keep each run's server folder (config, log, latency.json, localizations) in DIR/server_N");
   app.add_option("--json", json_out, "write the results here");
   if (auto exit_code = command_line::parse(app, argc, argv, "perf_server")) return *exit_code;
@@ -292,37 +295,49 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "perf_server: %d robots: only %zu streams recorded, skipped\n", n, streams->size());
       continue;
     }
-    auto o = run(*streams, n, sections, model->identity, segmapd, work, domain);
-    if (!o) { std::fprintf(stderr, "perf_server: %d robots: %s\n", n, o.error().c_str()); return 1; }
-    const auto& e2e = o->report.at("stages").at("end_to_end");
-    uint64_t batches = 0, dropped = 0, stale = 0;
-    double worst_p99 = 0;
-    for (const auto& r : o->report.at("robots")) {
-      batches += r.at("batches").get<uint64_t>();
-      dropped += r.at("dropped").get<uint64_t>();
-      stale += r.at("stale_batches").get<uint64_t>();
-      if (r.contains("stages") && r.at("stages").contains("end_to_end"))
-        worst_p99 = std::max(worst_p99, r.at("stages").at("end_to_end").at("p99_ms").get<double>());
+    // This machine is noisy: each count runs --repeats times; the median p99 decides.
+    std::vector<double> p99s, p50s;
+    bool all_clean = true;
+    j.begin_object().key("robots").value(n).key("trials").begin_array();
+    for (int t = 0; t < repeats; ++t) {
+      auto o = run(*streams, n, sections, model->identity, segmapd, work, domain);
+      if (!o) { std::fprintf(stderr, "perf_server: %d robots: %s\n", n, o.error().c_str()); return 1; }
+      const auto& e2e = o->report.at("stages").at("end_to_end");
+      uint64_t batches = 0, dropped = 0, stale = 0;
+      double worst_p99 = 0;
+      for (const auto& r : o->report.at("robots")) {
+        batches += r.at("batches").get<uint64_t>();
+        dropped += r.at("dropped").get<uint64_t>();
+        stale += r.at("stale_batches").get<uint64_t>();
+        if (r.contains("stages") && r.at("stages").contains("end_to_end"))
+          worst_p99 = std::max(worst_p99, r.at("stages").at("end_to_end").at("p99_ms").get<double>());
+      }
+      const double p99 = e2e.at("p99_ms").get<double>(), p50 = e2e.at("p50_ms").get<double>();
+      p99s.push_back(p99);
+      p50s.push_back(p50);
+      all_clean = all_clean && o->completed && o->server_exit == 0 && dropped == 0 && stale == 0;
+      j.begin_object().key("completed").value(o->completed).key("server_exit").value(o->server_exit);
+      j.key("batches_localized").value(batches).key("dropped").value(dropped).key("stale").value(stale);
+      j.key("end_to_end").begin_object().key("p50_ms").value(p50).key("p99_ms").value(p99);
+      j.key("max_ms").value(e2e.at("max_ms").get<double>()).key("worst_robot_p99_ms").value(worst_p99).end_object();
+      j.key("verify_p99_ms").value(o->report.at("stages").at("verify").at("p99_ms").get<double>());
+      j.key("queue_wait_p99_ms").value(o->report.at("stages").at("queue_wait").at("p99_ms").get<double>());
+      j.key("localizations").value(static_cast<uint64_t>(o->localizations));
+      j.key("map_segments").value(o->report.at("map_segments").get<uint64_t>());
+      j.key("publisher_late_p99_ms").value(o->publish_late_p99_ms).end_object();
+      std::printf("perf_server: %3d robots: end to end p50 %.1f p99 %.1f max %.1f ms (worst robot p99 %.1f), %llu batches, "
+                  "%llu dropped, %llu stale, %zu localizations\n",
+                  n, p50, p99, e2e.at("max_ms").get<double>(), worst_p99, static_cast<unsigned long long>(batches),
+                  static_cast<unsigned long long>(dropped), static_cast<unsigned long long>(stale), o->localizations);
+      std::fflush(stdout);
     }
-    const double p99 = e2e.at("p99_ms").get<double>();
-    const bool within = o->completed && o->server_exit == 0 && p99 <= 100.0 && dropped == 0 && stale == 0;
+    const double median_p99 = perf::quantile(p99s, 0.5);
+    const bool within = all_clean && median_p99 <= 100.0;
     if (within) carried = std::max(carried, n);
-    j.begin_object().key("robots").value(n).key("completed").value(o->completed).key("server_exit").value(o->server_exit);
-    j.key("batches_localized").value(batches).key("dropped").value(dropped).key("stale").value(stale);
-    j.key("end_to_end").begin_object().key("p50_ms").value(e2e.at("p50_ms").get<double>()).key("p99_ms").value(p99);
-    j.key("max_ms").value(e2e.at("max_ms").get<double>()).key("worst_robot_p99_ms").value(worst_p99).end_object();
-    j.key("verify_p99_ms").value(o->report.at("stages").at("verify").at("p99_ms").get<double>());
-    j.key("queue_wait_p99_ms").value(o->report.at("stages").at("queue_wait").at("p99_ms").get<double>());
-    j.key("localizations").value(static_cast<uint64_t>(o->localizations));
-    j.key("map_segments").value(o->report.at("map_segments").get<uint64_t>());
-    j.key("publisher_late_p99_ms").value(o->publish_late_p99_ms);
+    j.end_array().key("median_p50_ms").value(perf::quantile(p50s, 0.5)).key("median_p99_ms").value(median_p99);
     j.key("within_budget").value(within).end_object();
-    std::printf("perf_server: %3d robots: end to end p50 %.1f p99 %.1f max %.1f ms (worst robot p99 %.1f), %llu batches, "
-                "%llu dropped, %llu stale, %zu localizations, %s\n",
-                n, e2e.at("p50_ms").get<double>(), p99, e2e.at("max_ms").get<double>(), worst_p99,
-                static_cast<unsigned long long>(batches), static_cast<unsigned long long>(dropped),
-                static_cast<unsigned long long>(stale), o->localizations, within ? "within budget" : "OVER BUDGET");
-    std::fflush(stdout);
+    std::printf("perf_server: %3d robots: median p99 %.1f ms over %d runs: %s\n", n, median_p99, repeats,
+                within ? "within budget" : "OVER BUDGET");
   }
   j.end_array().key("robots_within_budget").value(carried).end_object();
   if (keep.empty()) fs::remove_all(work);
