@@ -4,7 +4,7 @@
 enable_language(C)
 find_package(CycloneDDS REQUIRED)
 idlc_generate(TARGET segmap_wire_types FILES segmap_wire.idl DEFAULT_EXTENSIBILITY final)
-add_library(segmap_dds STATIC wire.cpp transport.cpp)
+add_library(segmap_dds STATIC wire.cpp transport.cpp samples.cpp)
 # The generated C source is compiled here once; users get its header.
 target_link_libraries(segmap_dds PUBLIC segmap_core CycloneDDS::ddsc PRIVATE segmap_wire_types)
 target_include_directories(segmap_dds PUBLIC ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR})

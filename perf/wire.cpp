@@ -18,6 +18,7 @@
 #include "core/io/recording.hpp"
 #include "core/pipeline/robot.hpp"
 #include "daemon/frame.hpp"
+#include "dds/samples.hpp"
 #include "dds/wire.hpp"
 #include "perf/stats.hpp"
 #include "segmap/kernels/cpu_features.hpp"
@@ -30,6 +31,7 @@ namespace fs = std::filesystem;
 struct Encoding {
   const char* name;
   wire::WireOptions options;
+  bool samples_once = false;  // daemon.dds_samples_once (dds/samples.hpp)
   std::vector<double> bytes;  // per batch
 };
 
@@ -56,16 +58,18 @@ int main(int argc, char** argv) {
   auto model = load_descriptor(config->front_end.description);
   if (!model) { std::fprintf(stderr, "perf_wire: %s\n", model.error().c_str()); return 2; }
 
-  std::vector<Encoding> encodings = {{"float, samples", {false, true}, {}},
-                                     {"float, no samples", {false, false}, {}},
-                                     {"int8, samples", {true, true}, {}},
-                                     {"int8, no samples", {true, false}, {}}};
+  std::vector<Encoding> encodings = {{"float, samples", {false, true}, false, {}},
+                                     {"float, no samples", {false, false}, false, {}},
+                                     {"int8, samples", {true, true}, false, {}},
+                                     {"int8, samples once", {true, true}, true, {}},
+                                     {"int8, no samples", {true, false}, false, {}}};
   std::vector<double> scan_bytes, views;
   double seconds = 0;
   for (size_t k = 0; k < inputs.size(); ++k) {
     auto rec = io::open_recording(inputs[k]);
     if (!rec) { std::fprintf(stderr, "perf_wire: %s\n", rec.error().c_str()); return 2; }
     RobotPipeline robot(*config, config->odometry.source, static_cast<int>(k), *model);
+    std::vector<wire::SampleThinning> thinning(encodings.size());
     const size_t n = max_scans ? std::min(max_scans, rec->size()) : rec->size();
     if (n > 1) seconds += rec->times[n - 1] - rec->times[0] + (rec->times[n - 1] - rec->times[0]) / double(n - 1);
     for (size_t i = 0; i < n; ++i) {
@@ -76,9 +80,12 @@ int main(int argc, char** argv) {
       const Eigen::Isometry3d pose = rec->has_recorded_poses() ? rec->recorded_pose(i) : Eigen::Isometry3d::Identity();
       const SegmentBatch& b = robot.step(*scan, rec->times[i], pose);
       views.push_back(static_cast<double>(b.described.size()));
-      for (auto& e : encodings) {
+      for (size_t x = 0; x < encodings.size(); ++x) {
+        auto& e = encodings[x];
         wire::OutgoingBatch out;
-        auto s = wire::to_wire(b, "robot_" + std::to_string(k), i + 1, model->identity, e.options, &out);
+        SegmentBatch thinned;
+        if (e.samples_once) thinning[x].apply(&(thinned = b));
+        auto s = wire::to_wire(e.samples_once ? thinned : b, "robot_" + std::to_string(k), i + 1, model->identity, e.options, &out);
         if (!s) { std::fprintf(stderr, "perf_wire: %s\n", s.error().c_str()); return 1; }
         e.bytes.push_back(static_cast<double>(wire::cdr_bytes(out.message())));
       }

@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <random>
 #include <string>
 #include <vector>
@@ -14,6 +15,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "dds/samples.hpp"
 #include "dds/transport.hpp"
 #include "dds/wire.hpp"
 #include "batch_support.hpp"
@@ -184,6 +186,61 @@ TEST(Wire, WrongBatchesAreRefusedWithRobotBatchAndView) {
   EXPECT_EQ(refusal([](auto&) {}, b), "accepted");
   wire::OutgoingBatch out;
   EXPECT_THAT(wire::to_wire(b, std::string(65, 'r'), 1, cnn_identity(), {}, &out).error(), HasSubstr("does not fit"));
+}
+
+// Samples once per segment: on random streams of growing, merging and retiring
+// segments, every view the server hands on has a sample — its own when the
+// edge sent it, else the one its segment last came with — the edge sends a
+// segment's first view's and every one at twice the points, and forgets (as
+// the server does) the segments that are gone.
+TEST(Wire, SamplesOncePerSegmentReachEveryViewOnTheServer) {
+  for (int seed = 0; seed < 20; ++seed) {
+    std::mt19937_64 rng(100 + seed);
+    wire::SampleThinning edge;
+    wire::SampleCache server;
+    std::map<SegmentId, size_t> points, sent_points;   // the edge's segments and the points of their last sample sent
+    std::map<SegmentId, std::vector<Eigen::Vector3f>> last_sent;
+    SegmentId next = 1;
+    size_t views = 0, with_sample = 0;
+    for (int scan = 0; scan < 300; ++scan) {
+      SegmentBatch b;
+      if (points.size() < 30 || rng() % 3 == 0) points[next++] = 100 + rng() % 200;  // born
+      // The oldest merged into the newest (it has no view then), and one retired (after its last view).
+      if (points.size() > 3 && rng() % 10 == 0) b.merges.push_back({points.begin()->first, points.rbegin()->first});
+      if (points.size() > 3 && rng() % 10 == 0) b.retired.push_back(std::next(points.begin(), 2)->first);
+      for (auto& [id, n] : points) {
+        if (rng() % 2 || (!b.merges.empty() && id == b.merges[0].before)) continue;
+        n += n * (rng() % 30) / 100;  // grown by up to 30 %
+        SegmentObservation v;
+        v.id = id;
+        v.points = n;
+        v.sample.assign(1 + rng() % 256, Eigen::Vector3f(static_cast<float>(scan), static_cast<float>(id), 0.f));
+        b.described.push_back(v);
+      }
+      for (const auto& m : b.merges) points.erase(m.before);
+      for (SegmentId id : b.retired) points.erase(id);
+      const SegmentBatch sent_view = b;
+      edge.apply(&b);
+      for (size_t i = 0; i < b.described.size(); ++i) {
+        const auto& v = b.described[i];
+        const bool first = !sent_points.count(v.id), doubled = !first && v.points >= 2 * sent_points[v.id];
+        EXPECT_EQ(!v.sample.empty(), first || doubled) << "seed " << seed << " scan " << scan << " segment " << v.id;
+        if (!v.sample.empty()) {
+          EXPECT_EQ(v.sample, sent_view.described[i].sample);
+          sent_points[v.id] = v.points;
+          last_sent[v.id] = v.sample;
+        }
+        with_sample += !v.sample.empty();
+      }
+      views += b.described.size();
+      server.fill(&b);
+      for (const auto& v : b.described) EXPECT_EQ(v.sample, last_sent.at(v.id)) << "seed " << seed << " segment " << v.id;
+      for (const auto& m : b.merges) sent_points.erase(m.before), last_sent.erase(m.before);
+      for (SegmentId id : b.retired) sent_points.erase(id), last_sent.erase(id);
+      EXPECT_LE(server.segments(), points.size());
+    }
+    EXPECT_LT(with_sample * 3, views) << "most views go without their sample";
+  }
 }
 
 // A domain of this process alone (its pid), so parallel test runs do not meet.

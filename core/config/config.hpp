@@ -48,6 +48,7 @@ struct DaemonParams {
   std::string dds_interface = "127.0.0.1";  // edge, server: the interface DDS speaks on (unicast discovery)
   bool dds_int8_descriptors = false;    // edge: descriptors as int8 on the wire (a quarter of their bytes)
   bool dds_samples = true;              // edge: the views' point samples on the wire (verification's ICP)
+  bool dds_samples_once = false;        // edge: a segment's sample with its first view, again once it doubled (dds/samples.hpp)
   // edge: each robot's batches are held until a server has them for good
   // (docs/fleet.md): this many in memory, then up to dds_outbox_disk_mb in a
   // spool file in state_dir; beyond both, batches are lost (counted).

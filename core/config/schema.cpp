@@ -195,6 +195,8 @@ std::vector<ConfigKey> make_schema() {
               "edge: descriptors as int8 with one scale per view on the wire"),
       boolean("daemon", "dds_samples", [](Config& c) { return &c.daemon.dds_samples; },
               "edge: the views' point samples on the wire (closures are refined on them)"),
+      boolean("daemon", "dds_samples_once", [](Config& c) { return &c.daemon.dds_samples_once; },
+              "edge: a segment's sample only with its first view and once it has twice the points (the server keeps the last)"),
       integer("daemon", "dds_outbox_batches", [](Config& c) { return &c.daemon.dds_outbox_batches; }, 1, 10000000,
               "edge: batches per robot held in memory until a server has them; beyond, spooled to state_dir"),
       integer("daemon", "dds_outbox_disk_mb", [](Config& c) { return &c.daemon.dds_outbox_disk_mb; }, 0, 10000000,
