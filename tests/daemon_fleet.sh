@@ -8,6 +8,8 @@
 #  - the server killed mid-run and started again on its snapshots: the edges
 #    hold their batches meanwhile and send again what it lacks: every batch of
 #    every stream taken once, none lost: again exactly the full daemon's result;
+#  - edges that send each segment's point sample once: the same map, the
+#    closures still found;
 #  - a server refuses an edge whose descriptors another model made, and that
 #    edge says what it could not deliver.
 #   tests/daemon_fleet.sh SEGMAPD SEGMAP SRC
