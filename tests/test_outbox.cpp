@@ -22,31 +22,7 @@
 namespace segmap {
 namespace {
 
-void expect_identical(const SegmentBatch& a, const SegmentBatch& b) {
-  ASSERT_EQ(a.robot, b.robot);
-  EXPECT_EQ(a.time, b.time);
-  EXPECT_TRUE(a.odometry.matrix() == b.odometry.matrix());
-  ASSERT_EQ(a.described.size(), b.described.size());
-  for (size_t i = 0; i < a.described.size(); ++i) {
-    const auto &x = a.described[i], &y = b.described[i];
-    EXPECT_EQ(x.id, y.id);
-    EXPECT_TRUE(x.centroid == y.centroid);
-    EXPECT_EQ(x.descriptor, y.descriptor);
-    EXPECT_EQ(x.aligned_descriptor, y.aligned_descriptor);
-    EXPECT_EQ(x.semantic, y.semantic);
-    EXPECT_EQ(x.points, y.points);
-    EXPECT_EQ(x.sample, y.sample);
-    EXPECT_EQ(x.alignment.angle, y.alignment.angle);
-    EXPECT_TRUE(x.alignment.min_corner == y.alignment.min_corner && x.alignment.scale == y.alignment.scale &&
-                x.alignment.fit == y.alignment.fit && x.alignment.centre_shift == y.alignment.centre_shift);
-  }
-  ASSERT_EQ(a.merges.size(), b.merges.size());
-  for (size_t i = 0; i < a.merges.size(); ++i) {
-    EXPECT_EQ(a.merges[i].before, b.merges[i].before);
-    EXPECT_EQ(a.merges[i].after, b.merges[i].after);
-  }
-  EXPECT_EQ(a.retired, b.retired);
-}
+void expect_identical(const SegmentBatch& a, const SegmentBatch& b) { expect_same(a, b, true, false); }
 
 TEST(BatchRecord, RandomBatchesReadBackExactlyOneAfterAnother) {
   std::mt19937_64 rng(21);
