@@ -16,6 +16,7 @@
 #include "core/description/descriptor_identity.hpp"
 #include "daemon/daemon_impl.hpp"
 #include "daemon/outbox.hpp"
+#include "dds/samples.hpp"
 
 namespace segmap::daemon {
 namespace {
@@ -110,6 +111,8 @@ void Daemon::Impl::uplink_loop() {
       if (auto c = w->close(); !c) log->error("{}: {}", robots[k]->input.name, c.error());
     }
   };
+  std::vector<wire::SampleThinning> thinning(n);
+  const bool thin = config.daemon.dds_samples && config.daemon.dds_samples_once;
   std::vector<bool> ended(n, false), synced(n, false);
   std::vector<uint64_t> incarnation_of(n, 0), published_through(n, 0);
   std::vector<std::string> refusal_of(n);
@@ -136,6 +139,7 @@ void Daemon::Impl::uplink_loop() {
       Outbox& box = *boxes[k];
       while (r.out.try_pop(&msg)) {
         r.wake.ring();  // room for the robot thread
+        if (thin) thinning[k].apply(&msg.batch);
         record(k, msg.batch, false);
         if (!box.keep(std::move(msg.batch), false, &error) && power_of_two(box.lost()))
           log->error("{}: {} ({} lost so far)", r.input.name, error, box.lost());
@@ -249,6 +253,8 @@ void Daemon::Impl::downlink_loop() {
   // Fast: what a robot's full queue cannot take yet waits here, never blocking
   // the other robots' batches (localization may be waiting for one of them).
   std::vector<std::deque<BatchMsg>> pending(robots.size());
+  // Views an edge sent without their sample (dds_samples_once) get their segment's last one.
+  std::vector<wire::SampleCache> samples(robots.size());
   std::vector<bool> ended(robots.size(), false);
   auto find = [&](const char* name) -> int {
     for (size_t k = 0; k < robots.size(); ++k)
@@ -319,6 +325,7 @@ void Daemon::Impl::downlink_loop() {
         log->error("DDS: {}", s.error());
         return;
       }
+      samples[static_cast<size_t>(k)].fill(&msg.batch);
       ended[static_cast<size_t>(k)] = false;  // a stream that goes on after its end (its edge began again)
       r.end_seq = 0;
       r.connections.store(1, std::memory_order_relaxed);
