@@ -6,7 +6,8 @@
 // The publisher shares the machine with the server (a few % of a core).
 //
 //   perf_server --world DIR | --batches DIR [--descriptor int8] [--robots 10,25,50]
-//               [--set section.key=value]... [--repeats 3] [--segmapd PATH] [--keep DIR] [--json out.json]
+//               [--set section.key=value]... [--repeats 3] [--dds-domain D] [--segmapd PATH] [--keep DIR]
+//               [--json out.json]
 // --world: robot_K folders (segmap sim --robots K): each robot's scans go
 // through the edge's own robot step and are recorded to DIR/batches/ first;
 // --batches: batches-<robot>.smbt files an edge recorded (daemon.dds_record_batches,
@@ -243,6 +244,8 @@ int main(int argc, char** argv) {
   app.add_option("--segmapd", segmapd, "the segmapd binary (default: this build's)");
   std::string keep;
   int repeats = 3;
+  int domain = 1 + static_cast<int>(::getpid() % 200);
+  app.add_option("--dds-domain", domain, "the DDS domain of the runs (default: from the pid, 1-200)")->check(CLI::Range(0, 232));
   app.add_option("--repeats", repeats, "runs per robot count; the median p99 decides (default 3)")->check(CLI::Range(1, 100));
   app.add_option("--keep", keep, "keep each run's server folder (config, log, latency.json, localizations) in DIR/server_N");
   app.add_option("--json", json_out, "write the results here");
@@ -283,7 +286,6 @@ int main(int argc, char** argv) {
   auto streams = read_streams(batches_dir);
   if (!streams) { std::fprintf(stderr, "perf_server: %s\n", streams.error().c_str()); return 1; }
 
-  const int domain = 1 + static_cast<int>(::getpid() % 200);
   JsonWriter j;
   j.begin_object().key("cpu").value(kernels::detect_cpu_features().brand);
   j.key("cores").value(static_cast<uint64_t>(std::thread::hardware_concurrency()));

@@ -10,7 +10,8 @@ bench=$1; segmap=$2; segmapd=$3
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 "$segmap" sim --route loop:600 --robots 5 --seed 7 --threads 2 --out "$tmp/world" > /dev/null
-"$bench" --world "$tmp/world" --robots 1,5 --repeats 1 --segmapd "$segmapd" --json "$tmp/server.json"
+# A domain of its own: daemon_fleet (20-173) may run beside it.
+"$bench" --world "$tmp/world" --robots 1,5 --repeats 1 --dds-domain $(($$ % 30 + 200)) --segmapd "$segmapd" --json "$tmp/server.json"
 "$segmap" batches "$tmp"/world/batches/*.smbt --json "$tmp/batches.json" 2> /dev/null
 python3 - "$tmp/server.json" "$tmp/batches.json" <<'PY'
 import json, sys
