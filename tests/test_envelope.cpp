@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "core/common/files.hpp"
+#include "core/io/batch_file.hpp"
 #include "core/pipeline/localizer.hpp"
 #include "daemon/frame.hpp"
 #include "segmap/kernels/model.hpp"
@@ -112,9 +113,13 @@ TEST(Envelope, EveryFormatCarriesIt) {
   daemon::Frame f;
   f.points.push_back(1, 2, 3, 0.5f);
   files["frame"] = daemon::encode_frame(f);
+  BatchRecord record;
+  record.seq = 1;
+  files["batch record"] = encode_batch_record(record).substr(4);  // after its length prefix
 
   const std::map<std::string, format::Envelope> envelopes = {
-      {"map", {"SEGMAPMP", 4, 1, 4, "map"}},
+      {"map", {"SEGMAPMP", 4, 1, 5, "map"}},
+      {"batch record", {"SMBT", 2, 1, 1, "batch record"}},
       {"model", {"SEGMAPNN", 4, 1, 1, "model"}},
       {"dataset", {"SEGMAPDS", 4, 1, 2, "dataset"}},
       {"frame", daemon::kFrameEnvelope}};
