@@ -176,6 +176,8 @@ void Daemon::Impl::uplink_loop() {
                   a.robot, a.seq, box.held(), box.on_disk());
         incarnation_of[static_cast<size_t>(k)] = a.incarnation;
         synced[static_cast<size_t>(k)] = true;
+        // A new server has none of the samples sent before: each segment's next view brings its own again.
+        thinning[static_cast<size_t>(k)] = wire::SampleThinning{};
       } else {
         box.acknowledged(a.seq);
       }
