@@ -107,6 +107,7 @@ struct Outcome {
   bool completed = false;  // every stream ended and localized
   int server_exit = 0;
   double publish_late_p99_ms = 0;  // how late the publisher was against the schedule
+  uint64_t write_retries = 0;      // writes that waited out their blocking time and went again
   nlohmann::json report;           // the server's latency.json at its exit
   size_t localizations = 0;
 };
@@ -189,7 +190,14 @@ Result<Outcome> run(const std::vector<Stream>& streams, int n, perf::Sections se
     late_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - when).count());
     const Stream& s = streams[static_cast<size_t>(d.robot)];
     if (auto e = wire::to_wire(s.records[d.index], s.robot, identity, options, &out); !e) return Error{e.error()};
-    if (auto e = batches->write(&out.message()); !e) return Error{s.robot + ": " + e.error()};
+    // A server that falls behind fills its reader's history and a write waits
+    // (1 s at most); as an edge does, the publisher tries again, and counts it.
+    for (int attempt = 0;; ++attempt) {
+      const Status e = batches->write(&out.message());
+      if (e) break;
+      ++o.write_retries;
+      if (attempt == 60) return Error{s.robot + ": " + e.error() + " for a minute"};
+    }
     take_acks();
   }
   std::sort(late_ms.begin(), late_ms.end());
@@ -326,7 +334,7 @@ int main(int argc, char** argv) {
       j.key("queue_wait_p99_ms").value(o->report.at("stages").at("queue_wait").at("p99_ms").get<double>());
       j.key("localizations").value(static_cast<uint64_t>(o->localizations));
       j.key("map_segments").value(o->report.at("map_segments").get<uint64_t>());
-      j.key("publisher_late_p99_ms").value(o->publish_late_p99_ms).end_object();
+      j.key("publisher_late_p99_ms").value(o->publish_late_p99_ms).key("write_retries").value(o->write_retries).end_object();
       std::printf("perf_server: %3d robots: end to end p50 %.1f p99 %.1f max %.1f ms (worst robot p99 %.1f), %llu batches, "
                   "%llu dropped, %llu stale, %zu localizations\n",
                   n, p50, p99, e2e.at("max_ms").get<double>(), worst_p99, static_cast<unsigned long long>(batches),
