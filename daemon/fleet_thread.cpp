@@ -100,15 +100,9 @@ void Daemon::Impl::uplink_loop() {
   auto record = [&](size_t k, const SegmentBatch& batch, bool end_of_stream) {
     BatchFileWriter* w = recorders[k].get();
     if (w == nullptr || !w->is_open()) return;
-    BatchRecord r;
-    r.seq = boxes[k]->last_seq() + 1;
-    r.follows = r.seq - 1;
-    r.end_of_stream = end_of_stream;
-    r.batch = batch;
-    const Status appended = w->append(r);
-    if (!appended) log->error("{}: {}; its recording stops here", robots[k]->input.name, appended.error());
-    if (!appended || end_of_stream) {
-      if (auto c = w->close(); !c) log->error("{}: {}", robots[k]->input.name, c.error());
+    if (const Status s = end_of_stream ? w->end() : w->record(batch); !s) {
+      log->error("{}: {}; its recording stops here", robots[k]->input.name, s.error());
+      (void)w->close();
     }
   };
   std::vector<wire::SampleThinning> thinning(n);

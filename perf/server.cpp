@@ -59,24 +59,14 @@ Status record_world(const std::string& world, const Config& config, const Descri
     RobotPipeline robot(config, config.odometry.source, k, model);
     BatchFileWriter w;
     if (auto s = w.open(dir + "/batches-" + name + ".smbt"); !s) return s;
-    uint64_t seq = 1;
-    for (size_t i = 0; i < rec->size(); ++i, ++seq) {
+    for (size_t i = 0; i < rec->size(); ++i) {
       auto scan = io::read_scan(*rec, i);
       if (!scan) return Error{scan.error()};
       const Eigen::Isometry3d pose = rec->has_recorded_poses() ? rec->recorded_pose(i) : Eigen::Isometry3d::Identity();
-      BatchRecord r;
-      r.seq = seq;
-      r.follows = seq - 1;
-      r.batch = robot.step(*scan, rec->times[i], pose);
-      if (auto s = w.append(r); !s) return s;
+      if (auto s = w.record(robot.step(*scan, rec->times[i], pose)); !s) return s;
     }
-    BatchRecord end;
-    end.seq = seq;
-    end.follows = seq - 1;
-    end.end_of_stream = true;
-    if (auto s = w.append(end); !s) return s;
-    if (auto s = w.close(); !s) return s;
-    std::fprintf(stderr, "perf_server: recorded %s: %llu batches\n", name.c_str(), static_cast<unsigned long long>(seq - 1));
+    if (auto s = w.end(); !s) return s;
+    std::fprintf(stderr, "perf_server: recorded %s: %zu batches\n", name.c_str(), rec->size());
   }
   return Status::Ok();
 }

@@ -43,12 +43,15 @@ bool get_vec3(ByteReader* r, Eigen::Vector3f* v, const char* what) {
 }  // namespace
 
 std::string encode_batch_record(const BatchRecord& rec) {
+  return encode_batch_record(rec.seq, rec.follows, rec.end_of_stream, rec.batch);
+}
+
+std::string encode_batch_record(uint64_t seq, uint64_t follows, bool end_of_stream, const SegmentBatch& b) {
   ByteWriter w;
   format::begin(&w.str(), kBatchRecord);
-  const SegmentBatch& b = rec.batch;
-  w.put(rec.seq);
-  w.put(rec.follows);
-  w.put(static_cast<uint8_t>(rec.end_of_stream));
+  w.put(seq);
+  w.put(follows);
+  w.put(static_cast<uint8_t>(end_of_stream));
   w.put(static_cast<int32_t>(b.robot));
   w.put(b.time);
   const Eigen::Matrix<double, 3, 4> odometry = b.odometry.matrix().topRows<3>();
@@ -181,18 +184,32 @@ Status BatchFileWriter::open(const std::string& path) {
   path_ = path;
   std::string why;
   if (!ensure_parent_directory(path, &why, nullptr)) return Error{why};
+  next_seq_ = 1;
   fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_APPEND | O_CLOEXEC, 0644);
   if (fd_ < 0) return Error{path + ": cannot create the batch recording: " + std::strerror(errno)};
   return Status::Ok();
 }
 
-Status BatchFileWriter::append(const BatchRecord& r) {
+Status BatchFileWriter::append(const BatchRecord& r) { return write(r.seq, encode_batch_record(r)); }
+
+Status BatchFileWriter::record(const SegmentBatch& batch) {
+  const uint64_t seq = next_seq_;
+  return write(seq, encode_batch_record(seq, seq - 1, false, batch));
+}
+
+Status BatchFileWriter::end() {
+  const uint64_t seq = next_seq_;
+  if (auto s = write(seq, encode_batch_record(seq, seq - 1, true, SegmentBatch{})); !s) return s;
+  return close();
+}
+
+Status BatchFileWriter::write(uint64_t seq, const std::string& bytes) {
   if (fd_ < 0) return Error{path_ + ": the batch recording is not open"};
-  const std::string bytes = encode_batch_record(r);
   const ssize_t n = ::write(fd_, bytes.data(), bytes.size());
   if (n != static_cast<ssize_t>(bytes.size()))
-    return Error{path_ + ": cannot record batch " + std::to_string(r.seq) + ": " +
+    return Error{path_ + ": cannot record batch " + std::to_string(seq) + ": " +
                  (n < 0 ? std::strerror(errno) : "a short write (the disk is full?)")};
+  next_seq_ = seq + 1;
   return Status::Ok();
 }
 

@@ -24,6 +24,7 @@ struct BatchRecord {
 
 // The whole record, its length prefix included.
 std::string encode_batch_record(const BatchRecord& r);
+std::string encode_batch_record(uint64_t seq, uint64_t follows, bool end_of_stream, const SegmentBatch& batch);
 // The record at `offset` of `bytes`; on success `*next` is the offset after it.
 // Every value is checked (sizes against the record's extent, finite numbers);
 // errors name `name` and the offset.
@@ -46,12 +47,18 @@ class BatchFileWriter {
   ~BatchFileWriter();
   Status open(const std::string& path);  // created, or emptied
   Status append(const BatchRecord& r);
+  // A whole stream in order: each batch the next seq (from 1, following the
+  // one before), then its end of stream, and the file closed.
+  Status record(const SegmentBatch& batch);
+  Status end();
   Status close();
   bool is_open() const { return fd_ >= 0; }
   const std::string& path() const { return path_; }
 
  private:
+  Status write(uint64_t seq, const std::string& bytes);
   int fd_ = -1;
+  uint64_t next_seq_ = 1;
   std::string path_;
 };
 
