@@ -46,7 +46,8 @@ Result<std::unique_ptr<Daemon>> Daemon::create(const Config& config, const std::
     auto it = config.key_lines.find(key);
     return config_path + ":" + (it == config.key_lines.end() ? std::string("1") : it->second) + ": ";
   };
-  if (config.robots.empty() && config.daemon.socket.empty())
+  const bool server = config.daemon.role == DaemonParams::Role::kServer;
+  if (config.robots.empty() && config.daemon.socket.empty() && !(server && config.daemon.dds_max_robots > 0))
     return Error{config_path + ": no [[robot]] tables: the daemon would have nothing to do"};
   auto model = load_descriptor(config.front_end.description);
   if (!model) return Error{line_of("description.model") + "description.model: " + model.error()};
@@ -54,10 +55,11 @@ Result<std::unique_ptr<Daemon>> Daemon::create(const Config& config, const std::
   LocalizerParams lp = config.localization;
   lp.defer_optimisation = config.daemon.optimise_in_background;
   impl->localizer = std::make_unique<Localizer>(lp, impl->model.identity);
+  impl->robots.reserve(config.robots.size() + (server ? static_cast<size_t>(config.daemon.dds_max_robots) : 0));
   for (size_t i = 0; i < config.robots.size(); ++i) {
     const RobotInput& in = config.robots[i];
     auto r = std::make_unique<Robot>(in, static_cast<int>(i), config.daemon);
-    r->remote = config.daemon.role == DaemonParams::Role::kServer;
+    r->remote = server;
     if (!in.replayed().empty()) {
       const std::string key = "robot[" + std::to_string(i) + "]." + (in.dir.empty() ? "recording" : "dir");
       io::RecordingTopics topics;
@@ -71,7 +73,7 @@ Result<std::unique_ptr<Daemon>> Daemon::create(const Config& config, const std::
       if (in.odometry == OdometryParams::Source::kFile && !r->seq.has_recorded_poses())
         return Error{line_of(key) + in.replayed() + ": neither odometry.txt nor poses.txt (set odometry = \"icp\" for this robot)"};
     }
-    impl->robots.push_back(std::move(r));
+    impl->robots.add(std::move(r));
   }
   return std::unique_ptr<Daemon>(new Daemon(std::move(impl)));
 }
@@ -86,6 +88,8 @@ Status Daemon::start() {
   const LoadedSnapshot loaded = d.is_edge() ? LoadedSnapshot{} : d.snapshots.load_newest(d.localizer.get());
   for (const auto& why : loaded.rejected) d.log->warn("snapshot not loaded: {}", why);
   d.state_conflict = !loaded.foreign.empty();
+  // Reports count the loaded map before any batch comes (a restarted server's edges may have nothing new).
+  d.map_segments.store(d.localizer->map().size(), std::memory_order_relaxed);
   if (d.state_conflict)
     return Error{loaded.foreign + ": restore the [description] settings that made it, or move the snapshots out of " +
                  d.config.daemon.state_dir + " to begin a new map"};
@@ -98,6 +102,9 @@ Status Daemon::start() {
   }
   // This run's robots follow a loaded map's in the pose graph.
   for (int r : d.localizer->graph().robots()) d.first_robot = std::max(d.first_robot, r + 1);
+  d.loaded_streams = d.localizer->streams();
+  d.next_robot_id = d.first_robot + static_cast<int>(d.robots.size());
+  for (const auto& st : d.loaded_streams) d.next_robot_id = std::max(d.next_robot_id, st.id + 1);
   // A service runs for weeks: its front ends forget segments once complete (the
   // map has them), so a robot's history is its local map's, not all it ever saw.
   Config robot_config = d.config;
@@ -106,17 +113,7 @@ Status Daemon::start() {
     Robot& r = *d.robots[i];
     r.id = d.first_robot + static_cast<int>(i);
     if (r.remote) {
-      // An edge's stream that the loaded map holds goes on as the same robot (its frame, its segment ids).
-      for (const auto& st : d.localizer->streams())
-        if (st.robot == r.input.name) {
-          r.id = st.id;
-          r.wire_seq = r.applied_seq = st.seq;
-          r.persisted_seq.store(st.seq);
-          d.log->info("{}: the map holds its stream through batch {}: taken on from there", r.input.name, st.seq);
-        }
-      // Its edge runs the front end; expected until its end of stream (a fast replay waits for it).
-      r.connections.store(1);
-      r.finished.store(true);
+      d.expect_edge(r);
       continue;
     }
     r.pipeline = std::make_unique<RobotPipeline>(robot_config, r.input.odometry, r.id, d.model);

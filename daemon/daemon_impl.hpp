@@ -130,6 +130,35 @@ struct Robot {
   }
 };
 
+// The daemon's robots in the order they joined: the config's [[robot]]s at
+// start, then (server) the robots its edges announce with their first batch,
+// added by the DDS thread while the others read. Slots never move and the
+// table never shrinks: a reader sees every robot added before its size()
+// (release/acquire), complete.
+class RobotTable {
+ public:
+  using Slots = std::vector<std::unique_ptr<Robot>>;
+  void reserve(size_t capacity) { slots_.resize(capacity); }
+  size_t capacity() const { return slots_.size(); }
+  size_t size() const { return size_.load(std::memory_order_acquire); }
+  bool empty() const { return size() == 0; }
+  const std::unique_ptr<Robot>& operator[](size_t k) const { return slots_[k]; }
+  Slots::const_iterator begin() const { return slots_.begin(); }
+  Slots::const_iterator end() const { return slots_.begin() + static_cast<std::ptrdiff_t>(size()); }
+  // One thread adds (create(), then the server's DDS thread). False when full.
+  bool add(std::unique_ptr<Robot> r) {
+    const size_t n = size_.load(std::memory_order_relaxed);
+    if (n == slots_.size()) return false;
+    slots_[n] = std::move(r);
+    size_.store(n + 1, std::memory_order_release);
+    return true;
+  }
+
+ private:
+  Slots slots_;
+  std::atomic<size_t> size_{0};
+};
+
 // The longest a waiting thread goes without beating its heartbeat.
 inline constexpr std::chrono::milliseconds kHeartbeatPeriod{20};
 
@@ -156,12 +185,16 @@ struct Daemon::Impl {
   std::shared_ptr<spdlog::logger> log;
   DescriptorModel model;
   bool state_conflict = false;  // start() found a foreign map in state_dir
-  std::vector<std::unique_ptr<Robot>> robots;
+  RobotTable robots;
   std::unique_ptr<Localizer> localizer;
   SnapshotStore snapshots;
   std::unique_ptr<SocketInput> socket;
   std::unique_ptr<FleetLink> fleet;  // edge, server
   int first_robot = 0;
+  // Server: the edges' streams the loaded map holds (an announced robot takes
+  // its own on), and the pose-graph id the next announced robot gets.
+  std::vector<StreamPosition> loaded_streams;
+  int next_robot_id = 0;
 
   std::atomic<bool> stop_socket{false}, stop_inputs{false}, stop_localization{false}, stop_writer{false};
   std::atomic<bool> localization_idle_done{false}, export_requested{false};
@@ -224,6 +257,13 @@ struct Daemon::Impl {
   Status open_fleet();
   void uplink_loop();
   void downlink_loop();
+  // Server: a remote robot's stream, taken on where the loaded map holds it
+  // (the same pose-graph robot, its segment ids); its edge is then expected
+  // until its end of stream (a fast replay waits for it).
+  void expect_edge(Robot& r);
+  // Server: a robot its edge announced (its first batch): a slot in `robots`,
+  // its stream taken on where the loaded map holds one. Null when full.
+  Robot* announce_robot(const std::string& name);
   // Server: what the edges may forget: each remote robot's seq in the newest
   // snapshot (or taken, when no snapshots are written), and its end of
   // stream once everything before it is.

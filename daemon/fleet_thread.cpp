@@ -28,9 +28,19 @@ using wire::kCorrectionTopic;
 // that an edge that joins (or a stream that waits) learns where it stands.
 constexpr int64_t kAckPeriodNs = 500'000'000;
 // An edge matched to a server that has not acknowledged one of its robots
-// (one without a [[robot]] for it, or of an older build) publishes that
-// robot's batches after this long anyway (the server then names what it refuses).
+// (one it has not seen yet: its first batch announces it) publishes that
+// robot's batches after this long anyway (the server then takes them, or
+// names what it refuses).
 constexpr int64_t kUnacknowledgedNs = 2'000'000'000;
+
+// A name an edge may announce a robot by: it becomes a metric label and a
+// log field, so printable, without quotes or backslashes.
+bool announceable(const char* name) {
+  if (name[0] == '\0') return false;
+  for (const char* c = name; *c; ++c)
+    if (*c < 0x21 || *c > 0x7e || *c == '"' || *c == '\\') return false;
+  return true;
+}
 
 // 1, 2, 4, 8, ...: log the first of a repeated event and then ever more rarely.
 bool power_of_two(uint64_t n) { return n != 0 && (n & (n - 1)) == 0; }
@@ -69,6 +79,34 @@ Status Daemon::Impl::open_fleet() {
   log->info("DDS domain {} on {}: {} {}", p.domain, p.interface, is_edge() ? "publishing batches to" : "taking batches from",
             is_edge() ? "a server" : "edges");
   return Status::Ok();
+}
+
+void Daemon::Impl::expect_edge(Robot& r) {
+  for (const auto& st : loaded_streams)
+    if (st.robot == r.input.name) {
+      r.id = st.id;
+      r.wire_seq = r.applied_seq = st.seq;
+      r.persisted_seq.store(st.seq);
+      log->info("{}: the map holds its stream through batch {}: taken on from there", r.input.name, st.seq);
+    }
+  r.connections.store(1);
+  r.finished.store(true);
+}
+
+Robot* Daemon::Impl::announce_robot(const std::string& name) {
+  RobotInput in;
+  in.name = name;
+  auto r = std::make_unique<Robot>(in, next_robot_id, config.daemon);
+  r->remote = true;
+  expect_edge(*r);
+  const int64_t now = now_ns();
+  r->heartbeat_ns.store(now);
+  Robot* added = r.get();
+  if (!robots.add(std::move(r))) return nullptr;
+  if (added->id == next_robot_id) ++next_robot_id;
+  log->info("{}: announced by its edge over DDS (robot id {}, {} of {} robots)", name, added->id, robots.size(),
+            robots.capacity());
+  return added;
 }
 
 void Daemon::Impl::uplink_loop() {
@@ -257,6 +295,16 @@ void Daemon::Impl::downlink_loop() {
       if (robots[k]->remote && robots[k]->input.name == name) return static_cast<int>(k);
     return -1;
   };
+  // A robot that is neither a [[robot]] nor announced yet: announced now, where there is room.
+  auto find_or_announce = [&](const char* name) -> int {
+    if (const int k = find(name); k >= 0) return k;
+    if (!announceable(name) || robots.size() == robots.capacity()) return -1;
+    if (!announce_robot(name)) return -1;
+    pending.emplace_back();
+    samples.emplace_back();
+    ended.push_back(false);
+    return static_cast<int>(robots.size() - 1);
+  };
   int64_t last_acks = 0;
   while (!stop_fleet.load(std::memory_order_acquire)) {
     fleet_heartbeat.store(now_ns(), std::memory_order_relaxed);
@@ -267,12 +315,14 @@ void Daemon::Impl::downlink_loop() {
     fleet->batches.wait_for_data(0.02);
     fleet->batches.take([&](const void* sample) {
       const auto& m = *static_cast<const segmap_wire_SegmentBatch*>(sample);
-      const int k = find(m.robot);
+      const int k = find_or_announce(m.robot);
       if (k < 0) {
         wire_unknown_robot.fetch_add(1, std::memory_order_relaxed);
         if (std::find(unknown_logged.begin(), unknown_logged.end(), m.robot) == unknown_logged.end()) {
           unknown_logged.emplace_back(m.robot);
-          log->warn("DDS: batches of robot '{}', which this server has no [[robot]] for: ignored", m.robot);
+          log->warn("DDS: batches of robot '{}', which this server has no [[robot]] for and cannot announce "
+                    "(a name of printable characters without quotes or backslashes, within daemon.dds_max_robots {}): "
+                    "ignored", m.robot, config.daemon.dds_max_robots);
         }
         return;
       }

@@ -65,7 +65,9 @@ void Daemon::Impl::localization_loop(Control ctl) {
     // that is still running, but not beyond merge_wait.
     bool any_running = false;
     int64_t oldest_enqueued = now;
-    for (size_t k = 0; k < robots.size(); ++k) {
+    // A server's DDS thread may announce robots meanwhile: this round takes those there now.
+    const size_t n_robots = robots.size();
+    for (size_t k = 0; k < n_robots; ++k) {
       Robot& r = *robots[k];
       // Read before the queue: a robot that finishes in between has queued its last batch already.
       r.was_running = r.running();
@@ -78,7 +80,7 @@ void Daemon::Impl::localization_loop(Control ctl) {
       any_running |= r.was_running || r.head != nullptr;
       if (r.head) oldest_enqueued = std::min(oldest_enqueued, r.head->enqueued_ns);
     }
-    const int pick = earliest_robot(robots.size(), [&](size_t k) -> std::optional<double> {
+    const int pick = earliest_robot(n_robots, [&](size_t k) -> std::optional<double> {
       if (!robots[k]->head) return std::nullopt;
       return robots[k]->head->batch.time;
     });

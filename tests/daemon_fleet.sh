@@ -10,6 +10,10 @@
 #    every stream taken once, none lost: again exactly the full daemon's result;
 #  - edges that send each segment's point sample once: the same map, the
 #    closures still found;
+#  - a live server with no [[robot]] tables takes the robots its edges
+#    announce (the same map as the full daemon's, the robots' meetings
+#    found), refuses a name it cannot label, and restarted on its map takes
+#    an announced robot's stream on where the map holds it;
 #  - a server refuses an edge whose descriptors another model made, and that
 #    edge says what it could not deliver.
 #   tests/daemon_fleet.sh SEGMAPD SEGMAP SRC
@@ -141,6 +145,62 @@ grep -q "robot_0: a server holds its batches through [1-9][0-9]*: publishing the
 # The robots first meet 20 s in, long after the kill: what the server found
 # before it (nothing) is not found twice, so the whole run is the full one's.
 same_as_full "a server killed and started again" server_s/localizations.jsonl server_s.log
+
+# Edges that send each segment's sample once (with its first view, again once
+# it doubled): the server fills the other views in; the same map, and most of
+# the closures (their ICP runs on the older samples).
+d5=$((domain + 4))
+config server server_o $d5 fast "" robot_0 robot_1
+for k in 0 1; do config edge edge_o$k $d5 fast "dds_samples_once = true" robot_$k; done
+start server_o; server=$started
+start edge_o0; o0=$started
+start edge_o1; o1=$started
+wait $o0 && wait $o1 && wait $server && echo "ok: samples once: edges and server exit 0" || { echo "FAIL: $(tail -3 server_o.log edge_o0.log)"; fail=1; }
+[[ $(segments server_o.log) == "$full_segments" ]] && echo "ok: samples once: the full daemon's map ($full_segments segments)" \
+  || { echo "FAIL: samples once: $(segments server_o.log) segments, the full daemon's $full_segments"; fail=1; }
+n_full=$(wc -l < $full/localizations.jsonl); n_once=$(wc -l < server_o/localizations.jsonl)
+(( 4 * n_once >= 3 * n_full )) && echo "ok: samples once: $n_once localizations of the full daemon's $n_full" \
+  || { echo "FAIL: samples once: $n_once localizations, the full daemon's $n_full"; fail=1; }
+
+# A live server with no [[robot]] tables: the edges' robots are announced by
+# their first batches (fast edges: nothing counts as stale here, and a queue
+# holds a whole stream, so that a live server drops nothing). A third
+# edge's robot name holds a quote (it would break the metrics' labels): not
+# announced, and that edge says what it could not deliver.
+d6=$((domain + 5))
+config server server_a $d6 recorded "$(printf 'stale_after_s = 0\nqueue_capacity = 1000')"
+for k in 0 1; do config edge edge_a$k $d6 fast "" robot_$k; done
+{ echo "$description"; printf '[daemon]\nrole = "edge"\ndds_domain = %d\nstate_dir = "edge_q"\nrate = "fast"\ndds_ack_wait_s = 3\n' $d6
+  printf '[[robot]]\nname = "robot \\"q\\""\ndir = "sim/robot_0"\n'; } > edge_q.toml
+start server_a; server=$started
+start edge_a0; a0=$started
+start edge_a1; a1=$started
+start edge_q; q=$started
+wait $a0 && wait $a1 && echo "ok: announced: both edges exit 0 once the server holds their streams" || { echo "FAIL: $(tail -3 edge_a0.log edge_a1.log)"; fail=1; }
+wait $q; [[ $? == 1 ]] && grep -q "batches were not acknowledged" edge_q.log && echo "ok: the edge of a name that cannot be announced exits 1, naming it" \
+  || { echo "FAIL: edge_q: $(tail -3 edge_q.log)"; fail=1; }
+kill -TERM $server; wait $server && echo "ok: the live server stops on SIGTERM" || { echo "FAIL: server_a: $(tail -3 server_a.log)"; fail=1; }
+grep -q "robot_0: announced by its edge over DDS" server_a.log && grep -q "robot_1: announced by its edge over DDS" server_a.log \
+  && grep -q "robot 'robot \"q\"'.*cannot announce" server_a.log && echo "ok: the server announces both robots and refuses the third name" \
+  || { echo "FAIL: $(grep -i 'announce' server_a.log | head -4)"; fail=1; }
+[[ $(segments server_a.log) == "$full_segments" ]] && echo "ok: announced robots: the full daemon's map ($full_segments segments)" \
+  || { echo "FAIL: announced robots: $(segments server_a.log) segments, the full daemon's $full_segments"; fail=1; }
+python3 - server_a/localizations.jsonl <<'PY' || fail=1
+import json, sys
+locs = [json.loads(l) for l in open(sys.argv[1])]
+met = [l for l in locs if {l["source_robot"], l["target_robot"]} == {"robot_0", "robot_1"}]
+assert met, f"no localization between the announced robots ({len(locs)} in all)"
+print(f"ok: announced robots: {len(met)} localizations between them")
+PY
+# Restarted on its map, the server takes robot_0's stream on where it stands: the edge's replay from the start adds nothing.
+echo "--- started again" >> server_a.log
+start server_a; server=$started
+start edge_a0; a0=$started
+wait $a0 && echo "ok: the edge replayed to the restarted server exits 0" || { echo "FAIL: $(tail -3 edge_a0.log)"; fail=1; }
+kill -TERM $server; wait $server
+grep -q "robot_0: the map holds its stream through batch $scans: taken on from there" server_a.log \
+  && [[ $(segments server_a.log) == "$full_segments" ]] && echo "ok: the announced robot's stream taken on from the map, nothing added twice" \
+  || { echo "FAIL: restart: $(grep 'holds its stream\|segments' server_a.log | tail -3)"; fail=1; }
 
 # An edge whose descriptors are eigen features, against a CNN server: refused, named; the edge says what it could not deliver.
 d4=$((domain + 3))

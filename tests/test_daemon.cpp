@@ -79,6 +79,8 @@ TEST(DaemonConfig, BadKeysTypesCpusAndFilesAreRefusedWithFileAndLine) {
       {"[daemon]\nrole = \"server\"\n[[robot]]\ndir = \"a\"\n", "robot[0]: a server's robots are its edges'"},
       {"[daemon]\nrole = \"server\"\nsocket = \"/tmp/s\"\n", "daemon.socket: a server takes its robots' batches over DDS"},
       {"[daemon]\nrole = \"edge\"\ndds_domain = 233\n", "segmapd.toml:3: daemon.dds_domain: 233 is outside [0, 232]"},
+      {"[daemon]\nrole = \"server\"\nrate = \"fast\"\n", "a fast server replays the streams of its [[robot]]s"},
+      {"[daemon]\nrole = \"server\"\ndds_max_robots = 0\n", "daemon.dds_max_robots = 0 and no [[robot]] tables"},
   };
   for (const auto& c : cases) {
     auto cfg = parse_config(c.text, "segmapd.toml");

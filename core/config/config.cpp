@@ -147,6 +147,13 @@ Result<Config> parse_config(const std::string& text, const std::string& name) {
     if (!server && in.replayed().empty() && cfg.daemon.socket.empty())
       errors.push_back(name + ": robot[" + std::to_string(i) + "]: no dir, no recording and no daemon.socket: it has no input");
   }
+  if (cfg.daemon.role == DaemonParams::Role::kServer && cfg.robots.empty()) {
+    if (cfg.daemon.rate == DaemonParams::Rate::kFast)
+      errors.push_back(name + ": daemon.rate = \"fast\": a fast server replays the streams of its [[robot]]s in time order "
+                       "and ends with them: name them, or serve live (rate = \"recorded\")");
+    else if (cfg.daemon.dds_max_robots == 0)
+      errors.push_back(name + ": daemon.dds_max_robots = 0 and no [[robot]] tables: this server would take no robot");
+  }
   // The recognizer's partitions follow the local map's size.
   cfg.localization.recognition.local_map_radius_m = cfg.front_end.local_map.radius_m;
   if (!errors.empty()) {

@@ -41,7 +41,8 @@ struct DaemonParams {
   // What this process runs (docs/fleet.md): everything (full); a robot's
   // front end and description, its batches published over DDS (edge); or
   // localization and the map, fed over DDS by edges (server: its [[robot]]
-  // tables name the robots the edges run, with no input of their own).
+  // tables, with no input of their own, name robots it expects; others are
+  // taken as their edges announce them, up to dds_max_robots).
   enum class Role { kFull, kEdge, kServer };
   Role role = Role::kFull;
   int dds_domain = 0;                   // edge, server: the DDS domain id
@@ -62,6 +63,9 @@ struct DaemonParams {
   // state_dir/batches-<robot>.smbt (core/io/batch_file.hpp), the stream a
   // server can be fed again (perf_server) or examined (segmap batches).
   bool dds_record_batches = false;
+  // server: robots beyond its [[robot]]s that edges may bring, each announced
+  // by its first batch (docs/fleet.md); 0: only its [[robot]]s are taken.
+  int dds_max_robots = 256;
   std::string state_dir = "/var/lib/segmap";  // snapshots, localizations.jsonl, latency.json
   std::string socket;                         // live input (UNIX stream socket); empty: none
   int max_points_per_frame = 400000;          // larger frames are refused from their header

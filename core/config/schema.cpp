@@ -205,6 +205,8 @@ std::vector<ConfigKey> make_schema() {
              "edge: once its streams ended, how long it waits with no server acknowledging them before it exits"),
       boolean("daemon", "dds_record_batches", [](Config& c) { return &c.daemon.dds_record_batches; },
               "edge: also record every robot's batches to state_dir/batches-<robot>.smbt (perf_server replays them)"),
+      integer("daemon", "dds_max_robots", [](Config& c) { return &c.daemon.dds_max_robots; }, 0, 100000,
+              "server: robots beyond its [[robot]]s that edges may bring, each announced by its first batch; 0: only its [[robot]]s"),
       string("daemon", "state_dir", [](Config& c) { return &c.daemon.state_dir; },
              "snapshots, localizations.jsonl, latency.json"),
       string("daemon", "socket", [](Config& c) { return &c.daemon.socket; },
