@@ -8,6 +8,7 @@
 
 #include "core/common/files.hpp"
 #include "core/description/preprocess.hpp"
+#include "core/description/turns.hpp"
 #include "segmap/kernels/inference.hpp"
 #include "test_support.hpp"
 #include "tools/dataset/dataset.hpp"
@@ -360,6 +361,70 @@ TEST(Train, FineTuningStartsFromTheModelFile) {
   auto missing = train(data, p, dir + "/missing", false, {});
   ASSERT_FALSE(missing.ok());
   EXPECT_THAT(missing.error(), ::testing::HasSubstr("none.segmapnn"));
+}
+
+// Distillation: the teacher's one pass of a plain view differs from its own
+// mean over 8 turns by some amount (in its standardised descriptor); a
+// student fine-tuned with the distillation term gives one pass nearer that
+// mean on views it never trained on. A resume with another distillation is
+// refused, and so is distillation without a teacher.
+TEST(Train, DistillationBringsOnePassTowardsTheTeachersMeanOverTurns) {
+  const dataset::Dataset data = first_sequences(small_dataset(), 2);
+  const std::string dir = test::temp_dir("distill");
+  const std::string shipped = std::string(SEGMAP_SOURCE_DIR) + "/models/segmap64.segmapnn";
+  TrainParams p;
+  p.epochs = 3;
+  p.semantics_epochs = 0;
+  p.learning_rate = 3e-4;
+  p.from_model = shipped;
+  p.distill_weight = 20;
+  p.distill_turns = 8;
+  // The validation views, as train() draws them: the teacher's one pass against its mean over 8 turns.
+  const auto classes = dataset::assign_classes(data, p.min_class_size, p.class_by);
+  const auto split = dataset::split_by_sequence(data, classes, p.validation_fraction, p.seed);
+  ASSERT_GE(split.validation.size(), 20u);
+  kernels::Model teacher;
+  std::string why;
+  ASSERT_TRUE(kernels::load_model(shipped, &teacher, &why)) << why;
+  const kernels::Network net(teacher);
+  kernels::Workspace ws(net, 64);
+  double before = 0;
+  for (size_t i : split.validation) {
+    std::vector<kernels::SegmentGrid> grid(1), turned;
+    preprocess_segment(data.observations[i].points, &grid[0]);
+    append_turned_grids(data.observations[i].points, 8, &turned);
+    std::vector<float> one(64), mean(64);
+    net.describe(kernels::Isa::kScalar, kernels::Precision::kFp32, grid.data(), 1, one.data(), &ws);
+    describe_turn_mean(net, kernels::Isa::kScalar, kernels::Precision::kFp32, grid.data(), turned.data(), 1, 8, mean.data(), &ws);
+    for (int j = 0; j < 64; ++j) before += double(one[j] - mean[j]) * double(one[j] - mean[j]) / 64.0;
+  }
+  before /= double(split.validation.size());
+  auto tuned = train(data, p, dir + "/tuned", false, {});
+  ASSERT_TRUE(tuned.ok()) << tuned.error();
+  const double after = tuned->epochs.back().val_ld;
+  std::cout << "[measured] one pass vs the teacher's mean over 8 turns (standardised, mean square): teacher " << before
+            << ", distilled student " << after << " (" << split.validation.size() << " validation views)\n";
+  EXPECT_GT(before, 0.0);
+  EXPECT_LT(after, 0.92 * before);
+  EXPECT_GT(tuned->epochs.front().ld, 0.0);
+  auto log = read_file(dir + "/tuned/train.json");
+  ASSERT_TRUE(log.ok());
+  const auto j = nlohmann::json::parse(*log);
+  EXPECT_EQ(j.at("distill").at("turns"), 8);
+  EXPECT_EQ(j.at("distill").at("from"), shipped);
+  EXPECT_NEAR(j.at("epochs").back().at("val_ld").get<double>(), after, 1e-5 * after);  // the log keeps 6 digits
+  // Resumed with another weight: refused, naming both.
+  TrainParams other = p;
+  other.epochs = 4;
+  other.distill_weight = 5;
+  auto resumed = train(data, other, dir + "/tuned", true, {});
+  ASSERT_FALSE(resumed.ok());
+  EXPECT_THAT(resumed.error(), ::testing::HasSubstr("distillation weight 20"));
+  TrainParams orphan = p;
+  orphan.from_model.clear();
+  auto none = train(data, orphan, dir + "/orphan", false, {});
+  ASSERT_FALSE(none.ok());
+  EXPECT_THAT(none.error(), ::testing::HasSubstr("needs a teacher"));
 }
 
 // The refinement tests' training and validation views: object classes, 30 % validation.

@@ -33,6 +33,11 @@ int run(const std::vector<std::string>& args, const std::map<std::string, std::s
   p.learning_rate = cli::value(opt, "--learning-rate", p.learning_rate);
   p.decoder.epochs = cli::value(opt, "--decoder-epochs", p.decoder.epochs);
   if (opt.count("--from")) p.from_model = opt.at("--from");
+  p.distill_weight = cli::value(opt, "--distill-weight", p.distill_weight);
+  p.distill_turns = cli::value(opt, "--distill-turns", p.distill_turns);
+  if (opt.count("--distill-from")) p.distill_from = opt.at("--distill-from");
+  if ((opt.count("--distill-turns") || opt.count("--distill-from")) && !opt.count("--distill-weight"))
+    return cli::usage_error("train", "--distill-turns and --distill-from need --distill-weight W (W > 0)");
   p.decoder.learning_rate = cli::value(opt, "--decoder-learning-rate", p.decoder.learning_rate);
   p.decoder.gamma = cli::value(opt, "--decoder-gamma", p.decoder.gamma);
   p.autoencoder = opt.count("--autoencoder") > 0;

@@ -11,13 +11,16 @@ inline const char* kTrainSynopsis =
     "train DATASET --out DIR [--epochs N] [--descriptor D] [--autoencoder] [--resume] [--threads T] [--seed S]\n"
     "      [--learning-rate R] [--schedule constant|cosine] [--classes object|segment]\n"
     "      [--decoder-epochs N [--decoder-learning-rate R] [--decoder-gamma G] [--decoder-augment] [--decoder-of MODEL]]\n"
-    "      [--semantics-of MODEL [--semantics-epochs N]]";
+    "      [--semantics-of MODEL [--semantics-epochs N]]\n"
+    "      [--distill-weight W [--distill-turns N] [--distill-from MODEL]]";
 inline const char* kTrainSummary =
     "Train the SegMap descriptor (L = Lc + 200 Lr, Adam 1e-4, augmentation) on a 'segmap dataset' file, then\n"
     "its semantics head; writes DIR/checkpoint.pt every epoch (--resume continues), DIR/train.json and\n"
     "DIR/model.segmapnn (batch norm folded, int8 layers calibrated). --decoder-epochs then trains the decoder\n"
     "alone on the frozen descriptor (descriptor and semantics unchanged); with --decoder-of only that, on MODEL.\n"
     "--semantics-of trains MODEL's semantics head alone, afresh, on its frozen descriptor (all else unchanged).\n"
+    "--distill-weight adds W times the distance of each augmented view's descriptor to the --from (or\n"
+    "--distill-from) model's mean over N turns of the plain view: one pass learns the mean's invariance.\n"
     "Needs the optional libtorch build.";
 
 inline std::vector<cli::OptionSpec> train_options() {
@@ -40,7 +43,10 @@ inline std::vector<cli::OptionSpec> train_options() {
           {"--decoder-gamma", true, "its L_r weight of occupied voxels (default 0.9, the reference's)", cli::Kind::kNumber, 0, 1},
           {"--decoder-augment", false, "its views augmented as the joint training's (default: plain, as decoded at run time)"},
           {"--decoder-of", true, "refine the decoder of this model file only (same DATASET, --classes and --seed as its training)"},
-          {"--semantics-of", true, "train the semantics head of this model file only, on DATASET's views of known objects"}};
+          {"--semantics-of", true, "train the semantics head of this model file only, on DATASET's views of known objects"},
+          {"--distill-weight", true, "weight of the distance to the teacher's mean over turns (default 0: none)", cli::Kind::kNumber, 0},
+          {"--distill-turns", true, "the teacher's turns (default 8)", cli::Kind::kInteger, 1, 32},
+          {"--distill-from", true, "the teacher model file (default: the --from model)"}};
 }
 
 }  // namespace segmap::train

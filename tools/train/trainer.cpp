@@ -12,6 +12,8 @@
 
 #include "core/common/files.hpp"
 #include "core/common/json.hpp"
+#include "core/description/preprocess.hpp"
+#include "core/description/turns.hpp"
 #include "segmap/kernels/inference.hpp"
 #include "tools/train/export.hpp"
 #include "tools/train/net.hpp"
@@ -65,6 +67,60 @@ RunSplit draw_split(const Dataset& data, const TrainParams& p) {
   RunSplit r{dataset::assign_classes(data, p.min_class_size, p.class_by), {}};
   r.split = dataset::split_by_sequence(data, r.classes, p.validation_fraction, p.seed);
   return r;
+}
+
+// Distillation (TrainParams::distill_weight): every observation's target, the
+// teacher's standardised descriptor of its plain view as the mean over turns
+// (what the product computes with description.turns), made once by the
+// kernels; and the teacher's standardisation, which the student's raw
+// descriptor goes through before it is compared.
+struct Distillation {
+  torch::Tensor targets;       // observations x D
+  torch::Tensor mean, scale;   // D: standardised = (raw - mean) / scale
+  bool on() const { return targets.defined(); }
+  // Mean over the batch and the values of (standardised(raw) - target)^2.
+  torch::Tensor loss(const torch::Tensor& raw, const std::vector<size_t>& idx, size_t b0, size_t b1) const {
+    std::vector<int64_t> rows(idx.begin() + static_cast<std::ptrdiff_t>(b0), idx.begin() + static_cast<std::ptrdiff_t>(b1));
+    const auto target = targets.index_select(0, torch::tensor(rows, torch::kInt64).to(targets.device()));
+    return ((raw - mean) / scale - target).pow(2).mean();
+  }
+};
+
+Result<Distillation> distillation(const Dataset& d, const TrainParams& p, torch::Device device) {
+  const std::string& path = p.distill_from.empty() ? p.from_model : p.distill_from;
+  if (path.empty()) return Error{"train: distillation needs a teacher (--distill-from, or --from)"};
+  kernels::Model teacher;
+  std::string why;
+  if (!kernels::load_model(path, &teacher, &why)) return Error{"train: " + why};
+  if (teacher.descriptor_size != p.descriptor_size)
+    return Error{"train: " + path + ": a descriptor of " + std::to_string(teacher.descriptor_size) + " values, this run's " +
+                 std::to_string(p.descriptor_size)};
+  if (teacher.descriptor_mean.empty()) return Error{"train: " + path + ": not standardised (segmap model standardize)"};
+  kernels::Isa isa;
+  if (!kernels::select_isa(&isa, &why)) return Error{"train: " + why};
+  Distillation out;
+  const int64_t n = static_cast<int64_t>(d.observations.size()), D = p.descriptor_size;
+  out.mean = torch::from_blob(teacher.descriptor_mean.data(), {D}, torch::kFloat32).clone().to(device);
+  out.scale = torch::from_blob(teacher.descriptor_scale.data(), {D}, torch::kFloat32).clone().to(device);
+  const kernels::Network net(std::move(teacher));
+  constexpr int kBatch = 64;
+  kernels::Workspace ws(net, kBatch);
+  torch::Tensor targets = torch::empty({n, D}, torch::kFloat32);
+  std::vector<kernels::SegmentGrid> grids, turned;
+  for (int64_t b0 = 0; b0 < n; b0 += kBatch) {
+    const int64_t b1 = std::min(n, b0 + kBatch);
+    grids.assign(static_cast<size_t>(b1 - b0), {});
+    turned.clear();
+    for (int64_t i = b0; i < b1; ++i) {
+      const auto& points = d.observations[static_cast<size_t>(i)].points;
+      preprocess_segment(points, &grids[static_cast<size_t>(i - b0)]);
+      append_turned_grids(points, p.distill_turns, &turned);
+    }
+    describe_turn_mean(net, isa, kernels::Precision::kFp32, grids.data(), turned.data(), static_cast<int>(b1 - b0),
+                       p.distill_turns, targets.data_ptr<float>() + b0 * D, &ws);
+  }
+  out.targets = targets.to(device);
+  return out;
 }
 
 // The decoder refinement runs on the run's threads and seed.
@@ -121,6 +177,12 @@ std::string log_json(const TrainReport& r, const TrainParams& p) {
   j.key("schedule").value(schedule_name(p.schedule));
   if (p.schedule != TrainParams::Schedule::constant) j.key("final_rate_fraction").value(p.final_rate_fraction);
   j.key("descriptor_spread").value(standardized_within_classes(p) ? "within classes" : "all views");
+  if (p.distill_weight > 0) {
+    j.key("distill").begin_object();
+    j.key("weight").value(p.distill_weight).key("turns").value(p.distill_turns);
+    j.key("from").value(p.distill_from.empty() ? p.from_model : p.distill_from);
+    j.end_object();
+  }
   j.key("epochs").begin_array();
   for (const auto& e : r.epochs) {
     j.begin_object();
@@ -128,6 +190,7 @@ std::string log_json(const TrainReport& r, const TrainParams& p) {
     j.key("rate").value(learning_rate_at(p, e.epoch - 1, 0, 1));  // at the epoch's start
     j.key("lc").value(e.lc).key("lr").value(e.lr).key("accuracy").value(e.accuracy);
     j.key("val_lc").value(e.val_lc).key("val_lr").value(e.val_lr).key("val_accuracy").value(e.val_accuracy);
+    if (p.distill_weight > 0) j.key("ld").value(e.ld).key("val_ld").value(e.val_ld);
     j.end_object();
   }
   j.end_array();
@@ -164,6 +227,9 @@ void save_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Adam
   ar.write("schedule", torch::tensor({static_cast<double>(p.schedule), static_cast<double>(p.epochs), p.final_rate_fraction},
                                      torch::kFloat64));
   ar.write("class_by", torch::tensor(static_cast<int64_t>(p.class_by)));
+  std::vector<double> distill = {p.distill_weight, double(p.distill_turns)};
+  for (const auto& e : r.epochs) distill.insert(distill.end(), {e.ld, e.val_ld});
+  ar.write("distill", torch::tensor(distill, torch::kFloat64));
   const std::string tmp = path + ".tmp";
   ar.save_to(tmp);
   std::filesystem::rename(tmp, path);
@@ -224,6 +290,21 @@ Status load_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Ad
     for (int64_t i = 0; i + 9 <= l.size(0); i += 9)
       r->epochs.push_back({int(l[i]), l[i + 1], l[i + 2], l[i + 3], l[i + 4], l[i + 5], l[i + 6], l[i + 7], l[i + 8]});
     if (static_cast<int64_t>(r->epochs.size()) != epoch.item<int64_t>()) return Error{path + ": epoch log damaged"};
+    // Another distillation is another loss. Older checkpoints had none.
+    torch::Tensor distill;
+    if (ar.try_read("distill", distill)) {
+      const auto t = distill.accessor<double, 1>();
+      if (t[0] != p.distill_weight || (p.distill_weight > 0 && t[1] != p.distill_turns))
+        return Error{path + ": checkpoint trained with distillation weight " + std::to_string(t[0]) + " over " +
+                     std::to_string(int(t[1])) + " turns; this run asks for " + std::to_string(p.distill_weight) +
+                     " over " + std::to_string(p.distill_turns)};
+      for (size_t e = 0; e < r->epochs.size() && 2 + 2 * int64_t(e) + 1 < t.size(0); ++e) {
+        r->epochs[e].ld = t[2 + 2 * int64_t(e)];
+        r->epochs[e].val_ld = t[3 + 2 * int64_t(e)];
+      }
+    } else if (p.distill_weight > 0) {
+      return Error{path + ": checkpoint trained without distillation; this run asks for it"};
+    }
   } catch (const c10::Error& e) {
     return Error{path + ": cannot read checkpoint: " + e.what_without_backtrace()};
   }
@@ -369,6 +450,12 @@ bool TrainParams::IsValid(std::string* error) const {
   if (!(validation_fraction >= 0 && validation_fraction < 1)) { *error = "validation_fraction must be in [0, 1)"; return false; }
   if (threads < 1) { *error = "threads must be at least 1"; return false; }
   if (standardization_views < 2) { *error = "standardization_views must be at least 2"; return false; }
+  if (!(distill_weight >= 0)) { *error = "distill_weight must be >= 0"; return false; }
+  if (distill_turns < 1 || distill_turns > kMaxTurns) {
+    *error = "distill_turns must be in 1.." + std::to_string(kMaxTurns);
+    return false;
+  }
+  if (distill_weight > 0 && autoencoder) { *error = "distillation is SegMap's, not the autoencoder's"; return false; }
   return augment.IsValid(error) && decoder.IsValid(error);
 }
 
@@ -417,6 +504,19 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
     if (Status s = load_checkpoint(checkpoint, net, opt, &report, p); !s) return Error{s.error()};
   }
 
+  Distillation distill;
+  if (p.distill_weight > 0) {
+    // The target is one descriptor per view: dense1's dropout would make the
+    // student's a different draw each step, and fitting those moved the plain
+    // views' descriptors away from the target (test_train measured the one
+    // pass's distance to the mean grow, 1.11 -> 2.08, with it, and fall to
+    // 0.92 without).
+    net->dropout_dense1->options.p(0.0);
+    auto t = distillation(data, p, device);
+    if (!t) return Error{t.error()};
+    distill = std::move(*t);
+  }
+
   const size_t steps = split.train.size() / p.batch;  // the last partial batch is dropped
   const auto run_start = std::chrono::steady_clock::now();
   const size_t steps_before = report.epochs.size() * steps;  // run before a resume: not timed here
@@ -437,6 +537,11 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
       auto desc = net->encode(b.grids, b.scales);
       auto lr = weighted_bce(net->decode_logits(desc), b.grids.reshape({b.grids.size(0), -1}), p.gamma);
       auto loss = p.alpha * lr;
+      if (distill.on()) {
+        auto ld = distill.loss(desc, order, s * p.batch, (s + 1) * p.batch);
+        loss = loss + p.distill_weight * ld;
+        log.ld += ld.item<double>();
+      }
       torch::Tensor lc;
       if (!p.autoencoder) {
         auto logits = net->classify(desc);
@@ -459,13 +564,14 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
     log.loss /= double(steps);
     log.lr /= double(steps);
     log.lc /= double(steps);
+    log.ld /= double(steps);
     log.accuracy = correct / double(steps * p.batch);
 
     // Validation: no augmentation, moving statistics, no dropout.
     {
       torch::NoGradGuard no_grad;
       net->eval();
-      double val_correct = 0, val_lc = 0, val_lr = 0;
+      double val_correct = 0, val_lc = 0, val_lr = 0, val_ld = 0;
       size_t n = 0;
       for (size_t b0 = 0; b0 < split.validation.size(); b0 += p.batch) {
         const size_t b1 = std::min(split.validation.size(), b0 + p.batch);
@@ -473,6 +579,7 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
         auto desc = net->encode(b.grids, b.scales);
         const double m = double(b1 - b0);
         val_lr += m * weighted_bce(net->decode_logits(desc), b.grids.reshape({b.grids.size(0), -1}), p.gamma).item<double>();
+        if (distill.on()) val_ld += m * distill.loss(desc, split.validation, b0, b1).item<double>();
         if (!p.autoencoder) {
           auto logits = net->classify(desc);
           val_lc += m * torch::nn::functional::cross_entropy(logits, b.labels).item<double>();
@@ -484,6 +591,7 @@ Result<TrainReport> train(const Dataset& data, const TrainParams& p, const std::
         log.val_accuracy = val_correct / double(n);
         log.val_lc = val_lc / double(n);
         log.val_lr = val_lr / double(n);
+        log.val_ld = val_ld / double(n);
       }
     }
     log.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -50,6 +50,16 @@ struct TrainParams {
   // model on a user's data. Empty: random. Ignored on resume (the checkpoint).
   std::string from_model;
   uint64_t seed = 1;
+  // Distillation towards a mean over turns (docs/training.md, "One pass"):
+  // with distill_weight > 0, L gains distill_weight * Ld, where Ld is the mean
+  // squared difference, in the standardised descriptor of the model file
+  // distill_from, between the descriptor of a training view as augmented
+  // (turned at random) and that model's descriptor of the plain view as the
+  // mean over distill_turns turns. One pass then learns to give what the
+  // teacher gives in distill_turns. Empty distill_from: from_model.
+  double distill_weight = 0;
+  int distill_turns = 8;
+  std::string distill_from;
   dataset::AugmentParams augment;
   // After the export, the decoder alone trained further on the frozen
   // descriptor (decoder.hpp); epochs 0 (the default) ships the joint decoder.
@@ -70,6 +80,7 @@ struct EpochLog {
   double seconds = 0;
   double loss = 0, lc = 0, lr = 0, accuracy = 0;          // training, with augmentation and dropout
   double val_lc = 0, val_lr = 0, val_accuracy = 0;        // validation, plain
+  double ld = 0, val_ld = 0;                              // distillation (0 without)
 };
 
 struct TrainReport {
