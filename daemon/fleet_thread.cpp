@@ -94,16 +94,17 @@ void Daemon::Impl::expect_edge(Robot& r) {
 }
 
 Robot* Daemon::Impl::announce_robot(const std::string& name) {
+  // Full: refused before a robot (its queues) is made, for every batch of it that comes.
+  if (robots.size() == robots.capacity()) return nullptr;
   RobotInput in;
   in.name = name;
   auto r = std::make_unique<Robot>(in, next_robot_id, config.daemon);
   r->remote = true;
   expect_edge(*r);
-  const int64_t now = now_ns();
-  r->heartbeat_ns.store(now);
+  r->heartbeat_ns.store(now_ns());
   Robot* added = r.get();
-  if (!robots.add(std::move(r))) return nullptr;
-  if (added->id == next_robot_id) ++next_robot_id;
+  robots.add(std::move(r));
+  if (added->id == next_robot_id) ++next_robot_id;  // not when the map gave it its own
   log->info("{}: announced by its edge over DDS (robot id {}, {} of {} robots)", name, added->id, robots.size(),
             robots.capacity());
   return added;
@@ -298,8 +299,7 @@ void Daemon::Impl::downlink_loop() {
   // A robot that is neither a [[robot]] nor announced yet: announced now, where there is room.
   auto find_or_announce = [&](const char* name) -> int {
     if (const int k = find(name); k >= 0) return k;
-    if (!announceable(name) || robots.size() == robots.capacity()) return -1;
-    if (!announce_robot(name)) return -1;
+    if (!announceable(name) || !announce_robot(name)) return -1;
     pending.emplace_back();
     samples.emplace_back();
     ended.push_back(false);

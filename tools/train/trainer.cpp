@@ -298,9 +298,9 @@ Status load_checkpoint(const std::string& path, SegMapNet& net, torch::optim::Ad
         return Error{path + ": checkpoint trained with distillation weight " + std::to_string(t[0]) + " over " +
                      std::to_string(int(t[1])) + " turns; this run asks for " + std::to_string(p.distill_weight) +
                      " over " + std::to_string(p.distill_turns)};
-      for (size_t e = 0; e < r->epochs.size() && 2 + 2 * int64_t(e) + 1 < t.size(0); ++e) {
-        r->epochs[e].ld = t[2 + 2 * int64_t(e)];
-        r->epochs[e].val_ld = t[3 + 2 * int64_t(e)];
+      for (int64_t e = 0; e < int64_t(r->epochs.size()) && 3 + 2 * e < t.size(0); ++e) {
+        r->epochs[size_t(e)].ld = t[2 + 2 * e];
+        r->epochs[size_t(e)].val_ld = t[3 + 2 * e];
       }
     } else if (p.distill_weight > 0) {
       return Error{path + ": checkpoint trained without distillation; this run asks for it"};
